@@ -66,6 +66,30 @@ fn num_expr() -> BoxedStrategy<String> {
         .boxed()
 }
 
+/// Width-3 step expressions: every vector path of both backends (broadcasts,
+/// packs, slices, `prev` of vectors, `norm`/`softmax`, element-wise `if`).
+fn vec_expr() -> BoxedStrategy<String> {
+    let leaf = prop_oneof![
+        Just("v".to_string()),
+        Just("softmax(v)".to_string()),
+        Just("v[0..3]".to_string()),
+        Just("[a, b, t]".to_string()),
+        Just("[norm(v[1..3]), softmax(v)[1], v[0]]".to_string()),
+        num_leaf().prop_map(|x| format!("(v * {x})")),
+    ];
+    leaf.prop_recursive(2, 8, 2, |x| {
+        prop_oneof![
+            (x.clone(), x.clone()).prop_map(|(a, b)| format!("({a} - {b})")),
+            x.clone().prop_map(|a| format!("abs({a})")),
+            x.clone().prop_map(|a| format!("max({a}, 0)")),
+            x.clone().prop_map(|a| format!("prev({a}, 1)")),
+            (bool_expr(num_leaf().boxed()), x.clone(), x)
+                .prop_map(|(c, a, b)| format!("(if {c} then {a} else {b})")),
+        ]
+    })
+    .boxed()
+}
+
 fn aggregate() -> impl Strategy<Value = String> {
     let x = num_expr();
     let p = bool_expr(num_expr());
@@ -82,7 +106,7 @@ fn aggregate() -> impl Strategy<Value = String> {
         Just("changes"),
     ];
     prop_oneof![
-        (agg, x.clone(), filter.clone()).prop_map(|(f, x, w)| match w {
+        (agg.clone(), x.clone(), filter.clone()).prop_map(|(f, x, w)| match w {
             Some(w) => format!("{f}({x} where {w})"),
             None => format!("{f}({x})"),
         }),
@@ -90,10 +114,15 @@ fn aggregate() -> impl Strategy<Value = String> {
             Some(w) => format!("count({p} where {w})"),
             None => format!("count({p})"),
         }),
-        (x, filter).prop_map(|(x, w)| match w {
+        (x, filter.clone()).prop_map(|(x, w)| match w {
             Some(w) => format!("discounted({x} where {w}, 0.9)"),
             None => format!("discounted({x}, 0.9)"),
         }),
+        (agg, vec_expr(), filter).prop_map(|(f, x, w)| match w {
+            Some(w) => format!("{f}({x} where {w})"),
+            None => format!("{f}({x})"),
+        }),
+        vec_expr().prop_map(|x| format!("norm(sum({x}))")),
         Just("changes(act)".to_string()),
         Just("len".to_string()),
         Just("mean(v)".to_string()),
@@ -193,9 +222,10 @@ proptest! {
             let streamed = encoder.finalize();
             match (&exact, &streamed) {
                 (Ok(x), Ok(y)) => {
+                    // Same arithmetic in the same order: equal to the bit,
+                    // which is stronger than the 1e-9 the issue asks of sums.
                     for (p, q) in x.iter().zip(y) {
-                        let tol = 1e-9 * p.abs().max(q.abs()).max(1.0);
-                        prop_assert!((p - q).abs() <= tol, "episode {e}: evaluator {p} vs encoder {q}\n{src}");
+                        prop_assert!(p.to_bits() == q.to_bits(), "episode {e}: evaluator {p} vs encoder {q}\n{src}");
                     }
                 }
                 (Err(x), Err(y)) => prop_assert_eq!(x.code, y.code),

@@ -18,6 +18,7 @@
 
 use super::kernel::{Fault, State};
 use super::plan::Plan;
+use super::unit::UnitProgram;
 use super::EvalError;
 use crate::ir::{AccKind, Program};
 use crate::lang::codes::Code;
@@ -26,9 +27,11 @@ use std::sync::Arc;
 #[derive(Debug, Clone)]
 pub struct Encoder {
     plan: Arc<Plan>,
+    /// The accumulators, the step count and the episode-level values (finalize).
     state: State,
-    /// (stream node index, offset in the step row, width) per stream the spec reads.
-    inputs: Vec<(usize, usize, usize)>,
+    /// The per-step program and its value arena.
+    unit: Arc<UnitProgram>,
+    arena: Vec<f64>,
     row_width: usize,
     log_horizon: f64,
     bds: Vec<f64>,
@@ -48,18 +51,14 @@ impl Encoder {
             row += s.ty.width();
         }
         let plan = Plan::new(program, 1);
-        let inputs = plan
-            .streams
-            .iter()
-            .zip(&plan.stream_nodes)
-            .map(|(&s, &id)| (id.index(), offsets[s], plan.shape(id).width))
-            .collect();
+        let unit = UnitProgram::new(&plan, &offsets);
         let state = State::new(&plan);
         let bds = vec![0.0; plan.bd_width()];
         Encoder {
             plan,
             state,
-            inputs,
+            arena: unit.arena(),
+            unit: Arc::new(unit),
             row_width: row,
             log_horizon: (horizon.max(1) as f64).ln_1p(),
             bds,
@@ -83,6 +82,7 @@ impl Encoder {
 
     pub fn reset(&mut self) {
         self.state.reset(&self.plan);
+        self.unit.reset(&mut self.arena);
     }
 
     /// Folds one step. Allocates nothing.
@@ -92,15 +92,9 @@ impl Encoder {
             self.row_width,
             "the step row must hold every schema stream"
         );
-        for &(slot, off, w) in &self.inputs {
-            let dst = &mut self.state.bufs[slot];
-            if w == 1 {
-                dst[0] = row[off];
-            } else {
-                dst[..w].copy_from_slice(&row[off..off + w]);
-            }
-        }
-        self.state.run_chunk(&self.plan, 1);
+        self.unit
+            .step(&mut self.arena, &mut self.state.acc, self.state.t, row);
+        self.state.t += 1;
     }
 
     /// Number of features [`Encoder::features`] writes.

@@ -1,10 +1,11 @@
-//! The one execution kernel both backends share: evaluate step-level nodes
-//! over a chunk of `n` steps, fold the chunk into the accumulators, and
-//! finalize episode-level nodes from the accumulators.
+//! The chunked execution kernel: evaluate step-level nodes over a chunk of
+//! `n` steps, fold the chunk into the accumulators, and finalize
+//! episode-level nodes from the accumulators.
 //!
-//! The evaluator runs it with chunks of [`super::plan::CHUNK`] steps, the
-//! encoder with chunks of one step. The fold order is the same (step by
-//! step, in episode order), so the two agree bit for bit.
+//! The evaluator runs it with chunks of [`super::plan::CHUNK`] steps. The
+//! encoder steps through its own single-step lowering ([`super::unit`]) but
+//! folds with the same [`fold_step`] and finalizes here, with the same fold
+//! order (step by step, in episode order), so the two agree bit for bit.
 //!
 //! Each node owns a buffer. Scalar nodes, the common case, run through
 //! slice loops the compiler can vectorize; vectors take a strided path.
@@ -92,15 +93,11 @@ impl State {
                 self.histogram(plan, h, n);
             }
         }
-        if n == 1 {
-            self.fold_one_step(plan);
-        } else {
-            for a in &plan.accs {
-                if batched && a.fused.is_some() {
-                    continue;
-                }
-                fold(&self.bufs, &mut self.acc[a.state..], plan, a, n, self.t);
+        for a in &plan.accs {
+            if batched && a.fused.is_some() {
+                continue;
             }
+            fold(&self.bufs, &mut self.acc[a.state..], plan, a, n, self.t);
         }
         for &(id, off) in &plan.prevs {
             let Term::Prev(e, _) = &plan.program.node(id).term else {
@@ -112,46 +109,6 @@ impl State {
             }
         }
         self.t += n;
-    }
-
-    /// The encoder's fold: one step, dispatched on the planned [`UnitFold`]s.
-    /// Same arithmetic as [`fold`] with `n = 1`, so the backends still agree bit for bit.
-    fn fold_one_step(&mut self, plan: &Plan) {
-        use super::plan::UnitFold;
-        for u in &plan.unit_folds {
-            match u {
-                UnitFold::Member {
-                    stream,
-                    table,
-                    state,
-                } => {
-                    self.acc[*state] += f64::from(member(table, self.bufs[*stream][0]));
-                }
-                UnitFold::Members { stream, masks } => {
-                    let x = self.bufs[*stream][0];
-                    // Out-of-range ids match no set, as `member` has it.
-                    let bit = if (0.0..64.0).contains(&x) {
-                        1u64 << (x as u32)
-                    } else {
-                        0
-                    };
-                    for &(mask, state) in masks {
-                        self.acc[state] += f64::from(u8::from(bit & mask != 0));
-                    }
-                }
-                UnitFold::Tick { state } => self.acc[*state] += 1.0,
-                UnitFold::Sum { arg, state } => self.acc[*state] += self.bufs[*arg][0],
-                UnitFold::Changes { arg, state } => {
-                    let x = self.bufs[*arg][0];
-                    self.acc[*state] += f64::from(self.t > 0 && x != self.acc[state + 1]);
-                    self.acc[state + 1] = x;
-                }
-                UnitFold::General(i) => {
-                    let a = &plan.accs[*i];
-                    fold(&self.bufs, &mut self.acc[a.state..], plan, a, 1, self.t);
-                }
-            }
-        }
     }
 
     /// Adds a chunk's fused counts of one column from a histogram of its ids.
@@ -323,13 +280,6 @@ fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t
                 st[k] += f64::from(arg[shape.at(0, k)] != 0.0) * n as f64;
             }
         }
-        AccKind::Count => {
-            for i in (0..n).filter(|&i| selected(i)) {
-                for k in 0..w {
-                    st[k] += f64::from(arg[shape.at(i, k)] != 0.0);
-                }
-            }
-        }
         AccKind::Sum if shape.is_scalar_column() => {
             let xs = &arg[..n];
             match sel {
@@ -342,28 +292,6 @@ fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t
                     .for_each(|(x, _)| st[0] += x),
             }
         }
-        AccKind::Sum => {
-            for i in (0..n).filter(|&i| selected(i)) {
-                for k in 0..w {
-                    st[k] += arg[shape.at(i, k)];
-                }
-            }
-        }
-        AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last => {
-            for i in (0..n).filter(|&i| selected(i)) {
-                let first = st[w] == 0.0;
-                for k in 0..w {
-                    let x = arg[shape.at(i, k)];
-                    st[k] = match a.kind {
-                        AccKind::Min => st[k].min(x),
-                        AccKind::Max => st[k].max(x),
-                        AccKind::First if !first => st[k],
-                        _ => x,
-                    };
-                }
-                st[w] += 1.0;
-            }
-        }
         AccKind::Changes if shape.is_scalar_column() && matches!(sel, Sel::All) => {
             let xs = &arg[..n];
             let first = u64::from(t0 > 0 && xs[0] != st[1]);
@@ -371,38 +299,79 @@ fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t
             st[0] += (first + rest) as f64;
             st[1] = xs[n - 1];
         }
-        AccKind::Changes => {
+        kind => {
             for i in 0..n {
-                let counted = t0 + i > 0 && selected(i);
-                for k in 0..w {
-                    let x = arg[shape.at(i, k)];
-                    st[k] += f64::from(counted && x != st[w + k]);
-                    st[w + k] = x;
-                }
+                fold_step(kind, w, st, selected(i), t0 + i, |k| arg[shape.at(i, k)]);
+            }
+        }
+    }
+}
+
+/// Folds one step into an accumulator's state (layout: [`super::plan::state_size`]):
+/// the arithmetic of every aggregate, shared by the evaluator's general paths
+/// and the encoder, so the two agree bit for bit. `x(k)` is entry `k` of the
+/// argument at step `t`; `selected` is the `where` filter's value there.
+#[inline(always)]
+pub fn fold_step(
+    kind: AccKind,
+    w: usize,
+    st: &mut [f64],
+    selected: bool,
+    t: usize,
+    x: impl Fn(usize) -> f64,
+) {
+    match kind {
+        AccKind::Count if selected => {
+            for (k, s) in st[..w].iter_mut().enumerate() {
+                *s += f64::from(x(k) != 0.0);
+            }
+        }
+        AccKind::Sum if selected => {
+            for (k, s) in st[..w].iter_mut().enumerate() {
+                *s += x(k);
+            }
+        }
+        AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last if selected => {
+            let first = st[w] == 0.0;
+            for (k, s) in st[..w].iter_mut().enumerate() {
+                let v = x(k);
+                *s = match kind {
+                    AccKind::Min => s.min(v),
+                    AccKind::Max => s.max(v),
+                    AccKind::First if !first => *s,
+                    _ => v,
+                };
+            }
+            st[w] += 1.0;
+        }
+        AccKind::Changes => {
+            // The previous value moves on every step; only selected steps count.
+            let counted = t > 0 && selected;
+            for k in 0..w {
+                let v = x(k);
+                st[k] += f64::from(counted && v != st[w + k]);
+                st[w + k] = v;
             }
         }
         AccKind::Discounted(g) => {
-            for i in 0..n {
-                if selected(i) {
-                    for k in 0..w {
-                        st[k] += st[w] * arg[shape.at(i, k)];
-                    }
-                }
-                st[w] *= g.0;
-            }
-        }
-        AccKind::Var => {
-            for i in (0..n).filter(|&i| selected(i)) {
-                st[0] += 1.0;
-                let count = st[0];
+            if selected {
                 for k in 0..w {
-                    let x = arg[shape.at(i, k)];
-                    let delta = x - st[1 + k];
-                    st[1 + k] += delta / count;
-                    st[1 + w + k] += delta * (x - st[1 + k]);
+                    st[k] += st[w] * x(k);
                 }
             }
+            st[w] *= g.0;
         }
+        AccKind::Var if selected => {
+            st[0] += 1.0;
+            let count = st[0];
+            for k in 0..w {
+                let v = x(k);
+                let delta = v - st[1 + k];
+                st[1 + k] += delta / count;
+                st[1 + w + k] += delta * (v - st[1 + k]);
+            }
+        }
+        _ => {}
     }
 }
 

@@ -5,13 +5,16 @@
 //! | [`Evaluator`] (exact) | whole trajectories, columnar → one BD vector per episode |
 //! | [`Encoder`] (streaming) | one step at a time → accumulator features for the BD estimators, `bd_so_far`, `finalize` |
 //!
-//! Both run the same [`plan::Plan`] through the same kernel, so
+//! Both run the same [`plan::Plan`]: the evaluator through the chunked
+//! [`kernel`], the encoder through its single-step lowering ([`unit`]), with
+//! the same arithmetic in the same order, so
 //! `finalize(fold(encoder, τ)) == evaluate(τ)` holds bit for bit.
 
 pub mod encoder;
 pub mod eval;
 pub mod kernel;
 pub mod plan;
+pub mod unit;
 
 pub use encoder::Encoder;
 pub use eval::{Batch, Column, ColumnRef, Evaluator};

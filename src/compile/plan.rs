@@ -77,32 +77,6 @@ pub struct HistPlan {
     pub members: Vec<(usize, Vec<usize>)>,
 }
 
-/// How an accumulator folds a single step (the encoder's case), resolved
-/// once so `update` dispatches on a small enum instead of the general fold.
-#[derive(Debug, Clone)]
-pub enum UnitFold {
-    /// `count(s has X)` with no filter: add 1 when the id is in the table.
-    Member {
-        stream: usize,
-        table: Table,
-        state: usize,
-    },
-    /// Several `count(s has X)` over one stream whose ids all fit in 64 bits:
-    /// the id is read once and tested against each bit mask.
-    Members {
-        stream: usize,
-        masks: Vec<(u64, usize)>,
-    },
-    /// A count of a constant true with no filter (`len`).
-    Tick { state: usize },
-    /// `sum(e)` of a scalar with no filter.
-    Sum { arg: usize, state: usize },
-    /// `changes(e)` of a scalar with no filter.
-    Changes { arg: usize, state: usize },
-    /// Everything else: the general fold of `accs[i]`.
-    General(usize),
-}
-
 /// State words per accumulator kind, for a width-`w` argument.
 ///
 /// - count, sum: `w` totals
@@ -141,8 +115,6 @@ pub struct Plan {
     pub prevs: Vec<(Id, usize)>,
     /// Histogram groups of fused counts (used when a chunk has more than one step).
     pub hists: Vec<HistPlan>,
-    /// Per accumulator, its single-step fold.
-    pub unit_folds: Vec<UnitFold>,
     pub chunk: usize,
     pub state_len: usize,
     /// Schema stream indices the BDs read, and their nodes.
@@ -217,7 +189,6 @@ impl Plan {
             tables: vec![None; n],
             prevs: vec![],
             hists: vec![],
-            unit_folds: vec![],
             chunk,
             state_len: 0,
             streams: vec![],
@@ -267,12 +238,6 @@ impl Plan {
             }
         }
         plan.hists = histograms(&program, &plan.accs);
-        let folds = plan
-            .accs
-            .iter()
-            .enumerate()
-            .map(|(i, a)| unit_fold(&program, &plan, a, i));
-        plan.unit_folds = group_members(folds.collect());
         plan.program = program;
         Arc::new(plan)
     }
@@ -328,64 +293,6 @@ fn histograms(program: &Program, accs: &[AccPlan]) -> Vec<HistPlan> {
                 filter: a.filter,
                 bins,
                 members: vec![(a.state, ids)],
-            }),
-        }
-    }
-    out
-}
-
-fn unit_fold(program: &Program, plan: &Plan, a: &AccPlan, i: usize) -> UnitFold {
-    let scalar_step = |id: Id| plan.shapes[id.index()].is_some_and(|s| s.is_scalar_column());
-    match (&a.fused, a.kind, a.filter) {
-        (Some((s, table)), _, None) => UnitFold::Member {
-            stream: s.index(),
-            table: table.clone(),
-            state: a.state,
-        },
-        (None, AccKind::Count, None) if matches!(&program.node(a.arg).term, Term::Const(v) if v.len() == 1 && v[0].0 != 0.0) => {
-            UnitFold::Tick { state: a.state }
-        }
-        (None, AccKind::Sum, None) if scalar_step(a.arg) => UnitFold::Sum {
-            arg: a.arg.index(),
-            state: a.state,
-        },
-        (None, AccKind::Changes, None) if scalar_step(a.arg) => UnitFold::Changes {
-            arg: a.arg.index(),
-            state: a.state,
-        },
-        _ => UnitFold::General(i),
-    }
-}
-
-/// Merges the `Member` folds over one stream whose tables fit a 64-bit mask
-/// into one `Members` fold.
-fn group_members(folds: Vec<UnitFold>) -> Vec<UnitFold> {
-    let mut out: Vec<UnitFold> = Vec::with_capacity(folds.len());
-    for f in folds {
-        let (stream, table, state) = match f {
-            UnitFold::Member {
-                stream,
-                ref table,
-                state,
-            } if table.len() <= 64 => (stream, table, state),
-            other => {
-                out.push(other);
-                continue;
-            }
-        };
-        let mask = table
-            .iter()
-            .enumerate()
-            .fold(0u64, |m, (i, &b)| if b { m | 1 << i } else { m });
-        let existing = out.iter_mut().find_map(|u| match u {
-            UnitFold::Members { stream: s, masks } if *s == stream => Some(masks),
-            _ => None,
-        });
-        match existing {
-            Some(masks) => masks.push((mask, state)),
-            None => out.push(UnitFold::Members {
-                stream,
-                masks: vec![(mask, state)],
             }),
         }
     }
