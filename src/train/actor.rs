@@ -233,12 +233,21 @@ impl Actor {
 
     /// Collects `steps` steps on every env; returns the rollout and the
     /// episodes that finished in it.
+    ///
+    /// With `bootstrap = Some(γ)`, a time-limit cut (`truncated` without
+    /// `terminated`) is not a terminal state: its reward gets `γ · V(s_T)` of
+    /// the state it was cut in, so the value does not learn a fake end
+    /// (Gymnasium's distinction; the rollout still marks the step as an
+    /// episode end for GAE). The BD needs no such term: it is defined on the
+    /// episode as played.
+    #[allow(clippy::too_many_arguments)]
     pub fn collect(
         &mut self,
         agent: &Agent,
         layout: &RowLayout,
         steps: usize,
         shaping: bool,
+        bootstrap: Option<f64>,
         rng: &mut ChaCha8Rng,
         timing: &mut Timing,
     ) -> Result<(Rollout, Vec<Episode>), ActorError> {
@@ -273,11 +282,18 @@ impl Actor {
                 self.encoders[k].update(&self.row);
                 timing.encoder += s1.elapsed().as_secs_f64();
                 self.returns[k] += step.reward;
-                let r = if shaping {
+                let mut r = if shaping {
                     shape_log(step.reward)
                 } else {
                     step.reward
                 };
+                if let (Some(gamma), true, false) = (bootstrap, step.truncated, step.terminated) {
+                    let cut: Vec<f32> = step.obs.iter().map(|&x| x as f32).collect();
+                    let v = agent
+                        .values(&cut, 1)
+                        .map_err(|x| ActorError::Env(format!("value: {x}")))?;
+                    r += gamma * v[0];
+                }
                 ro.rewards.push(r);
                 let done = step.done();
                 ro.ends.push(done);
@@ -406,5 +422,110 @@ mod row_tests {
             .unwrap();
         assert_eq!(row[0], 4.0);
         assert_eq!(row[1], 1.0);
+    }
+}
+
+#[cfg(test)]
+mod bootstrap_tests {
+    use super::*;
+    use crate::env::{make, EnvOptions, Space};
+    use crate::train::agent::{ActSpace, Dims};
+    use crate::train::config::{Activation, PpoConfig};
+    use crate::train::nets::{rng_for, NetKind};
+
+    /// An agent, its actor on one env of `id`, and the row layout, for `spec`.
+    fn setup(id: &str, spec: &str, max_steps: usize) -> (Agent, Actor, RowLayout) {
+        let opts = EnvOptions {
+            max_episode_steps: Some(max_steps),
+            ..EnvOptions::default()
+        };
+        let env = make(id, &opts).expect("a built-in env");
+        let src = std::fs::read_to_string(spec).expect("a bd_specs file");
+        let program = crate::lang::check_source(&src).program.expect("valid");
+        let encoder = Encoder::new(program.clone(), max_steps);
+        let space = match env.action_space() {
+            Space::Discrete { names } => ActSpace::Discrete(names.len()),
+            Space::Box { low, high } => ActSpace::Continuous { low, high },
+        };
+        let dims = Dims {
+            obs: env.observation_space().size(),
+            feats: encoder.num_features(),
+            bds: program.entry_names().len(),
+            space,
+            hidden: vec![8],
+            act: Activation::Tanh,
+            kind: NetKind::Mlp,
+        };
+        let agent = Agent::new(dims, &PpoConfig::default(), &mut rng_for(3, &[])).unwrap();
+        let layout = RowLayout::new(&program.schema);
+        let actor = Actor::new(vec![env], &encoder, &[11]).unwrap();
+        (agent, actor, layout)
+    }
+
+    /// The tunnel ends every episode by its time limit: the cut step's
+    /// reward is the env's plus γ·V(s_T), the other steps are the env's.
+    #[test]
+    fn a_time_limit_cut_is_bootstrapped_with_the_value_of_the_cut_state() {
+        let (agent, mut actor, layout) = setup("testbed/tunnel", "bd_specs/tunnel.bd", 3);
+        let mut rng = rng_for(4, &[]);
+        let mut timing = Timing::default();
+        let mut plain = make(
+            "testbed/tunnel",
+            &EnvOptions {
+                max_episode_steps: Some(3),
+                ..EnvOptions::default()
+            },
+        )
+        .unwrap();
+        let (ro, eps) = actor
+            .collect(&agent, &layout, 3, false, Some(0.9), &mut rng, &mut timing)
+            .unwrap();
+        assert_eq!(ro.ends, [false, false, true]);
+        assert_eq!(eps.len(), 1);
+        // Replay the same actions on a fresh env for the rewards and the cut state.
+        plain.reset(Some(11)).unwrap();
+        let mut last = None;
+        for (s, a) in ro.actions.iter().enumerate() {
+            let step = plain.step(&Action::Discrete(*a as usize)).unwrap();
+            let extra = if s == 2 {
+                let cut: Vec<f32> = step.obs.iter().map(|&x| x as f32).collect();
+                0.9 * agent.values(&cut, 1).unwrap()[0]
+            } else {
+                0.0
+            };
+            assert!(
+                extra.abs() > 0.0 || s < 2,
+                "an untrained V is not exactly 0"
+            );
+            assert_eq!(ro.rewards[s], step.reward + extra, "step {s}");
+            last = Some(step);
+        }
+        let last = last.unwrap();
+        assert!(last.truncated && !last.terminated);
+    }
+
+    /// CartPole's pole falling is a real end: no bootstrap term there.
+    #[test]
+    fn a_terminal_step_keeps_its_reward() {
+        let (agent, mut actor, layout) = setup("cartpole", "bd_specs/cartpole.bd", 500);
+        let mut rng = rng_for(5, &[]);
+        let mut timing = Timing::default();
+        let (ro, eps) = actor
+            .collect(
+                &agent,
+                &layout,
+                200,
+                false,
+                Some(0.9),
+                &mut rng,
+                &mut timing,
+            )
+            .unwrap();
+        assert!(
+            !eps.is_empty(),
+            "a random policy drops the pole within 200 steps"
+        );
+        // Every CartPole reward is 1, terminal or not.
+        assert!(ro.rewards.iter().all(|&r| r == 1.0));
     }
 }

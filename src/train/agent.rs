@@ -241,7 +241,7 @@ impl Agent {
     }
 
     /// V(s) for `n` states.
-    fn values(&self, obs: &[f32], n: usize) -> Result<Vec<f64>> {
+    pub fn values(&self, obs: &[f32], n: usize) -> Result<Vec<f64>> {
         let v = self
             .value
             .forward(&tensor(obs.to_vec(), n, self.dims.obs)?, None)?;

@@ -115,6 +115,10 @@ pub struct PpoConfig {
     pub normalize_advantages: bool,
     /// Table 10's `log(|r| + 1) · (2·1[r ≥ 0] − 1[r < 0])`.
     pub reward_shaping: RewardShaping,
+    /// Add γ·V(s_T) to the reward of a step cut by the time limit
+    /// (`truncated` without `terminated`), as Gymnasium's API intends and
+    /// SB3 does; `false` treats the cut as a terminal state.
+    pub bootstrap_truncated: bool,
     /// Initial log σ of the Gaussian policy (continuous actions).
     pub init_log_std: f64,
     pub adam_eps: PosF,
@@ -137,6 +141,7 @@ impl Default for PpoConfig {
             max_grad_norm: NonNeg(0.5),
             normalize_advantages: true,
             reward_shaping: RewardShaping::None,
+            bootstrap_truncated: true,
             init_log_std: 0.0,
             adam_eps: PosF(1e-5),
         }

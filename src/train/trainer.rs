@@ -345,9 +345,17 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
                 .map(|(j, ((agent, actor), push))| {
                     let mut rng = rng_for(cfg.seed, &[2, j as u64, iter]);
                     let shaping = cfg.ppo.reward_shaping == super::config::RewardShaping::Log;
+                    let bootstrap = cfg.ppo.bootstrap_truncated.then_some(cfg.ppo.gamma.0);
                     let mut timing = Timing::default();
-                    let (ro, eps) =
-                        actor.collect(agent, &layout, t_roll, shaping, &mut rng, &mut timing)?;
+                    let (ro, eps) = actor.collect(
+                        agent,
+                        &layout,
+                        t_roll,
+                        shaping,
+                        bootstrap,
+                        &mut rng,
+                        &mut timing,
+                    )?;
                     let l0 = Instant::now();
                     let losses = agent
                         .update(
