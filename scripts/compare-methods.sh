@@ -4,6 +4,8 @@
 # by `qsd score` (shared quality range), with mean ± std of the QSD score and
 # of its > 60 % variant, and one SVG with the three mean curves.
 #   scripts/compare-methods.sh [STEPS_PER_AGENT=60000] [SEEDS=5] [OUT=runs/compare] [JOBS=2]
+# METHODS (default "qsd-pbt independent pbt") may add variants with one PPO
+# setting changed, as METHOD+KEY=VALUE, e.g. "qsd-pbt+bootstrap_truncated=false".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 steps="${1:-60000}"
@@ -13,25 +15,38 @@ jobs="${4:-2}"
 cargo build --release --quiet
 bin="$PWD/target/release/qsd"
 mkdir -p "$out/configs"
+methods="${METHODS:-qsd-pbt independent pbt}"
 start=$(date +%s)
-for method in qsd-pbt independent pbt; do
+for variant in $methods; do
+  method="${variant%%+*}"
+  ppo_line=""
+  if [ "$variant" != "$method" ]; then
+    kv="${variant#*+}"
+    ppo_line="  ${kv%%=*}: ${kv#*=}"
+  fi
+  tag=$(printf '%s' "$variant" | tr '+=' '--')
   for seed in $(seq 0 $((seeds - 1))); do
-    name="$method-s$seed"
+    name="$tag-s$seed"
     sed -e "s/^method:.*/method: $method/" -e "s/^seed:.*/seed: $seed/" \
         -e "s/^total_steps:.*/total_steps: $steps/" -e "s/^threads:.*/threads: 1/" \
         -e "s#^bd: ../#bd: $PWD/#" examples/testbed.yaml > "$out/configs/$name.yaml"
+    if [ -n "$ppo_line" ]; then
+      sed -i "/^ppo:/a\\$ppo_line" "$out/configs/$name.yaml"
+    fi
     printf 'out_dir: %s\nname: %s\n' "$out" "$name" >> "$out/configs/$name.yaml"
     rm -rf "${out:?}/$name"
   done
 done
 ls "$out"/configs/*.yaml | xargs -P "$jobs" -I{} sh -c "nice '$bin' train {} --quiet > {}.log 2>&1 || { cat {}.log; exit 1; }"
-echo "trained $((3 * seeds)) runs of $steps steps/agent in $(( $(date +%s) - start ))s (jobs: $jobs)"
-archives=$(for m in qsd-pbt independent pbt; do for s in $(seq 0 $((seeds - 1))); do echo "$out/$m-s$s/archive.jsonl"; done; done)
+tags=$(for v in $methods; do printf '%s ' "$v" | tr '+=' '--'; done)
+echo "trained $(( $(echo $tags | wc -w) * seeds)) runs of $steps steps/agent in $(( $(date +%s) - start ))s (jobs: $jobs)"
+archives=$(for m in $tags; do for s in $(seq 0 $((seeds - 1))); do echo "$out/$m-s$s/archive.jsonl"; done; done)
 # shellcheck disable=SC2086
-"$bin" score $archives --diversity "$out/configs/qsd-pbt-s0.yaml" --format json > "$out/scores.json"
-python3 - "$out" "$seeds" "$steps" <<'PY'
+"$bin" score $archives --diversity "$out/configs/$(echo $tags | cut -d" " -f1)-s0.yaml" --format json > "$out/scores.json"
+# shellcheck disable=SC2086
+python3 - "$out" "$seeds" "$steps" $tags <<'PY'
 import json, statistics, sys
-out, seeds, steps = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+out, seeds, steps, tags = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4:]
 scores = json.load(open(f"{out}/scores.json"))
 by = {}
 for s in scores:
@@ -40,10 +55,15 @@ for s in scores:
 def ms(v):
     return f"{statistics.mean(v):.3f} ± {statistics.stdev(v) if len(v) > 1 else 0.0:.3f}"
 lines = [f"{seeds} seeds, {steps} env steps/agent, N = 5, tunnel testbed:", "",
-         "| method | QSD score | score > 60 % |", "|---|---|---|"]
-for m in ["qsd-pbt", "independent", "pbt"]:
+         "| method | QSD score | score > 60 % | final running R (population mean) |", "|---|---|---|---|"]
+def final_r(m, s):
+    last = open(f"{out}/{m}-s{s}/metrics.jsonl").read().strip().splitlines()[-1]
+    r = json.loads(last)["R"]
+    return sum(r) / len(r)
+for m in tags:
     v = by[m]
-    lines.append(f"| {m} | {ms([x['qsd_score'] for x in v])} | {ms([x['qsd_score_above_60'] for x in v])} |")
+    fr = [final_r(m, s) for s in range(seeds)]
+    lines.append(f"| {m} | {ms([x['qsd_score'] for x in v])} | {ms([x['qsd_score_above_60'] for x in v])} | {ms(fr)} |")
 table = "\n".join(lines)
 print(table)
 open(f"{out}/table.md", "w").write(table + "\n")
