@@ -1,12 +1,39 @@
 //! Source-like text for IR nodes, for `qsd check`'s accumulator list.
 
-use super::{AccKind, Id, Program, Term};
+use super::{AccKind, Elem, Id, Program, Term};
+use crate::schema::StreamType;
 
 fn number(v: f64) -> String {
     if v.fract() == 0.0 && v.abs() < 1e15 {
         format!("{}", v as i64)
     } else {
         format!("{v}")
+    }
+}
+
+/// A constant entry in source form: `true`/`false`, the discrete value's
+/// name (`UPLEFT`, not its id 7), or the number.
+fn value(p: &Program, elem: Elem, v: f64) -> String {
+    match elem {
+        Elem::Bool => if v != 0.0 { "true" } else { "false" }.to_string(),
+        Elem::Discrete(s) => match &p.schema.streams[s].ty {
+            StreamType::Discrete(d) if v >= 0.0 && v.fract() == 0.0 => d
+                .names
+                .get(v as usize)
+                .cloned()
+                .unwrap_or_else(|| number(v)),
+            _ => number(v),
+        },
+        Elem::Number => number(v),
+    }
+}
+
+/// Entries of a constant vector in source form: `x` or `[x, y, ...]`.
+fn values(p: &Program, elem: Elem, vs: &[super::F64]) -> String {
+    let items: Vec<String> = vs.iter().map(|x| value(p, elem, x.0)).collect();
+    match items.as_slice() {
+        [one] => one.clone(),
+        _ => format!("[{}]", items.join(", ")),
     }
 }
 
@@ -21,19 +48,7 @@ pub fn display(p: &Program, id: Id) -> String {
         }
     };
     match &p.node(id).term {
-        Term::Const(v) if v.len() == 1 => {
-            if p.node(id).ty.elem == super::Elem::Bool {
-                if v[0].0 != 0.0 { "true" } else { "false" }.to_string()
-            } else {
-                number(v[0].0)
-            }
-        }
-        Term::Const(v) => {
-            format!(
-                "[{}]",
-                v.iter().map(|x| number(x.0)).collect::<Vec<_>>().join(", ")
-            )
-        }
+        Term::Const(v) => values(p, p.node(id).ty.elem, v),
         Term::Stream(i) => p.schema.streams[*i].name.clone(),
         Term::StepIndex => "t".into(),
         Term::Unary(op, a) => match op {
@@ -64,12 +79,7 @@ pub fn display(p: &Program, id: Id) -> String {
                 .join(", ")
         ),
         Term::Prev(a, d) => {
-            let d = d.iter().map(|x| number(x.0)).collect::<Vec<_>>();
-            let d = if d.len() == 1 {
-                d[0].clone()
-            } else {
-                format!("[{}]", d.join(", "))
-            };
+            let d = values(p, p.node(*a).ty.elem, d);
             format!("prev({}, {d})", display(p, *a))
         }
         Term::Acc { kind, arg, filter } => {
@@ -102,5 +112,29 @@ pub fn display(p: &Program, id: Id) -> String {
             },
             _ => format!("{} / {}", atom(*sum), atom(*count)),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn discrete_constants_print_as_their_names() {
+        let src = "env atari\nbd x = count(action == UPLEFT) / len\nbd y = count(prev(action, NOOP) == FIRE)\n";
+        let program = crate::lang::check_source(src).program.expect("valid");
+        let printed: Vec<String> = program
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| matches!(n.term, super::Term::Acc { .. }))
+            .map(|(i, _)| super::display(&program, super::Id(i as u32)))
+            .collect();
+        assert_eq!(
+            printed,
+            [
+                "count(action == UPLEFT)",
+                "len",
+                "count(prev(action, NOOP) == FIRE)"
+            ]
+        );
     }
 }

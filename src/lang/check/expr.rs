@@ -33,9 +33,7 @@ impl Checker {
                 let (c_id, a_id, b_id) = (self.expr(c), self.expr(a), self.expr(b));
                 let (c_id, a_id, b_id) = (c_id?, a_id?, b_id?);
                 self.expect_elem(c_id, Elem::Bool, c.span, "an `if` condition")?;
-                let (ta, tb) = (self.b.node(a_id).ty, self.b.node(b_id).ty);
-                if ta.elem != tb.elem {
-                    let (da, db) = (self.describe(ta), self.describe(tb));
+                if let Some((da, db)) = self.elem_mismatch(a_id, b_id) {
                     self.error(
                         Diagnostic::new(
                             Code::TypeMismatch,
@@ -52,7 +50,7 @@ impl Checker {
                 let width = self.widths(&parts)?;
                 let level = self.join(&parts)?;
                 let ty = Ty {
-                    elem: ta.elem,
+                    elem: self.b.node(a_id).ty.elem,
                     vector: width,
                 };
                 let range = (0..ty.width())
@@ -413,9 +411,7 @@ impl Checker {
         let what = format!("`{}`", op.symbol());
         match op {
             BinOp::Eq | BinOp::Ne => {
-                let (ta, tb) = (self.b.node(a_id).ty, self.b.node(b_id).ty);
-                if ta.elem != tb.elem {
-                    let (da, db) = (self.describe(ta), self.describe(tb));
+                if let Some((da, db)) = self.elem_mismatch(a_id, b_id) {
                     self.error(
                         Diagnostic::new(
                             Code::TypeMismatch,
@@ -588,6 +584,13 @@ impl Checker {
         self.b
             .intern(term, Ty::NUMBER, Level::Episode, span, range)
             .0
+    }
+
+    /// The two nodes' types, described, when their element types differ
+    /// (the one check `if` branches and `==`/`!=` operands share).
+    fn elem_mismatch(&self, a: Id, b: Id) -> Option<(String, String)> {
+        let (ta, tb) = (self.b.node(a).ty, self.b.node(b).ty);
+        (ta.elem != tb.elem).then(|| (self.describe(ta), self.describe(tb)))
     }
 
     /// Interns a node: folds constants and warns about undefined operations.
