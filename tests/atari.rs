@@ -4,6 +4,8 @@
 
 use qsd::env::{self, Action, Atari, Env, EnvError, EnvOptions, Space, StreamValue};
 use serde_json::Value;
+
+mod common;
 use std::process::Command;
 
 fn ints(v: &Value) -> Vec<i64> {
@@ -28,8 +30,7 @@ fn info<'a>(step: &'a env::Step, name: &str) -> &'a StreamValue {
 
 #[test]
 fn atari_matches_ale_py() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/atari_ref.json");
-    let refs: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let refs = common::reference("atari_ref.json");
     assert_eq!(refs["ale_py"], "0.12.1");
     for (name, case) in refs["cases"].as_object().unwrap() {
         let id = format!("atari/{}", case["game"].as_str().unwrap());

@@ -6,14 +6,15 @@ use qsd::env::{self, Action, CartPole, Env, EnvError, EnvOptions, Space, StreamV
 use qsd::schema::{self, StreamType};
 use serde_json::Value;
 
+mod common;
+
 fn opts() -> EnvOptions {
     EnvOptions::default()
 }
 
 #[test]
 fn cartpole_matches_gymnasium() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/cartpole_ref.json");
-    let cases: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let cases = common::reference("cartpole_ref.json");
     let f = |v: &Value| v.as_f64().unwrap();
     let mut compared = 0;
     let mut max_diff = 0.0f64;
@@ -42,16 +43,7 @@ fn cartpole_matches_gymnasium() {
                 );
             }
             assert_eq!(step.reward, f(&s["reward"]), "{name} step {t}");
-            assert_eq!(
-                step.terminated,
-                s["terminated"].as_bool().unwrap(),
-                "{name} step {t}"
-            );
-            assert_eq!(
-                step.truncated,
-                s["truncated"].as_bool().unwrap(),
-                "{name} step {t}"
-            );
+            common::assert_flags(&step, s, &format!("{name} step {t}"));
             compared += 1;
         }
         assert!(matches!(

@@ -3,20 +3,12 @@
 #![cfg(feature = "mujoco")]
 
 use qsd::env::{self, Action, Env, EnvError, EnvOptions, Mujoco};
-use serde_json::Value;
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
+mod common;
+use common::floats;
 
 #[test]
 fn mujoco_matches_gymnasium() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/mujoco_ref.json");
-    let refs: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let refs = common::reference("mujoco_ref.json");
     let mut worst = 0.0f64;
     for (name, case) in refs["cases"].as_object().unwrap() {
         let id = match case["env"].as_str().unwrap() {
@@ -58,16 +50,7 @@ fn mujoco_matches_gymnasium() {
                 (r - wr).abs() <= 1e-8 * wr.abs().max(1.0),
                 "{name} step {t} reward {r} vs {wr}"
             );
-            assert_eq!(
-                step.terminated,
-                s["terminated"].as_bool().unwrap(),
-                "{name} step {t}"
-            );
-            assert_eq!(
-                step.truncated,
-                s["truncated"].as_bool().unwrap(),
-                "{name} step {t}"
-            );
+            common::assert_flags(&step, s, &format!("{name} step {t}"));
         }
     }
     eprintln!("mujoco parity: worst relative difference {worst:e}");
