@@ -6,7 +6,7 @@ use qsd::diversity::{parse_str, Kernel, Matrix, Measure, MeasureKind, Norm, Prob
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 
-const NORMS: [Norm; 3] = [Norm::L1, Norm::L2, Norm::Linf];
+const NORMS: [Norm; 5] = [Norm::L1, Norm::L2, Norm::Linf, Norm::L2Squared, Norm::Rms];
 
 /// Every measure and norm the config can produce.
 fn all_kinds() -> Vec<MeasureKind> {
@@ -320,4 +320,26 @@ fn defaults_follow_the_paper() {
             }
         }
     );
+}
+
+/// The public code's distances (reference notes): the sum of squared L2
+/// distances for training, the RMS entry difference for evaluation — values
+/// computed here by hand on a 3 × 2 matrix, read from YAML.
+#[test]
+fn public_code_distances_squared_l2_and_rms() {
+    let names: Vec<String> = vec!["a".into(), "b".into()];
+    let b = Matrix::from_vec(3, 2, vec![0.0, 0.0, 0.3, 0.4, 1.0, 0.0]).unwrap();
+    // Pairs: (0,1) d = (0.3, 0.4); (0,2) d = (1, 0); (1,2) d = (0.7, -0.4).
+    let sq = [0.25, 1.0, 0.49 + 0.16];
+    let pairwise = |norm: &str| {
+        parse_str(&format!("measure: mean_pairwise\nnorm: {norm}\n"), "x")
+            .unwrap()
+            .build(&names)
+            .unwrap()
+            .value(&b)
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / 3.0;
+    assert!((pairwise("l2_squared") - mean(&sq)).abs() < 1e-15);
+    let rms: Vec<f64> = sq.iter().map(|s: &f64| (s / 2.0).sqrt()).collect();
+    assert!((pairwise("rms") - mean(&rms)).abs() < 1e-15);
 }

@@ -23,6 +23,13 @@ pub enum Norm {
     L1,
     L2,
     Linf,
+    /// `||d||_2^2`: the paper's public code trains on the sum of squared L2
+    /// distances (not a norm, but a smooth distance).
+    #[serde(rename = "l2_squared")]
+    L2Squared,
+    /// `||d||_2 / sqrt(L)`, the root-mean-square entry difference: the
+    /// public code's evaluation distance.
+    Rms,
 }
 
 impl Norm {
@@ -31,6 +38,8 @@ impl Norm {
             Norm::L1 => "l1",
             Norm::L2 => "l2",
             Norm::Linf => "linf",
+            Norm::L2Squared => "l2_squared",
+            Norm::Rms => "rms",
         }
     }
 
@@ -40,6 +49,8 @@ impl Norm {
             Norm::L1 => d.iter().map(|v| v.abs()).sum(),
             Norm::L2 => d.iter().map(|v| v * v).sum::<f64>().sqrt(),
             Norm::Linf => d.iter().fold(0.0, |m, v| m.max(v.abs())),
+            Norm::L2Squared => d.iter().map(|v| v * v).sum(),
+            Norm::Rms => Norm::L2.eval(d) / (d.len().max(1) as f64).sqrt(),
         }
     }
 
@@ -51,10 +62,20 @@ impl Norm {
                     *o = sign(*v);
                 }
             }
-            Norm::L2 => {
-                let n = self.eval(d);
+            Norm::L2 | Norm::Rms => {
+                // ||d||_2 / c has gradient d / (c ||d||_2), c = 1 or sqrt(L).
+                let n = Norm::L2.eval(d);
+                let c = match self {
+                    Norm::Rms => (d.len().max(1) as f64).sqrt(),
+                    _ => 1.0,
+                };
                 for (o, v) in out.iter_mut().zip(d) {
-                    *o = if n > 0.0 { v / n } else { 0.0 };
+                    *o = if n > 0.0 { v / (c * n) } else { 0.0 };
+                }
+            }
+            Norm::L2Squared => {
+                for (o, v) in out.iter_mut().zip(d) {
+                    *o = 2.0 * v;
                 }
             }
             Norm::Linf => {
