@@ -12,6 +12,11 @@ total_steps: 60000
 seed: 0
 threads: 2
 ppo:
+  # The testbeds observe time (t / T is in the observation), so their time
+  # limit is part of the task and the cut is a true terminal state (Pardo et
+  # al. 2018, "Time Limits in RL"); bootstrapping it is for envs that do not
+  # observe time (MuJoCo, Atari, CartPole), the default.
+  bootstrap_truncated: false
   rollout_steps: 128
   learning_rate: 0.0003
   minibatch_size: 256

@@ -60,6 +60,28 @@ fn same_seed_same_archive() {
     }
 }
 
+/// Guidance on: agents behind the best are pulled toward it (the loss
+/// shows in metrics.jsonl), the run finishes, and it is still deterministic.
+#[test]
+fn guidance_runs_and_is_logged() {
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "qsd-pbt", SPEC) + "guidance: { weight: 1.0, below: 0.99 }\n";
+    let a = run(d.path(), "g", &src, &Options::default()).unwrap();
+    let b = run(d.path(), "h", &src, &Options::default()).unwrap();
+    assert!(a.finished);
+    let metrics = std::fs::read_to_string(a.run_dir.join("metrics.jsonl")).unwrap();
+    let guided = metrics
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .flat_map(|v| v["losses"].as_array().unwrap().clone())
+        .filter(|l| l["guidance"].as_f64().unwrap() > 0.0)
+        .count();
+    assert!(guided > 0, "some agent was guided:\n{metrics}");
+    let read =
+        |s: &train::Summary| std::fs::read_to_string(s.run_dir.join("archive.jsonl")).unwrap();
+    assert_eq!(read(&a), read(&b));
+}
+
 #[test]
 fn resume_after_interruption_gives_a_valid_run() {
     for method in ["qsd-pbt", "pbt", "independent"] {

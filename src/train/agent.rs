@@ -112,6 +112,16 @@ pub struct Losses {
     pub bd: f64,
     pub entropy: f64,
     pub approx_kl: f64,
+    /// The imitation loss toward the best agent (0 when not guided).
+    pub guidance: f64,
+}
+
+/// Guidance toward another agent for one update (`guidance:` in the config):
+/// its policy's outputs (logits, or Gaussian means) on this rollout's states.
+pub struct Guide {
+    pub coef: f64,
+    /// Time-major like the rollout's `obs`, [`Agent::policy_width`] per state.
+    pub targets: Vec<f32>,
 }
 
 fn cpu() -> Device {
@@ -273,7 +283,40 @@ impl Agent {
     }
 
     /// Log-probabilities and mean entropy of stored actions under the current policy.
-    fn logp_entropy(&self, obs: &Tensor, actions: &Tensor) -> Result<(Tensor, Tensor)> {
+    /// Per state: the policy's raw outputs (logits or means), `n` rows.
+    pub fn policy_outputs(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        let out = self
+            .policy
+            .forward(&tensor(obs.to_vec(), n, self.dims.obs)?, None)?;
+        out.flatten_all()?.to_vec1::<f32>()
+    }
+
+    /// Width of a policy output row: the number of actions (logits) or the
+    /// action dimension (means).
+    pub fn policy_width(&self) -> usize {
+        match self.dims.space {
+            ActSpace::Discrete(k) => k,
+            ActSpace::Continuous { .. } => self.dims.space.width(),
+        }
+    }
+
+    /// The imitation loss of the policy outputs `out` toward a guide's
+    /// `target` outputs: the cross-entropy to the guide's action
+    /// distribution (discrete; its KL up to a constant), or the mean squared
+    /// difference of the Gaussian means (continuous; the public code's MSE).
+    fn guidance_loss(&self, out: &Tensor, target: &Tensor) -> Result<Tensor> {
+        Ok(match self.dims.space {
+            ActSpace::Discrete(_) => {
+                let p = candle_nn::ops::softmax(target, D::Minus1)?;
+                let logp = candle_nn::ops::log_softmax(out, D::Minus1)?;
+                (p * logp)?.sum(1)?.mean_all()?.neg()?
+            }
+            ActSpace::Continuous { .. } => (out - target)?.sqr()?.mean_all()?,
+        })
+    }
+
+    /// (log π(a|s), entropy, raw policy outputs) for a mini-batch.
+    fn logp_entropy(&self, obs: &Tensor, actions: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
         let out = self.policy.forward(obs, None)?;
         match (&self.dims.space, &self.log_std) {
             (ActSpace::Continuous { .. }, Some(log_std)) => {
@@ -282,14 +325,14 @@ impl Agent {
                 let z = actions.broadcast_sub(&out)?.broadcast_div(&std)?;
                 let lp = ((z.sqr()? * -0.5)?.broadcast_sub(ls)? - 0.5 * LN_2PI)?.sum(1)?;
                 let ent = ((ls + (0.5 + 0.5 * LN_2PI))?.sum_all()?).clone();
-                Ok((lp, ent))
+                Ok((lp, ent, out))
             }
             _ => {
                 let logp_all = candle_nn::ops::log_softmax(&out, D::Minus1)?;
                 let idx = actions.to_dtype(DType::U32)?;
                 let lp = logp_all.gather(&idx, 1)?.squeeze(1)?;
                 let ent = (logp_all.exp()? * &logp_all)?.sum(1)?.mean_all()?.neg()?;
-                Ok((lp, ent))
+                Ok((lp, ent, out))
             }
         }
     }
@@ -368,8 +411,10 @@ impl Agent {
         ppo: &PpoConfig,
         push: Option<&DiversityPush>,
         normalize_div: bool,
+        guide: Option<&Guide>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
+        let pw = self.policy_width();
         let (adv, ret, div, bd_target) = self.advantages(ro, ppo, push, normalize_div)?;
         let n = ro.envs * ro.steps;
         let (od, fd, l, w) = (self.dims.obs, self.dims.feats, self.dims.bds, {
@@ -417,7 +462,7 @@ impl Agent {
                 let rets: Vec<f32> = chunk.iter().map(|&i| ret[i] as f32).collect();
                 let rets = Tensor::from_vec(rets, b, &cpu())?;
 
-                let (lp, ent) = self.logp_entropy(&obs, &act)?;
+                let (lp, ent, out) = self.logp_entropy(&obs, &act)?;
                 let log_ratio = (&lp - &old_lp)?;
                 let ratio = log_ratio.exp()?;
                 let clip = ppo.clip.0;
@@ -435,8 +480,15 @@ impl Agent {
                 let bdloss = (self.bd_est.forward(&obs, bd_f.as_ref())? - bd_t)?
                     .sqr()?
                     .mean_all()?;
-                let loss = (((&pg + (&vloss * ppo.value_coef.0)?)? + (&bdloss * ppo.bd_coef.0)?)?
+                let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
+                    + (&bdloss * ppo.bd_coef.0)?)?
                     - (&ent * self.entropy_coef)?)?;
+                if let Some(g) = guide {
+                    let target = tensor(gather(&g.targets, pw), b, pw)?;
+                    let gl = self.guidance_loss(&out, &target)?;
+                    sums.guidance += gl.to_scalar::<f32>()? as f64;
+                    loss = (loss + (gl * g.coef)?)?;
+                }
                 self.opt.step(&loss, ppo.max_grad_norm.0)?;
                 let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
                 let f = |t: &Tensor| -> Result<f64> { Ok(t.to_scalar::<f32>()? as f64) };
@@ -454,6 +506,7 @@ impl Agent {
             sums.bd /= count;
             sums.entropy /= count;
             sums.approx_kl /= count;
+            sums.guidance /= count;
         }
         Ok(sums)
     }
@@ -545,7 +598,7 @@ mod tests {
         for _ in 0..15 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &ppo, Some(&push), true, &mut rng)
+                .update(&ro, &ppo, Some(&push), true, None, &mut rng)
                 .unwrap();
         }
         p_one(&agent) - before
@@ -569,7 +622,7 @@ mod tests {
         let before = p_one(&agent);
         for _ in 0..5 {
             let ro = rollout(&agent, 128, &mut rng);
-            agent.update(&ro, &ppo, None, true, &mut rng).unwrap();
+            agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
         }
         assert!((p_one(&agent) - before).abs() < 0.1);
     }
@@ -613,7 +666,7 @@ mod tests {
             .unwrap()
             .to_vec1()
             .unwrap();
-        let ls = agent.update(&ro, &ppo, None, true, &mut rng).unwrap();
+        let ls = agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
         assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
         let after: Vec<f32> = agent.named_vars()[0]
             .1
@@ -624,6 +677,45 @@ mod tests {
             .unwrap();
         assert_ne!(before, after, "the policy's first conv kernel moved");
         assert_eq!(agent.named_vars()[0].0, "policy.conv0.w");
+    }
+
+    /// With no reward signal (every advantage 0, no entropy bonus), the
+    /// guidance loss alone moves the bandit policy to the guide's action.
+    #[test]
+    fn guidance_moves_the_policy_toward_the_guide() {
+        let ppo = PpoConfig {
+            learning_rate: crate::train::config::PosF(3e-3),
+            entropy_coef: crate::train::config::NonNeg(0.0),
+            minibatch_size: crate::train::config::Count(64),
+            ..PpoConfig::default()
+        };
+        let mut rng = rng_for(9, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let before = p_one(&agent);
+        // The guide always plays action 1: logits (0, 5).
+        let mut losses = vec![];
+        for _ in 0..15 {
+            let ro = rollout(&agent, 128, &mut rng);
+            let guide = Guide {
+                coef: 1.0,
+                targets: (0..128).flat_map(|_| [0.0f32, 5.0]).collect(),
+            };
+            let ls = agent
+                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .unwrap();
+            losses.push(ls.guidance);
+        }
+        let after = p_one(&agent);
+        assert!(after > before + 0.3, "P(a = 1): {before} -> {after}");
+        assert!(losses[14] < losses[0], "guidance loss {losses:?}");
+        // And without the guide nothing moves it (the rewards are all 0).
+        let mut free = Agent::new(dims(), &ppo, &mut rng_for(9, &[])).unwrap();
+        let b0 = p_one(&free);
+        for _ in 0..15 {
+            let ro = rollout(&free, 128, &mut rng);
+            free.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+        }
+        assert!((p_one(&free) - b0).abs() < 0.1);
     }
 
     #[test]
@@ -677,7 +769,7 @@ mod bench {
         let (mut fwd, mut bwd) = (0.0, 0.0);
         for _ in 0..reps {
             let t0 = std::time::Instant::now();
-            let (lp, ent) = agent.logp_entropy(&obs, &act).unwrap();
+            let (lp, ent, _) = agent.logp_entropy(&obs, &act).unwrap();
             let v = agent.value.forward(&obs, None).unwrap().squeeze(1).unwrap();
             let bd = agent.bd_est.forward(&obs, Some(&x)).unwrap();
             let loss = ((lp.mean_all().unwrap() + v.sqr().unwrap().mean_all().unwrap()).unwrap()

@@ -40,6 +40,8 @@ pub struct TrainConfig {
     #[serde(default)]
     pub pbt: PbtConfig,
     #[serde(default)]
+    pub guidance: GuidanceConfig,
+    #[serde(default)]
     pub monitor: MonitorConfig,
     #[serde(default)]
     pub archive: ArchiveConfig,
@@ -255,6 +257,47 @@ impl Default for PbtConfig {
     }
 }
 
+/// Guidance toward the best agent (the paper's public code, Humanoid; not in
+/// the paper): an agent whose running return `R_j` is below `below · R_best`
+/// adds `weight · exp(−R_j / R_best)` times an imitation loss of the best
+/// agent's policy on its own rollout states to its PPO loss. Off by default
+/// (`weight: 0`), as in the paper.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuidanceConfig {
+    pub weight: NonNeg,
+    /// The return fraction of the best agent under which an agent is guided.
+    pub below: Unit,
+}
+
+impl Default for GuidanceConfig {
+    fn default() -> Self {
+        GuidanceConfig {
+            weight: NonNeg(0.0),
+            below: Unit(0.8),
+        }
+    }
+}
+
+impl GuidanceConfig {
+    /// Per agent, the guidance coefficient for running returns `returns`
+    /// (0: not guided; the best agent and a population whose best return is
+    /// not positive are never guided, since the ratio has no meaning there).
+    pub fn coefficients(&self, returns: &[f64]) -> Vec<f64> {
+        let best = returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        returns
+            .iter()
+            .map(|&r| {
+                if self.weight.0 > 0.0 && best > 0.0 && r < self.below.0 * best {
+                    self.weight.0 * (-r / best).exp()
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+}
+
 /// The monitor's running averages of each agent's return and final BDs.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -445,6 +488,8 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
         (vec!["lambda", "t0"], c.lambda.t0.check()),
         (vec!["pbt", "interval"], c.pbt.interval.check()),
         (vec!["pbt", "truncation"], c.pbt.truncation.check()),
+        (vec!["guidance", "weight"], c.guidance.weight.check()),
+        (vec!["guidance", "below"], c.guidance.below.check()),
         (vec!["monitor", "window"], c.monitor.window.check()),
         (vec!["archive", "every"], c.archive.every.check()),
         (
@@ -571,6 +616,24 @@ mod tests {
         assert!(e.contains("c.yaml:5:1") && e.contains("at least 2"), "{e}");
         let e = err("env: { id: x }\n");
         assert!(e.contains("missing field"), "{e}");
+    }
+
+    #[test]
+    fn guidance_coefficients_follow_the_public_code() {
+        let g = GuidanceConfig {
+            weight: NonNeg(2.0),
+            below: Unit(0.8),
+        };
+        let c = g.coefficients(&[100.0, 90.0, 50.0, -10.0]);
+        assert_eq!(c[0], 0.0, "the best agent is not guided");
+        assert_eq!(c[1], 0.0, "90 is not below 0.8 · 100");
+        assert_eq!(c[2], 2.0 * (-0.5f64).exp());
+        assert_eq!(c[3], 2.0 * (0.1f64).exp());
+        assert!(g.coefficients(&[-5.0, -9.0]).iter().all(|&x| x == 0.0));
+        assert!(GuidanceConfig::default()
+            .coefficients(&[100.0, 1.0])
+            .iter()
+            .all(|&x| x == 0.0));
     }
 
     #[test]
