@@ -34,6 +34,19 @@ void write_err(char* err, size_t cap, const std::string& msg) {
   err[n] = '\0';
 }
 
+// Runs `f` on a handle with a loaded ROM: -1 for a null or unloaded handle
+// or any C++ exception, which must not unwind into Rust.
+template <typename F>
+int guarded(void* h, F f) {
+  Handle* s = static_cast<Handle*>(h);
+  if (s == nullptr || !s->loaded) return -1;
+  try {
+    return f(*s);
+  } catch (...) {
+    return -1;
+  }
+}
+
 }  // namespace
 
 extern "C" {
@@ -103,132 +116,87 @@ int qsd_ale_load_rom(void* h, const char* path, char* err, size_t err_cap) {
 }
 
 int qsd_ale_reset(void* h) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || !s->loaded) return -1;
-  try {
-    s->ale.reset_game();
+  return guarded(h, [](Handle& s) {
+    s.ale.reset_game();
     return 0;
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 // One emulator frame (ALE's own frame_skip is left at 1). 0 on success.
 int qsd_ale_act(void* h, int action, int* reward) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || reward == nullptr || !s->loaded || action < 0 ||
-      action >= PLAYER_A_MAX)
-    return -1;
-  try {
-    *reward = static_cast<int>(s->ale.act(static_cast<ale::Action>(action)));
+  if (reward == nullptr || action < 0 || action >= PLAYER_A_MAX) return -1;
+  return guarded(h, [&](Handle& s) {
+    *reward = static_cast<int>(s.ale.act(static_cast<ale::Action>(action)));
     return 0;
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 // 1 game over (terminal, not counting truncation), 0 not, -1 error.
 int qsd_ale_game_over(void* h) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || !s->loaded) return -1;
-  try {
-    return s->ale.game_over(false) ? 1 : 0;
-  } catch (...) {
-    return -1;
-  }
+  return guarded(h, [](Handle& s) { return s.ale.game_over(false) ? 1 : 0; });
 }
 
 // 1 truncated by max_num_frames_per_episode, 0 not, -1 error.
 int qsd_ale_truncated(void* h) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || !s->loaded) return -1;
-  try {
-    return s->ale.game_truncated() ? 1 : 0;
-  } catch (...) {
-    return -1;
-  }
+  return guarded(h, [](Handle& s) { return s.ale.game_truncated() ? 1 : 0; });
 }
 
 int qsd_ale_lives(void* h) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || !s->loaded) return -1;
-  try {
-    return s->ale.lives();
-  } catch (...) {
-    return -1;
-  }
+  return guarded(h, [](Handle& s) { return s.ale.lives(); });
 }
 
 int qsd_ale_episode_frame(void* h) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || !s->loaded) return -1;
-  try {
-    return s->ale.getEpisodeFrameNumber();
-  } catch (...) {
-    return -1;
-  }
+  return guarded(h, [](Handle& s) { return s.ale.getEpisodeFrameNumber(); });
 }
 
 // Writes up to `cap` ALE ids of the minimal action set; returns how many
 // there are (which may exceed `cap`), or -1.
 int qsd_ale_minimal_actions(void* h, int* out, int cap) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || out == nullptr || cap < 0 || !s->loaded) return -1;
-  try {
-    ale::ActionVect v = s->ale.getMinimalActionSet();
+  if (out == nullptr || cap < 0) return -1;
+  return guarded(h, [&](Handle& s) {
+    ale::ActionVect v = s.ale.getMinimalActionSet();
     for (size_t i = 0; i < v.size() && i < static_cast<size_t>(cap); ++i)
       out[i] = static_cast<int>(v[i]);
     return static_cast<int>(v.size());
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 // Copies the console RAM (128 bytes) if it fits in `cap`; returns its size or -1.
 int qsd_ale_ram(void* h, unsigned char* out, int cap) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || out == nullptr || !s->loaded) return -1;
-  try {
-    const ale::ALERAM& ram = s->ale.getRAM();
+  if (out == nullptr) return -1;
+  return guarded(h, [&](Handle& s) {
+    const ale::ALERAM& ram = s.ale.getRAM();
     int n = static_cast<int>(ram.size());
     if (n > cap) return -1;
     std::memcpy(out, ram.array(), static_cast<size_t>(n));
     return n;
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 // Screen size; 0 on success.
 int qsd_ale_screen_dims(void* h, int* width, int* height) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || width == nullptr || height == nullptr || !s->loaded) return -1;
-  try {
-    const ale::ALEScreen& screen = s->ale.getScreen();
+  if (width == nullptr || height == nullptr) return -1;
+  return guarded(h, [&](Handle& s) {
+    const ale::ALEScreen& screen = s.ale.getScreen();
     *width = static_cast<int>(screen.width());
     *height = static_cast<int>(screen.height());
     return 0;
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 // The grayscale screen (row-major, height x width bytes) if it fits in
 // `cap`; returns the byte count or -1.
 int qsd_ale_screen_gray(void* h, unsigned char* out, size_t cap) {
-  Handle* s = static_cast<Handle*>(h);
-  if (s == nullptr || out == nullptr || !s->loaded) return -1;
-  try {
-    const ale::ALEScreen& screen = s->ale.getScreen();
+  if (out == nullptr) return -1;
+  return guarded(h, [&](Handle& s) {
+    const ale::ALEScreen& screen = s.ale.getScreen();
     size_t n = screen.width() * screen.height();
     if (n > cap) return -1;
-    s->gray.resize(n);
-    s->ale.getScreenGrayscale(s->gray);
-    std::memcpy(out, s->gray.data(), n);
+    s.gray.resize(n);
+    s.ale.getScreenGrayscale(s.gray);
+    std::memcpy(out, s.gray.data(), n);
     return static_cast<int>(n);
-  } catch (...) {
-    return -1;
-  }
+  });
 }
 
 }  // extern "C"
