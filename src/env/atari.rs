@@ -549,11 +549,7 @@ impl Env for Atari {
 
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
         let game = self.game;
-        if !self.live {
-            return Err(EnvError::NeedsReset {
-                id: game.id().into(),
-            });
-        }
+        super::ensure_live(self.live, game.id())?;
         let a = discrete_action(game.id(), action, self.actions.len())?;
         let ale_id = self.actions[a];
         // A failed emulator call leaves the episode unusable until reset.

@@ -112,11 +112,7 @@ impl Env for CartPole {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
-        if !self.live {
-            return Err(EnvError::NeedsReset {
-                id: Self::ID.into(),
-            });
-        }
+        super::ensure_live(self.live, Self::ID)?;
         let a = discrete_action(Self::ID, action, 2)?;
         let [x, x_dot, theta, theta_dot] = self.state;
         let force = if a == 1 { FORCE_MAG } else { -FORCE_MAG };

@@ -208,6 +208,38 @@ impl EnvRng {
     }
 }
 
+/// `Err(NeedsReset)` unless an episode is running: every env's `step` guard.
+pub(crate) fn ensure_live(live: bool, id: &str) -> Result<(), EnvError> {
+    if live {
+        Ok(())
+    } else {
+        Err(EnvError::NeedsReset { id: id.into() })
+    }
+}
+
+/// Checks a continuous action: `n` finite torques (bounds are the env's to
+/// clip, as Gymnasium's MuJoCo envs pass them on); shared by the continuous envs.
+pub(crate) fn continuous_action<'a>(
+    id: &str,
+    action: &'a Action,
+    n: usize,
+) -> Result<&'a [f64], EnvError> {
+    let bad = |message: String| EnvError::InvalidAction {
+        id: id.into(),
+        action: action.clone(),
+        message,
+    };
+    let a = match action {
+        Action::Continuous(a) if a.len() == n => a,
+        Action::Continuous(a) => return Err(bad(format!("expected {n} torques, got {}", a.len()))),
+        Action::Discrete(_) => return Err(bad(format!("expected a vector of {n} torques"))),
+    };
+    match a.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(bad(format!("torque {i} is {}", a[i]))),
+        None => Ok(a),
+    }
+}
+
 /// Checks a discrete action against `n` ids; shared by the discrete envs.
 pub(crate) fn discrete_action(id: &str, action: &Action, n: usize) -> Result<usize, EnvError> {
     match action {

@@ -268,25 +268,8 @@ impl Env for Mujoco {
 
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
         let id = self.robot.id();
-        if !self.live {
-            return Err(EnvError::NeedsReset { id: id.into() });
-        }
-        let nu = self.nu();
-        let bad = |message: String| EnvError::InvalidAction {
-            id: id.into(),
-            action: action.clone(),
-            message,
-        };
-        let a = match action {
-            Action::Continuous(a) if a.len() == nu => a,
-            Action::Continuous(a) => {
-                return Err(bad(format!("expected {nu} torques, got {}", a.len())))
-            }
-            Action::Discrete(_) => return Err(bad(format!("expected a vector of {nu} torques"))),
-        };
-        if let Some(i) = a.iter().position(|v| !v.is_finite()) {
-            return Err(bad(format!("torque {i} is {}", a[i])));
-        }
+        super::ensure_live(self.live, id)?;
+        let a = super::continuous_action(id, action, self.nu())?;
         let x_before = if self.robot == Robot::Humanoid {
             self.mass_center_x()
         } else {

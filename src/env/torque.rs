@@ -100,28 +100,8 @@ impl Env for Torque {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
-        if !self.live {
-            return Err(EnvError::NeedsReset {
-                id: Self::ID.into(),
-            });
-        }
-        let bad = |message: String| EnvError::InvalidAction {
-            id: Self::ID.into(),
-            action: action.clone(),
-            message,
-        };
-        let a = match action {
-            Action::Continuous(a) if a.len() == MOTORS => a,
-            Action::Continuous(a) => {
-                return Err(bad(format!("expected {MOTORS} torques, got {}", a.len())))
-            }
-            Action::Discrete(_) => {
-                return Err(bad(format!("expected a vector of {MOTORS} torques")))
-            }
-        };
-        if let Some(i) = a.iter().position(|v| !v.is_finite()) {
-            return Err(bad(format!("torque {i} is {}", a[i])));
-        }
+        super::ensure_live(self.live, Self::ID)?;
+        let a = super::continuous_action(Self::ID, action, MOTORS)?;
         let mut drive = 0.0;
         for (p, &v) in self.prev.iter_mut().zip(a) {
             *p = v.clamp(-1.0, 1.0);

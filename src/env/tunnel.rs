@@ -148,11 +148,7 @@ impl Env for Tunnel {
     }
 
     fn step(&mut self, action: &Action) -> Result<Step, EnvError> {
-        if !self.live {
-            return Err(EnvError::NeedsReset {
-                id: Self::ID.into(),
-            });
-        }
+        super::ensure_live(self.live, Self::ID)?;
         let a = discrete_action(Self::ID, action, ACTIONS.len())?;
         let (nx, ny, wrapped) = Self::target(self.x, self.y, MOVES[a]);
         self.t += 1;
