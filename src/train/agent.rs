@@ -581,13 +581,18 @@ mod tests {
         ro
     }
 
-    fn push_bd(sign: f64) -> f64 {
-        let ppo = PpoConfig {
+    /// PPO for the bandit tests: no entropy bonus, so only the tested term moves the policy.
+    fn bandit_ppo() -> PpoConfig {
+        PpoConfig {
             learning_rate: crate::train::config::PosF(3e-3),
             entropy_coef: crate::train::config::NonNeg(0.0),
             minibatch_size: crate::train::config::Count(64),
             ..PpoConfig::default()
-        };
+        }
+    }
+
+    fn push_bd(sign: f64) -> f64 {
+        let ppo = bandit_ppo();
         let mut rng = rng_for(5, &[]);
         let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
         let before = p_one(&agent);
@@ -683,12 +688,7 @@ mod tests {
     /// guidance loss alone moves the bandit policy to the guide's action.
     #[test]
     fn guidance_moves_the_policy_toward_the_guide() {
-        let ppo = PpoConfig {
-            learning_rate: crate::train::config::PosF(3e-3),
-            entropy_coef: crate::train::config::NonNeg(0.0),
-            minibatch_size: crate::train::config::Count(64),
-            ..PpoConfig::default()
-        };
+        let ppo = bandit_ppo();
         let mut rng = rng_for(9, &[]);
         let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
         let before = p_one(&agent);
