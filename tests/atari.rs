@@ -194,6 +194,64 @@ fn atari_bad_input() {
     assert_eq!(done, [false, false, true]);
 }
 
+/// `full_action_space`: MsPacMan's 9 minimal actions become all 18 in ALE
+/// order, and the `action` stream reports the ALE id played (FIRE = 1, which
+/// the minimal set does not have); the same ids replay the same game.
+#[test]
+fn full_action_space_plays_every_ale_id() {
+    let full = EnvOptions {
+        full_action_space: Some(true),
+        sticky: Some(0.0),
+        ..EnvOptions::default()
+    };
+    let mut e = env::make("atari/ms_pacman", &full).unwrap();
+    let Space::Discrete { names } = e.action_space() else {
+        panic!("discrete")
+    };
+    assert_eq!(names, qsd::schema::builtins::ALE_ACTIONS.map(String::from));
+    let Space::Discrete { names: minimal } = env::make("atari/ms_pacman", &EnvOptions::default())
+        .unwrap()
+        .action_space()
+    else {
+        panic!("discrete")
+    };
+    assert_eq!(minimal.len(), 9);
+    assert!(!minimal.iter().any(|n| n == "FIRE"));
+    e.reset(Some(3)).unwrap();
+    for id in 0..18 {
+        let step = e.step(&Action::Discrete(id)).unwrap();
+        let reported = step.info.iter().find(|(k, _)| *k == "action").map(|x| &x.1);
+        assert_eq!(reported, Some(&StreamValue::Id(id as i64)), "id {id}");
+    }
+    assert!(matches!(
+        e.step(&Action::Discrete(18)),
+        Err(EnvError::InvalidAction { .. })
+    ));
+    // Minimal index 3 is LEFT (ALE id 4): the same game as full id 4.
+    let minimal_opts = EnvOptions {
+        sticky: Some(0.0),
+        ..EnvOptions::default()
+    };
+    let mut m = env::make("atari/ms_pacman", &minimal_opts).unwrap();
+    let (a, b) = (e.reset(Some(5)).unwrap(), m.reset(Some(5)).unwrap());
+    assert_eq!(a, b);
+    for _ in 0..40 {
+        let (x, y) = (
+            e.step(&Action::Discrete(4)).unwrap(),
+            m.step(&Action::Discrete(3)).unwrap(),
+        );
+        assert_eq!((x.obs, x.reward), (y.obs, y.reward));
+    }
+    let refused = env::make(
+        "cartpole",
+        &EnvOptions {
+            full_action_space: Some(true),
+            ..EnvOptions::default()
+        },
+    );
+    assert!(matches!(refused, Err(EnvError::UnsupportedOption { .. })));
+}
+
 fn qsd(args: &[&str], roms: Option<&str>) -> std::process::Output {
     let mut c = Command::new(env!("CARGO_BIN_EXE_qsd"));
     c.args(args);

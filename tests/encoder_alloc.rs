@@ -62,7 +62,11 @@ fn update_features_and_bd_so_far_allocate_nothing() {
                 }
             }
             let after = ALLOCATIONS.load(Ordering::Relaxed);
-            assert_eq!(after - before, 0, "{spec}: allocations in episode {episode}");
+            assert_eq!(
+                after - before,
+                0,
+                "{spec}: allocations in episode {episode}"
+            );
         }
     }
 }

@@ -34,6 +34,9 @@ pub struct Args {
     /// Sticky-action probability (Atari envs).
     #[arg(long)]
     pub sticky: Option<f64>,
+    /// All 18 ALE actions instead of the game's minimal set (Atari envs).
+    #[arg(long)]
+    pub full_action_space: bool,
     /// Override the episode step limit.
     #[arg(long)]
     pub max_episode_steps: Option<usize>,
@@ -75,6 +78,7 @@ fn rollout(args: &Args) -> Result<String, Fail> {
         max_episode_steps: args.max_episode_steps,
         reset_noise: args.reset_noise,
         sticky: args.sticky,
+        full_action_space: args.full_action_space.then_some(true),
     };
     let mut env = env::make(&args.env_id, &opts).map_err(|e| invalid(&e))?;
     let schema = env.schema();

@@ -8,8 +8,9 @@
 //! One agent step, as Gymnasium's `ALE/<Game>-v5` (`frameskip=4`) followed
 //! by the standard DQN preprocessing:
 //!
-//! * the action is an index into the game's **minimal action set** (the
-//!   discrete action space, named by ALE action names); the `action` stream
+//! * the action is an index into the game's **minimal action set**, or into
+//!   all 18 ALE actions with [`EnvOptions::full_action_space`] (the discrete
+//!   action space, named by ALE action names); the `action` stream
 //!   reports the **ALE id** (0–17) it maps to, so `action has LEFT` means the
 //!   same on every game;
 //! * ALE `act` is called 4 times with that id (ALE's own `frame_skip` is 1)
@@ -35,7 +36,7 @@
 //! sticky-action stream as Gymnasium's). Before the first seeded reset the
 //! env is seeded with 0. No no-op starts are applied.
 //!
-//! Bad input: an action id outside the minimal set or a continuous action
+//! Bad input: an action id outside the action set or a continuous action
 //! is an [`EnvError::InvalidAction`]; every shim call is checked, and the
 //! shim catches C++ exceptions and refuses ROMs ALE would `exit()` on.
 
@@ -385,7 +386,7 @@ impl Atari {
             id: id.into(),
             suggestion: None,
         })?;
-        opts.only(id, &["max_episode_steps", "sticky"])?;
+        opts.only(id, &["max_episode_steps", "sticky", "full_action_space"])?;
         let sticky = opts.sticky.unwrap_or(0.25);
         if !(0.0..=1.0).contains(&sticky) {
             return Err(EnvError::InvalidOption {
@@ -425,9 +426,12 @@ impl Atari {
             id: id.into(),
             message: format!("loading {}: {m}", path.display()),
         })?;
-        let actions = ale
-            .minimal_actions()
-            .ok_or_else(|| backend(game, "minimal action set"))?;
+        let actions = if opts.full_action_space == Some(true) {
+            (0..crate::schema::builtins::ALE_ACTIONS.len()).collect()
+        } else {
+            ale.minimal_actions()
+                .ok_or_else(|| backend(game, "minimal action set"))?
+        };
         let (w, h) = ale
             .screen_dims()
             .ok_or_else(|| backend(game, "screen size"))?;
@@ -447,7 +451,8 @@ impl Atari {
         })
     }
 
-    /// The minimal action set as ALE ids: action `i` plays ALE id `ale_actions()[i]`.
+    /// The action set as ALE ids (the minimal set, or all 18 with
+    /// `full_action_space`): action `i` plays ALE id `ale_actions()[i]`.
     pub fn ale_actions(&self) -> &[usize] {
         &self.actions
     }

@@ -98,6 +98,9 @@ pub struct EnvOptions {
     pub reset_noise: Option<f64>,
     /// Sticky-action probability (ALE only).
     pub sticky: Option<f64>,
+    /// All 18 ALE actions instead of the game's minimal set (ALE only;
+    /// Gymnasium's `full_action_space`).
+    pub full_action_space: Option<bool>,
 }
 
 impl EnvOptions {
@@ -108,6 +111,7 @@ impl EnvOptions {
             ("max_episode_steps", self.max_episode_steps.is_some()),
             ("reset_noise", self.reset_noise.is_some()),
             ("sticky", self.sticky.is_some()),
+            ("full_action_space", self.full_action_space.is_some()),
         ];
         match set.iter().find(|(name, on)| *on && !allowed.contains(name)) {
             Some((option, _)) => Err(EnvError::UnsupportedOption {

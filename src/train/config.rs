@@ -67,6 +67,8 @@ pub struct EnvConfig {
     pub reset_noise: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sticky: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub full_action_space: Option<bool>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]

@@ -120,6 +120,7 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
         max_episode_steps: cfg.env.max_episode_steps.map(|c| c.0),
         reset_noise: cfg.env.reset_noise,
         sticky: cfg.env.sticky,
+        full_action_space: cfg.env.full_action_space,
     };
     let make = || {
         env::make(&cfg.env.id, &env_opts)
