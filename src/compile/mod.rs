@@ -6,7 +6,7 @@
 //! | [`Encoder`] (streaming) | one step at a time → accumulator features for the BD estimators, `bd_so_far`, `finalize` |
 //!
 //! Both run the same [`plan::Plan`]: the evaluator through the chunked
-//! [`kernel`], the encoder through its single-step lowering ([`unit`]), with
+//! [`kernel`], the encoder through its single-step lowering ([`unit`](mod@unit)), with
 //! the same arithmetic in the same order, so
 //! `finalize(fold(encoder, τ)) == evaluate(τ)` holds bit for bit.
 

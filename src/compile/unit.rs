@@ -14,8 +14,8 @@
 //! | `Const` | a slot filled at reset |
 //! | `e[i]`, `e[a..b]` | an alias into `e`'s slots — no instruction |
 //! | `prev(e, d)` | a carry slot (reset to `d`, set from `e` after the step) — no instruction |
-//! | other step terms | one [`Instr`] |
-//! | accumulators | one [`Fold`]; fused counts of one stream share a single id read |
+//! | other step terms | one `Instr` |
+//! | accumulators | one fold; fused counts of one stream share a single id read |
 //!
 //! The arithmetic is the kernel's ([`crate::ir::Op1::apply`], [`crate::ir::Op2::apply`],
 //! [`super::kernel::fold_step`]) in the same order, so the encoder still

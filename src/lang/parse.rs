@@ -1,4 +1,4 @@
-//! Stage 1: source text → [`ast::Spec`], through the pest grammar in
+//! Stage 1: source text → [`super::ast::Spec`], through the pest grammar in
 //! `grammar/bd.pest`.
 
 use super::ast::*;
