@@ -226,18 +226,29 @@ fn action_for(space: &Space, i: usize, t: usize) -> Action {
 #[test]
 fn vec_env_is_deterministic_across_thread_counts() {
     for id in ["cartpole", "testbed/tunnel", "testbed/torque"] {
-        let run = |threads| {
+        // `forced`: Some(true) runs every step on the pool, None lets it choose.
+        let run = |threads, forced: Option<bool>| {
             let envs = (0..6).map(|_| env::make(id, &opts()).unwrap()).collect();
             let mut v = VecEnv::new(envs, threads).unwrap();
+            if let Some(p) = forced {
+                v.set_parallel(p);
+            }
             let space = v.envs()[0].action_space();
             let mut trace = vec![format!("{:?}", v.reset(11).unwrap())];
             for t in 0..300 {
                 let actions: Vec<Action> = (0..v.len()).map(|i| action_for(&space, i, t)).collect();
                 trace.push(format!("{:?}", v.step(&actions).unwrap()));
             }
+            if forced.is_none() && threads > 1 {
+                // Six of these envs step in well under a microsecond: the pool
+                // would cost more than it saves.
+                assert_eq!(v.parallel(), Some(false), "{id}");
+            }
             trace
         };
-        assert_eq!(run(1), run(2), "{id}");
+        let one = run(1, None);
+        assert_eq!(one, run(2, None), "{id}");
+        assert_eq!(one, run(2, Some(true)), "{id}");
     }
     let mut v = VecEnv::new(vec![env::make("cartpole", &opts()).unwrap()], 1).unwrap();
     v.reset(0).unwrap();
