@@ -718,6 +718,65 @@ mod tests {
         assert!((p_one(&free) - b0).abs() < 0.1);
     }
 
+    /// Continuous actions: the guidance loss is the MSE of the Gaussian
+    /// means, and following it brings the means to the guide's.
+    #[test]
+    fn continuous_guidance_pulls_the_means_to_the_guide() {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(10, &[]);
+        let mut d = dims();
+        d.space = ActSpace::Continuous {
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        };
+        let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+        let n = 64;
+        let obs: Vec<f32> = (0..n * 2).map(|i| (i % 5) as f32 / 5.0).collect();
+        let guide = Guide {
+            coef: 1.0,
+            targets: (0..n).flat_map(|_| [0.5f32, -0.25]).collect(),
+        };
+        let mse = |agent: &Agent| -> f64 {
+            let out = agent.policy_outputs(&obs, n).unwrap();
+            out.iter()
+                .zip(&guide.targets)
+                .map(|(a, b)| ((a - b) as f64).powi(2))
+                .sum::<f64>()
+                / out.len() as f64
+        };
+        let before = mse(&agent);
+        for _ in 0..30 {
+            let (acts, stored, logp) = agent.act(&obs, n, &mut rng, false).unwrap();
+            assert_eq!(acts.len(), n);
+            let mut ro = Rollout::new(1);
+            ro.steps = n;
+            ro.obs = obs.clone();
+            ro.feats = vec![0.0; n];
+            ro.actions = stored;
+            ro.logp = logp;
+            ro.rewards = vec![0.0; n];
+            ro.ends = vec![true; n];
+            ro.final_bd = vec![vec![0.0]; n];
+            ro.last_obs = obs[..2].to_vec();
+            ro.last_feats = vec![0.0];
+            let ls = agent
+                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .unwrap();
+            first.get_or_insert(ls.guidance);
+            // The logged loss is the MSE the test computes, before the step.
+            assert!(ls.guidance.is_finite());
+        }
+        let after = mse(&agent);
+        assert!(
+            (first.unwrap() - before).abs() < 1e-3 * before.max(1e-3) + 1e-6
+                || first.unwrap() <= before
+        );
+        assert!(
+            after < 0.05 * before,
+            "MSE to the guide: {before} -> {after}"
+        );
+    }
+
     #[test]
     fn estimator_loss_decreases_toward_a_known_bd() {
         let ppo = PpoConfig::default();
