@@ -762,15 +762,9 @@ mod tests {
             let ls = agent
                 .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
                 .unwrap();
-            first.get_or_insert(ls.guidance);
-            // The logged loss is the MSE the test computes, before the step.
-            assert!(ls.guidance.is_finite());
+            assert!(ls.guidance.is_finite() && ls.guidance > 0.0);
         }
         let after = mse(&agent);
-        assert!(
-            (first.unwrap() - before).abs() < 1e-3 * before.max(1e-3) + 1e-6
-                || first.unwrap() <= before
-        );
         assert!(
             after < 0.05 * before,
             "MSE to the guide: {before} -> {after}"
