@@ -1,0 +1,315 @@
+//! Tests of `agent`: PPO and BD-estimator updates on bandits and synthetic
+//! rollouts, guidance, the CNN trunk, and an ignored timing probe.
+
+mod unit {
+    use super::super::*;
+    use crate::train::nets::rng_for;
+
+    fn dims() -> Dims {
+        Dims {
+            obs: 2,
+            feats: 1,
+            bds: 1,
+            space: ActSpace::Discrete(2),
+            hidden: vec![8],
+            act: Activation::Tanh,
+            kind: NetKind::Mlp,
+        }
+    }
+
+    fn p_one(agent: &Agent) -> f64 {
+        let out = agent
+            .policy
+            .forward(&tensor(vec![1.0, 0.5], 1, 2).unwrap(), None)
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        let (a, b) = (out[0][0] as f64, out[0][1] as f64);
+        1.0 / (1.0 + (a - b).exp())
+    }
+
+    /// A bandit: one-step episodes, reward 0, BD = the action id. Rollouts
+    /// are sampled from the agent itself.
+    fn rollout(agent: &Agent, n: usize, rng: &mut ChaCha8Rng) -> Rollout {
+        let mut ro = Rollout::new(1);
+        for _ in 0..n {
+            let obs = vec![1.0f32, 0.5];
+            let (acts, stored, lp) = agent.act(&obs, 1, rng, false).unwrap();
+            let a = match acts[0] {
+                crate::env::Action::Discrete(a) => a,
+                _ => unreachable!(),
+            };
+            ro.obs.extend(&obs);
+            ro.feats.push(0.0);
+            ro.actions.extend(stored);
+            ro.logp.extend(lp);
+            ro.rewards.push(0.0);
+            ro.ends.push(true);
+            ro.final_bd.push(vec![a as f64]);
+            ro.steps += 1;
+        }
+        ro.last_obs = vec![1.0, 0.5];
+        ro.last_feats = vec![0.0];
+        ro
+    }
+
+    /// PPO for the bandit tests: no entropy bonus, so only the tested term moves the policy.
+    fn bandit_ppo() -> PpoConfig {
+        PpoConfig {
+            learning_rate: crate::train::config::PosF(3e-3),
+            entropy_coef: crate::train::config::NonNeg(0.0),
+            minibatch_size: crate::train::config::Count(64),
+            ..PpoConfig::default()
+        }
+    }
+
+    fn push_bd(sign: f64) -> f64 {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(5, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let before = p_one(&agent);
+        let push = DiversityPush {
+            lambda: 1.0,
+            grad: vec![sign],
+        };
+        for _ in 0..15 {
+            let ro = rollout(&agent, 128, &mut rng);
+            agent
+                .update(&ro, &ppo, Some(&push), true, None, &mut rng)
+                .unwrap();
+        }
+        p_one(&agent) - before
+    }
+
+    #[test]
+    fn bd_advantage_pushes_the_bd_along_the_gradient() {
+        // ∂f/∂B > 0 raises the BD (the share of action 1); < 0 lowers it.
+        let up = push_bd(1.0);
+        let down = push_bd(-1.0);
+        assert!(up > 0.2, "P(a = 1) rose by {up}");
+        assert!(down < -0.2, "P(a = 1) fell by {down}");
+    }
+
+    #[test]
+    fn no_push_no_drift() {
+        // Reward 0 and no diversity term: the policy barely moves.
+        let ppo = PpoConfig::default();
+        let mut rng = rng_for(6, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let before = p_one(&agent);
+        for _ in 0..5 {
+            let ro = rollout(&agent, 128, &mut rng);
+            agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+        }
+        assert!((p_one(&agent) - before).abs() < 0.1);
+    }
+
+    #[test]
+    fn nature_cnn_agent_acts_and_updates() {
+        let ppo = PpoConfig {
+            update_epochs: crate::train::config::Count(1),
+            ..PpoConfig::default()
+        };
+        let mut rng = rng_for(8, &[]);
+        let obs_w = 4 * 84 * 84;
+        let d = Dims {
+            obs: obs_w,
+            feats: 2,
+            bds: 1,
+            space: ActSpace::Discrete(3),
+            hidden: vec![8],
+            act: Activation::Relu,
+            kind: NetKind::NatureCnn { frame: [4, 84, 84] },
+        };
+        let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+        let obs: Vec<f32> = (0..2 * obs_w).map(|i| (i % 256) as f32).collect();
+        let (acts, stored, logp) = agent.act(&obs, 2, &mut rng, false).unwrap();
+        assert_eq!((acts.len(), stored.len(), logp.len()), (2, 2, 2));
+        let mut ro = Rollout::new(1);
+        ro.steps = 2;
+        ro.obs = obs[..2 * obs_w].to_vec();
+        ro.feats = vec![0.1, 0.2, 0.3, 0.4];
+        ro.actions = stored;
+        ro.logp = logp;
+        ro.rewards = vec![1.0, 0.0];
+        ro.ends = vec![false, true];
+        ro.final_bd = vec![vec![], vec![0.5]];
+        ro.last_obs = obs[..obs_w].to_vec();
+        ro.last_feats = vec![0.0, 0.0];
+        let before: Vec<f32> = agent.named_vars()[0]
+            .1
+            .as_tensor()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let ls = agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+        assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
+        let after: Vec<f32> = agent.named_vars()[0]
+            .1
+            .as_tensor()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert_ne!(before, after, "the policy's first conv kernel moved");
+        assert_eq!(agent.named_vars()[0].0, "policy.conv0.w");
+    }
+
+    /// With no reward signal (every advantage 0, no entropy bonus), the
+    /// guidance loss alone moves the bandit policy to the guide's action.
+    #[test]
+    fn guidance_moves_the_policy_toward_the_guide() {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(9, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let before = p_one(&agent);
+        // The guide always plays action 1: logits (0, 5).
+        let mut losses = vec![];
+        for _ in 0..15 {
+            let ro = rollout(&agent, 128, &mut rng);
+            let guide = Guide {
+                coef: 1.0,
+                targets: (0..128).flat_map(|_| [0.0f32, 5.0]).collect(),
+            };
+            let ls = agent
+                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .unwrap();
+            losses.push(ls.guidance);
+        }
+        let after = p_one(&agent);
+        assert!(after > before + 0.3, "P(a = 1): {before} -> {after}");
+        assert!(losses[14] < losses[0], "guidance loss {losses:?}");
+        // And without the guide nothing moves it (the rewards are all 0).
+        let mut free = Agent::new(dims(), &ppo, &mut rng_for(9, &[])).unwrap();
+        let b0 = p_one(&free);
+        for _ in 0..15 {
+            let ro = rollout(&free, 128, &mut rng);
+            free.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+        }
+        assert!((p_one(&free) - b0).abs() < 0.1);
+    }
+
+    /// Continuous actions: the guidance loss is the MSE of the Gaussian
+    /// means, and following it brings the means to the guide's.
+    #[test]
+    fn continuous_guidance_pulls_the_means_to_the_guide() {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(10, &[]);
+        let mut d = dims();
+        d.space = ActSpace::Continuous {
+            low: vec![-1.0; 2],
+            high: vec![1.0; 2],
+        };
+        let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+        let n = 64;
+        let obs: Vec<f32> = (0..n * 2).map(|i| (i % 5) as f32 / 5.0).collect();
+        let guide = Guide {
+            coef: 1.0,
+            targets: (0..n).flat_map(|_| [0.5f32, -0.25]).collect(),
+        };
+        let mse = |agent: &Agent| -> f64 {
+            let out = agent.policy_outputs(&obs, n).unwrap();
+            out.iter()
+                .zip(&guide.targets)
+                .map(|(a, b)| ((a - b) as f64).powi(2))
+                .sum::<f64>()
+                / out.len() as f64
+        };
+        let before = mse(&agent);
+        for _ in 0..30 {
+            let (acts, stored, logp) = agent.act(&obs, n, &mut rng, false).unwrap();
+            assert_eq!(acts.len(), n);
+            let mut ro = Rollout::new(1);
+            ro.steps = n;
+            ro.obs = obs.clone();
+            ro.feats = vec![0.0; n];
+            ro.actions = stored;
+            ro.logp = logp;
+            ro.rewards = vec![0.0; n];
+            ro.ends = vec![true; n];
+            ro.final_bd = vec![vec![0.0]; n];
+            ro.last_obs = obs[..2].to_vec();
+            ro.last_feats = vec![0.0];
+            let ls = agent
+                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .unwrap();
+            assert!(ls.guidance.is_finite() && ls.guidance > 0.0);
+        }
+        let after = mse(&agent);
+        assert!(
+            after < 0.05 * before,
+            "MSE to the guide: {before} -> {after}"
+        );
+    }
+
+    #[test]
+    fn estimator_loss_decreases_toward_a_known_bd() {
+        let ppo = PpoConfig::default();
+        let mut rng = rng_for(7, &[]);
+        let mut d = dims();
+        d.bds = 2;
+        let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+        agent.opt.lr = 1e-2;
+        let n = 64;
+        let obs: Vec<f32> = (0..n * 2).map(|i| (i % 7) as f32 / 7.0).collect();
+        let feats: Vec<f32> = (0..n).map(|i| (i % 5) as f32 / 5.0).collect();
+        let targets: Vec<f32> = (0..n).flat_map(|_| [0.3f32, 0.8]).collect();
+        let first = agent.fit_bd_step(&obs, &feats, &targets, n).unwrap();
+        let mut last = first;
+        for _ in 0..200 {
+            last = agent.fit_bd_step(&obs, &feats, &targets, n).unwrap();
+        }
+        assert!(last < first * 0.05 && last < 1e-3, "{first} -> {last}");
+    }
+}
+
+mod bench {
+    use super::super::*;
+    use crate::train::nets::rng_for;
+
+    /// `cargo test --release --lib update_timing -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn update_timing() {
+        let ppo = PpoConfig::default();
+        let mut rng = rng_for(1, &[]);
+        let dims = Dims {
+            obs: 4,
+            feats: 4,
+            bds: 2,
+            space: ActSpace::Discrete(2),
+            hidden: vec![64, 64],
+            act: Activation::Tanh,
+            kind: NetKind::Mlp,
+        };
+        let mut agent = Agent::new(dims, &ppo, &mut rng).unwrap();
+        let b = 256;
+        let obs = tensor((0..b * 4).map(|i| (i % 13) as f32 / 13.0).collect(), b, 4).unwrap();
+        let x = tensor((0..b * 4).map(|i| (i % 11) as f32 / 11.0).collect(), b, 4).unwrap();
+        let act = tensor((0..b).map(|i| (i % 2) as f32).collect(), b, 1).unwrap();
+        let t = std::time::Instant::now();
+        let reps = 50;
+        let (mut fwd, mut bwd) = (0.0, 0.0);
+        for _ in 0..reps {
+            let t0 = std::time::Instant::now();
+            let (lp, ent, _) = agent.logp_entropy(&obs, &act).unwrap();
+            let v = agent.value.forward(&obs, None).unwrap().squeeze(1).unwrap();
+            let bd = agent.bd_est.forward(&obs, Some(&x)).unwrap();
+            let loss = ((lp.mean_all().unwrap() + v.sqr().unwrap().mean_all().unwrap()).unwrap()
+                + (bd.sqr().unwrap().mean_all().unwrap() - ent).unwrap())
+            .unwrap();
+            let t1 = std::time::Instant::now();
+            fwd += (t1 - t0).as_secs_f64();
+            agent.opt.step(&loss, 0.5).unwrap();
+            bwd += t1.elapsed().as_secs_f64();
+        }
+        let per = t.elapsed().as_secs_f64() / reps as f64;
+        println!(
+            "per minibatch step: {:.3} ms (forward+loss {:.3} ms, backward+adam {:.3} ms)",
+            per * 1e3,
+            fwd / reps as f64 * 1e3,
+            bwd / reps as f64 * 1e3
+        );
+    }
+}
