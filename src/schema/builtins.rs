@@ -34,6 +34,19 @@ pub fn stream(name: &str, ty: StreamType, doc: &str) -> Stream {
     }
 }
 
+/// A number in `[lo, hi]`.
+pub fn number_in(lo: f64, hi: f64) -> StreamType {
+    StreamType::Number(Some(Bounds::new(lo, hi)))
+}
+
+/// A vector of `len` entries, each in `[lo, hi]`.
+pub fn vector_in(len: usize, lo: f64, hi: f64) -> StreamType {
+    StreamType::Vector {
+        len,
+        bounds: Some(Bounds::new(lo, hi)),
+    }
+}
+
 /// A discrete stream type from a list of names.
 pub fn discrete(names: &[&str]) -> StreamType {
     StreamType::Discrete(DiscreteSet::new(
@@ -55,17 +68,10 @@ fn atari() -> Schema {
                 StreamType::Number(None),
                 "the game-score change of the step",
             ),
-            stream(
-                "lives",
-                StreamType::Number(Some(Bounds::new(0.0, 255.0))),
-                "lives left after the step",
-            ),
+            stream("lives", number_in(0.0, 255.0), "lives left after the step"),
             stream(
                 "ram",
-                StreamType::Vector {
-                    len: 128,
-                    bounds: Some(Bounds::new(0.0, 255.0)),
-                },
+                vector_in(128, 0.0, 255.0),
                 "the console RAM after the step",
             ),
         ],
@@ -80,10 +86,7 @@ fn mujoco(name: &str, action: usize, obs: usize, bound: f64) -> Schema {
         streams: vec![
             stream(
                 "action",
-                StreamType::Vector {
-                    len: action,
-                    bounds: Some(Bounds::new(-bound, bound)),
-                },
+                vector_in(action, -bound, bound),
                 "joint torques (the action)",
             ),
             stream(
@@ -136,14 +139,14 @@ pub fn cartpole() -> Schema {
         name: "cartpole".into(),
         streams: vec![
             stream("action", discrete(&["LEFT", "RIGHT"]), "push the cart left (0) or right (1)"),
-            stream("reward", StreamType::Number(Some(Bounds::new(0.0, 1.0))), "1 per step"),
+            stream("reward", number_in(0.0, 1.0), "1 per step"),
             stream(
                 "obs",
                 StreamType::Vector { len: 4, bounds: None },
                 "cart x, cart velocity, pole angle, pole angular velocity (the state the action was chosen in)",
             ),
-            stream("x", StreamType::Number(Some(Bounds::new(-4.8, 4.8))), "cart position after the step"),
-            stream("theta", StreamType::Number(Some(Bounds::new(-0.42, 0.42))), "pole angle (rad) after the step"),
+            stream("x", number_in(-4.8, 4.8), "cart position after the step"),
+            stream("theta", number_in(-0.42, 0.42), "pole angle (rad) after the step"),
         ],
     }
 }
@@ -156,14 +159,14 @@ pub fn tunnel() -> Schema {
         name: "testbed/tunnel".into(),
         streams: vec![
             stream("action", discrete(&TUNNEL_ACTIONS), "the move; FIRE variants move like their direction"),
-            stream("reward", StreamType::Number(Some(Bounds::new(0.0, 1.0))), "1 when a pellet is eaten"),
+            stream("reward", number_in(0.0, 1.0), "1 when a pellet is eaten"),
             stream(
                 "obs",
                 StreamType::Vector { len: TUNNEL_OBS, bounds: Some(Bounds::new(0.0, 1.0)) },
                 "position, neighbour pellets and walls, time (the observation the action was chosen in)",
             ),
-            stream("x", StreamType::Number(Some(Bounds::new(0.0, w))), "column after the step"),
-            stream("y", StreamType::Number(Some(Bounds::new(0.0, h))), "row after the step (the tunnel is row 2)"),
+            stream("x", number_in(0.0, w), "column after the step"),
+            stream("y", number_in(0.0, h), "row after the step (the tunnel is row 2)"),
             stream("wrapped", StreamType::Bool, "the step went through the tunnel"),
         ],
     }
@@ -176,30 +179,16 @@ pub fn torque() -> Schema {
         streams: vec![
             stream(
                 "action",
-                StreamType::Vector {
-                    len: TORQUE_MOTORS,
-                    bounds: Some(Bounds::new(-1.0, 1.0)),
-                },
+                vector_in(TORQUE_MOTORS, -1.0, 1.0),
                 "motor torques (clipped to [-1, 1])",
             ),
-            stream(
-                "reward",
-                StreamType::Number(Some(Bounds::new(-1.0, 1.0))),
-                "1 - min(|speed - 1|, 2)",
-            ),
+            stream("reward", number_in(-1.0, 1.0), "1 - min(|speed - 1|, 2)"),
             stream(
                 "obs",
-                StreamType::Vector {
-                    len: TORQUE_OBS,
-                    bounds: Some(Bounds::new(-3.0, 3.0)),
-                },
+                vector_in(TORQUE_OBS, -3.0, 3.0),
                 "speed, time, previous torques (the observation the action was chosen in)",
             ),
-            stream(
-                "speed",
-                StreamType::Number(Some(Bounds::new(-3.0, 3.0))),
-                "speed after the step",
-            ),
+            stream("speed", number_in(-3.0, 3.0), "speed after the step"),
             stream(
                 "x_position",
                 StreamType::Number(None),
