@@ -21,6 +21,8 @@ fn num_leaf() -> impl Strategy<Value = String> {
         Just("v[0]".to_string()),
         Just("v[2]".to_string()),
         Just("t".to_string()),
+        // An index into a `prev` carry (an alias of an alias in the encoder).
+        Just("prev(v, 1)[2]".to_string()),
         (-3i32..4).prop_map(|k| format!("{k}")),
         Just("0.5".to_string()),
     ]
