@@ -184,3 +184,80 @@ fn examples_parse() {
         train::load(&p).unwrap_or_else(|e| panic!("{f}: {e}"));
     }
 }
+
+/// `qsd rollout --policy`: an archived checkpoint plays again. Greedy play is
+/// reproducible, every recorded action is the policy's greedy action in the
+/// recorded observation, and a checkpoint for another env or a file outside
+/// a run directory is refused with a clear message.
+#[test]
+fn an_archived_policy_plays_again_through_rollout() {
+    use qsd::traj::ColumnData;
+    use std::process::Command;
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "qsd-pbt", SPEC);
+    let s = run(d.path(), "p", &src, &Options::default()).unwrap();
+    let archive = qsd::score::read(&s.run_dir.join("archive.jsonl")).unwrap();
+    let last = archive.records.last().unwrap();
+    let ck = s.run_dir.join(last.checkpoint.as_ref().unwrap());
+    let play = |out: &str, extra: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_qsd"))
+            .args(["rollout", "testbed/tunnel", "--policy"])
+            .arg(&ck)
+            .args(["--episodes", "2", "--seed", "4", "--out"])
+            .arg(d.path().join(out))
+            .args(extra)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    assert_eq!(play("a.npz", &["--greedy"]).0, Some(0));
+    assert_eq!(play("b.npz", &["--greedy"]).0, Some(0));
+    assert_eq!(play("c.npz", &[]).0, Some(0), "sampled play works too");
+    let a = std::fs::read(d.path().join("a.npz")).unwrap();
+    assert_eq!(a, std::fs::read(d.path().join("b.npz")).unwrap());
+
+    let policy = qsd::train::policy::Policy::load(&ck).unwrap();
+    let schema = qsd::schema::builtin("testbed/tunnel").unwrap();
+    let set = qsd::traj::read(&d.path().join("a.npz"), &schema, &["action", "obs"]).unwrap();
+    let (ColumnData::I64(actions), ColumnData::F64(obs)) =
+        (&set.columns["action"].data, &set.columns["obs"].data)
+    else {
+        panic!("column types")
+    };
+    let w = obs.len() / actions.len();
+    let mut rng = qsd::train::nets::rng_for(0, &[]);
+    for (t, a) in actions.iter().enumerate() {
+        let want = policy
+            .act(&obs[t * w..(t + 1) * w], &mut rng, true)
+            .unwrap();
+        assert_eq!(want, qsd::env::Action::Discrete(*a as usize), "step {t}");
+    }
+
+    let (code, err) = Command::new(env!("CARGO_BIN_EXE_qsd"))
+        .args(["rollout", "cartpole", "--policy"])
+        .arg(&ck)
+        .args(["--out", "/dev/null.npz"])
+        .output()
+        .map(|o| {
+            (
+                o.status.code(),
+                String::from_utf8_lossy(&o.stderr).into_owned(),
+            )
+        })
+        .unwrap();
+    assert_eq!(code, Some(2));
+    assert!(err.contains("was trained on `testbed/tunnel`"), "{err}");
+    let stray = d.path().join("a.npz");
+    let o = Command::new(env!("CARGO_BIN_EXE_qsd"))
+        .args(["rollout", "testbed/tunnel", "--policy"])
+        .arg(&stray)
+        .args(["--out"])
+        .arg(d.path().join("y.npz"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not a checkpoint of a run directory"));
+}

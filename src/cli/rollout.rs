@@ -1,10 +1,14 @@
-//! `qsd rollout`: play fixed or random actions in an env and write the
-//! trajectory as NPZ (every schema stream; `obs` is the observation each
-//! action was chosen in), ready for `qsd eval`.
+//! `qsd rollout`: play fixed or random actions, or a trained policy from a
+//! run's archive, in an env and write the trajectory as NPZ (every schema
+//! stream; `obs` is the observation each action was chosen in), ready for
+//! `qsd eval`.
 
 use crate::env::{self, Action, EnvOptions, EnvRng, Space, StreamValue};
 use crate::schema::{Schema, StreamType};
+use crate::train::nets::rng_for;
+use crate::train::policy::Policy;
 use crate::traj::{self, Column, ColumnData, NpyValues, TrajSet};
+use rand::rngs::ChaCha8Rng;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -26,8 +30,15 @@ pub struct Args {
     #[arg(long, conflicts_with = "random")]
     pub actions: Option<PathBuf>,
     /// Play uniformly random actions (the default).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "policy")]
     pub random: bool,
+    /// Play a trained policy: a checkpoint of a run (`RUN/ckpt/aJ_sSTEP.safetensors`,
+    /// as the archive names them); the run's env options apply unless given here.
+    #[arg(long, conflicts_with = "actions")]
+    pub policy: Option<PathBuf>,
+    /// With `--policy`: play its most likely action (argmax / mean) instead of sampling.
+    #[arg(long, requires = "policy")]
+    pub greedy: bool,
     /// Override the env's reset-noise scale.
     #[arg(long)]
     pub reset_noise: Option<f64>,
@@ -49,6 +60,7 @@ pub struct Args {
 enum Source {
     File(Vec<Action>),
     Random(Box<EnvRng>),
+    Policy(Box<(Policy, ChaCha8Rng)>),
 }
 
 pub fn run(args: Args) -> ExitCode {
@@ -74,18 +86,38 @@ fn rollout(args: &Args) -> Result<String, Fail> {
             format!("--out {} must name a .npz file", args.out.display()),
         ));
     }
-    let opts = EnvOptions {
+    let mut opts = EnvOptions {
         max_episode_steps: args.max_episode_steps,
         reset_noise: args.reset_noise,
         sticky: args.sticky,
         full_action_space: args.full_action_space.then_some(true),
     };
+    let policy = match &args.policy {
+        Some(p) => {
+            let policy = Policy::load(p).map_err(|m| (2, m))?;
+            if policy.env_id() != args.env_id {
+                return Err((
+                    2,
+                    format!(
+                        "{} was trained on `{}`, not `{}`",
+                        p.display(),
+                        policy.env_id(),
+                        args.env_id
+                    ),
+                ));
+            }
+            opts = policy.env_options(&opts);
+            Some(policy)
+        }
+        None => None,
+    };
     let mut env = env::make(&args.env_id, &opts).map_err(|e| invalid(&e))?;
     let schema = env.schema();
     let space = env.action_space();
-    let mut source = match &args.actions {
-        Some(p) => Source::File(load_actions(p, &space)?),
-        None => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
+    let mut source = match (&args.actions, policy) {
+        (Some(p), _) => Source::File(load_actions(p, &space)?),
+        (None, Some(policy)) => Source::Policy(Box::new((policy, rng_for(args.seed, &[0x9011C7])))),
+        (None, None) => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
     };
     let (max_steps, max_episodes) = match (args.steps, args.episodes) {
         (None, None) => (usize::MAX, 1),
@@ -107,6 +139,10 @@ fn rollout(args: &Args) -> Result<String, Fail> {
                 None => break,
             },
             Source::Random(rng) => random_action(rng, &space),
+            Source::Policy(p) => {
+                p.0.act(&obs, &mut p.1, args.greedy)
+                    .map_err(|m| (1, format!("step {t}: {m}")))?
+            }
         };
         let step = env
             .step(&action)

@@ -49,6 +49,31 @@ pub struct Dims {
     pub kind: NetKind,
 }
 
+impl Dims {
+    /// The networks' shapes for a run of `cfg` on `env`: its observation and
+    /// action spaces, the encoder's features and `bds` BD entries.
+    pub fn for_run(
+        cfg: &super::config::TrainConfig,
+        env: &dyn crate::env::Env,
+        encoder: &crate::compile::Encoder,
+        bds: usize,
+    ) -> Dims {
+        let space = match env.action_space() {
+            crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
+            crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },
+        };
+        Dims {
+            obs: env.observation_space().size(),
+            feats: encoder.num_features(),
+            bds,
+            space,
+            hidden: cfg.network.hidden.iter().map(|c| c.0).collect(),
+            act: cfg.network.activation,
+            kind: cfg.network.net_kind(),
+        }
+    }
+}
+
 pub struct Agent {
     pub policy: Net,
     /// Gaussian log σ per action dimension (continuous only).

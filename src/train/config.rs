@@ -71,6 +71,18 @@ pub struct EnvConfig {
     pub full_action_space: Option<bool>,
 }
 
+impl EnvConfig {
+    /// The env options this config sets.
+    pub fn options(&self) -> crate::env::EnvOptions {
+        crate::env::EnvOptions {
+            max_episode_steps: self.max_episode_steps.map(|c| c.0),
+            reset_noise: self.reset_noise,
+            sticky: self.sticky,
+            full_action_space: self.full_action_space,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Method {

@@ -15,6 +15,7 @@ pub mod actor;
 pub mod agent;
 pub mod config;
 pub mod nets;
+pub mod policy;
 pub mod rundir;
 pub mod schedule;
 pub mod trainer;

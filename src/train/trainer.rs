@@ -5,7 +5,7 @@
 //! resume state are handled in agent order.
 
 use super::actor::{evaluate_agent, Actor, ActorError, Episode, EvalPlan, RowLayout, Timing};
-use super::agent::{ActSpace, Agent, Dims, DiversityPush, Guide, Losses, Rollout};
+use super::agent::{Agent, Dims, DiversityPush, Guide, Losses, Rollout};
 use super::config::{Loaded, Method};
 use super::nets::rng_for;
 use super::rundir::{self, AgentState, Lock, State};
@@ -13,7 +13,7 @@ use super::schedule::lambdas;
 use super::TrainError;
 use crate::compile::{Encoder, Evaluator};
 use crate::diversity::Matrix;
-use crate::env::{self, EnvOptions, Space};
+use crate::env;
 use crate::lang::diag::{self, Style};
 use crate::score::{ArchiveWriter, Record};
 use rand::rngs::ChaCha8Rng;
@@ -116,12 +116,7 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
             return Err(TrainError::Spec(text));
         }
     };
-    let env_opts = EnvOptions {
-        max_episode_steps: cfg.env.max_episode_steps.map(|c| c.0),
-        reset_noise: cfg.env.reset_noise,
-        sticky: cfg.env.sticky,
-        full_action_space: cfg.env.full_action_space,
-    };
+    let env_opts = cfg.env.options();
     let make = || {
         env::make(&cfg.env.id, &env_opts)
             .map_err(|e| TrainError::Config(loaded.error_at(&["env", "id"], e.to_string())))
@@ -145,10 +140,6 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     }
     let bd_names = program.entry_names();
     let measure = loaded.measure(&bd_names).map_err(TrainError::Config)?;
-    let space = match probe.action_space() {
-        Space::Discrete { names } => ActSpace::Discrete(names.len()),
-        Space::Box { low, high } => ActSpace::Continuous { low, high },
-    };
     let obs_dim = probe.observation_space().size();
     loaded
         .check_obs_width(obs_dim)
@@ -160,15 +151,7 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     if layout.width != encoder.row_width() {
         return Err(internal("the encoder's step row does not match the schema"));
     }
-    let dims = Dims {
-        obs: obs_dim,
-        feats: encoder.num_features(),
-        bds: bd_names.len(),
-        space,
-        hidden: cfg.network.hidden.iter().map(|c| c.0).collect(),
-        act: cfg.network.activation,
-        kind: cfg.network.net_kind(),
-    };
+    let dims = Dims::for_run(cfg, probe.as_ref(), &encoder, bd_names.len());
     let n = cfg.population.0;
     let e = cfg.env.num_envs.0;
     let t_roll = cfg.ppo.rollout_steps.0;

@@ -1,0 +1,109 @@
+//! A trained policy back from the archive: a checkpoint `RUN/ckpt/aJ_sSTEP.safetensors`
+//! with its run directory's `config.yaml` and `spec.bd` (which fix the
+//! networks' shapes), ready to act — for `qsd rollout --policy`.
+
+use super::agent::{Agent, Dims};
+use super::config::{self, Loaded};
+use super::nets::{load_tensors, rng_for};
+use crate::compile::Encoder;
+use crate::env::{self, Action, EnvOptions};
+use rand::rngs::ChaCha8Rng;
+use std::path::{Path, PathBuf};
+
+/// An archived agent and the run it comes from.
+pub struct Policy {
+    pub agent: Agent,
+    /// The run's config (its `env` says what the policy was trained on).
+    pub run: Loaded,
+    pub run_dir: PathBuf,
+}
+
+impl Policy {
+    /// Loads `checkpoint`; the run directory is the folder above its `ckpt/`.
+    pub fn load(checkpoint: &Path) -> Result<Policy, String> {
+        let ck = checkpoint.display();
+        let run_dir = checkpoint
+            .parent()
+            .filter(|d| d.file_name().is_some_and(|n| n == "ckpt"))
+            .and_then(Path::parent)
+            .ok_or_else(|| {
+                format!("{ck}: not a checkpoint of a run directory (expected RUN/ckpt/aJ_sSTEP.safetensors)")
+            })?
+            .to_path_buf();
+        let read = |name: &str| {
+            let p = run_dir.join(name);
+            std::fs::read_to_string(&p).map_err(|e| {
+                format!(
+                    "{}: {e} (the checkpoint's run directory needs it)",
+                    p.display()
+                )
+            })
+        };
+        let cfg_path = run_dir.join("config.yaml");
+        let run = config::parse(
+            &read("config.yaml")?,
+            &cfg_path.display().to_string(),
+            run_dir.clone(),
+        )
+        .map_err(|e| e.to_string())?;
+        let spec = read("spec.bd")?;
+        let checked = crate::lang::check_source(&spec);
+        let program = match (
+            checked.program,
+            checked.diagnostics.iter().any(|d| d.is_error()),
+        ) {
+            (Some(p), false) => p,
+            _ => {
+                return Err(format!(
+                    "{}: the run's spec has errors",
+                    run_dir.join("spec.bd").display()
+                ))
+            }
+        };
+        let cfg = &run.config;
+        let probe = env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())?;
+        let horizon = cfg.env.max_episode_steps.map_or(1000, |c| c.0);
+        let encoder = Encoder::new(program.clone(), horizon);
+        let dims = Dims::for_run(cfg, probe.as_ref(), &encoder, program.entry_names().len());
+        let agent = Agent::new(dims, &cfg.ppo, &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
+        let tensors = load_tensors(checkpoint).map_err(|e| format!("{ck}: {e}"))?;
+        for (name, var) in agent.named_vars() {
+            let t = tensors.get(&name).ok_or_else(|| {
+                format!("{ck}: tensor `{name}` is missing (a checkpoint of another run?)")
+            })?;
+            var.set(t)
+                .map_err(|e| format!("{ck}: `{name}` does not fit the run's networks: {e}"))?;
+        }
+        Ok(Policy {
+            agent,
+            run,
+            run_dir,
+        })
+    }
+
+    /// The env id the policy was trained on.
+    pub fn env_id(&self) -> &str {
+        &self.run.config.env.id
+    }
+
+    /// The run's env options, with any option `over` sets taking its place.
+    pub fn env_options(&self, over: &EnvOptions) -> EnvOptions {
+        let run = self.run.config.env.options();
+        EnvOptions {
+            max_episode_steps: over.max_episode_steps.or(run.max_episode_steps),
+            reset_noise: over.reset_noise.or(run.reset_noise),
+            sticky: over.sticky.or(run.sticky),
+            full_action_space: over.full_action_space.or(run.full_action_space),
+        }
+    }
+
+    /// The action in `obs`: sampled from the policy, or its mode (`greedy`).
+    pub fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, greedy: bool) -> Result<Action, String> {
+        let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+        let (mut actions, _, _) = self
+            .agent
+            .act(&o, 1, rng, greedy)
+            .map_err(|e| format!("policy: {e}"))?;
+        actions.pop().ok_or_else(|| "policy: no action".to_string())
+    }
+}
