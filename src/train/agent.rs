@@ -9,7 +9,7 @@
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
 use super::config::{Activation, PpoConfig};
-use super::nets::{normal, Adam, Net, NetKind, Result};
+use super::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
 use super::schedule::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
@@ -75,6 +75,10 @@ impl Dims {
 }
 
 pub struct Agent {
+    /// The CNN under every head when the agent shares one
+    /// (`NetKind::NatureCnn { shared: true }`); the nets are then heads on
+    /// its features.
+    pub trunk: Option<NatureCnn>,
     pub policy: Net,
     /// Gaussian log σ per action dimension (continuous only).
     pub log_std: Option<Var>,
@@ -153,6 +157,15 @@ fn cpu() -> Device {
     Device::Cpu
 }
 
+/// A tensor's entries as f64, row-major.
+fn to_f64(t: &Tensor) -> Result<Vec<f64>> {
+    Ok(t.flatten_all()?
+        .to_vec1::<f32>()?
+        .into_iter()
+        .map(f64::from)
+        .collect())
+}
+
 fn tensor(data: Vec<f32>, rows: usize, cols: usize) -> Result<Tensor> {
     Tensor::from_vec(data, (rows, cols), &cpu())
 }
@@ -169,7 +182,17 @@ impl Agent {
             NetKind::Mlp => &dims.hidden,
             NetKind::NatureCnn { .. } => &[],
         };
-        let (k, o) = (dims.kind, dims.obs);
+        let (trunk, k, o) = match dims.kind {
+            NetKind::NatureCnn {
+                frame,
+                shared: true,
+            } => (
+                Some(NatureCnn::new(frame, rng)?),
+                NetKind::Mlp,
+                NATURE_FEATURES,
+            ),
+            kind => (None, kind, dims.obs),
+        };
         let policy = Net::new(k, o, 0, pv_hidden, width, dims.act, 0.01, rng)?;
         let value = Net::new(k, o, 0, pv_hidden, 1, dims.act, 1.0, rng)?;
         let bd_est = Net::new(k, o, dims.feats, &dims.hidden, dims.bds, dims.act, 1.0, rng)?;
@@ -179,12 +202,14 @@ impl Agent {
             )?),
             ActSpace::Discrete(_) => None,
         };
-        let mut vars = policy.vars();
+        let mut vars: Vec<Var> = trunk.iter().flat_map(NatureCnn::vars).collect();
+        vars.extend(policy.vars());
         vars.extend(log_std.iter().cloned());
         vars.extend(value.vars());
         vars.extend(bd_est.vars());
         let opt = Adam::new(vars, ppo.learning_rate.0, ppo.adam_eps.0)?;
         Ok(Agent {
+            trunk,
             policy,
             log_std,
             value,
@@ -198,6 +223,9 @@ impl Agent {
     /// Every parameter by name (the checkpoint layout), in optimizer order.
     pub fn named_vars(&self) -> Vec<(String, Var)> {
         let mut out = Vec::new();
+        if let Some(t) = &self.trunk {
+            t.named("trunk", &mut out);
+        }
         self.policy.named("policy", &mut out);
         if let Some(s) = &self.log_std {
             out.push(("policy.log_std".into(), s.clone()));
@@ -216,10 +244,8 @@ impl Agent {
         rng: &mut ChaCha8Rng,
         greedy: bool,
     ) -> Result<(Vec<crate::env::Action>, Vec<f32>, Vec<f32>)> {
-        let out = self
-            .policy
-            .forward(&tensor(obs.to_vec(), n, self.dims.obs)?, None)?;
-        let out = out.to_vec2::<f32>()?;
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        let out = self.policy.forward(&h, None)?.to_vec2::<f32>()?;
         let mut actions = Vec::with_capacity(n);
         let mut stored = Vec::new();
         let mut logps = Vec::with_capacity(n);
@@ -275,45 +301,46 @@ impl Agent {
         Ok((actions, stored, logps))
     }
 
+    /// What the heads see: the shared CNN's features, or the observation
+    /// itself (each net then applies its own trunk).
+    fn features(&self, obs: &Tensor) -> Result<Tensor> {
+        match &self.trunk {
+            Some(cnn) => cnn.forward(obs),
+            None => Ok(obs.clone()),
+        }
+    }
+
     /// V(s) for `n` states.
     pub fn values(&self, obs: &[f32], n: usize) -> Result<Vec<f64>> {
-        let v = self
-            .value
-            .forward(&tensor(obs.to_vec(), n, self.dims.obs)?, None)?;
-        Ok(v.flatten_all()?
-            .to_vec1::<f32>()?
-            .into_iter()
-            .map(f64::from)
-            .collect())
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        to_f64(&self.value.forward(&h, None)?)
     }
 
-    /// V_B(obs, feats) for `n` states: `n × L`, row-major.
-    fn bd_values(&self, obs: &[f32], feats: &[f32], n: usize) -> Result<Vec<f64>> {
-        let v = self.bd_forward(obs, feats, n)?;
-        Ok(v.flatten_all()?
-            .to_vec1::<f32>()?
-            .into_iter()
-            .map(f64::from)
-            .collect())
+    /// V(s) and V_B(s, feats) (`n × L`, row-major) for `n` states, from one
+    /// pass of the trunk.
+    fn values_and_bd(&self, obs: &[f32], feats: &[f32], n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        let v = to_f64(&self.value.forward(&h, None)?)?;
+        let f = self.feats_tensor(feats, n)?;
+        let b = to_f64(&self.bd_est.forward(&h, f.as_ref())?)?;
+        Ok((v, b))
     }
 
-    /// V_B on `n` states as a tensor `[n, L]`.
-    fn bd_forward(&self, obs: &[f32], feats: &[f32], n: usize) -> Result<Tensor> {
-        let o = tensor(obs.to_vec(), n, self.dims.obs)?;
+    /// The encoder features as a tensor, `None` when the spec has none.
+    fn feats_tensor(&self, feats: &[f32], n: usize) -> Result<Option<Tensor>> {
         if self.dims.feats == 0 {
-            return self.bd_est.forward(&o, None);
+            return Ok(None);
         }
-        let f = tensor(feats.to_vec(), n, self.dims.feats)?;
-        self.bd_est.forward(&o, Some(&f))
+        tensor(feats.to_vec(), n, self.dims.feats).map(Some)
     }
 
-    /// Log-probabilities and mean entropy of stored actions under the current policy.
     /// Per state: the policy's raw outputs (logits or means), `n` rows.
     pub fn policy_outputs(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
-        let out = self
-            .policy
-            .forward(&tensor(obs.to_vec(), n, self.dims.obs)?, None)?;
-        out.flatten_all()?.to_vec1::<f32>()
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        self.policy
+            .forward(&h, None)?
+            .flatten_all()?
+            .to_vec1::<f32>()
     }
 
     /// Width of a policy output row: the number of actions (logits) or the
@@ -340,9 +367,10 @@ impl Agent {
         })
     }
 
-    /// (log π(a|s), entropy, raw policy outputs) for a mini-batch.
-    fn logp_entropy(&self, obs: &Tensor, actions: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
-        let out = self.policy.forward(obs, None)?;
+    /// (log π(a|s), entropy, raw policy outputs) for a mini-batch, from
+    /// what the heads see (`features`).
+    fn logp_entropy(&self, h: &Tensor, actions: &Tensor) -> Result<(Tensor, Tensor, Tensor)> {
+        let out = self.policy.forward(h, None)?;
         match (&self.dims.space, &self.log_std) {
             (ActSpace::Continuous { .. }, Some(log_std)) => {
                 let ls = log_std.as_tensor();
@@ -374,10 +402,8 @@ impl Agent {
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f32>)> {
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
-        let values = self.values(&ro.obs, n)?;
-        let last_v = self.values(&ro.last_obs, e)?;
-        let bdv = self.bd_values(&ro.obs, &ro.feats, n)?;
-        let last_bdv = self.bd_values(&ro.last_obs, &ro.last_feats, e)?;
+        let (values, bdv) = self.values_and_bd(&ro.obs, &ro.feats, n)?;
+        let (last_v, last_bdv) = self.values_and_bd(&ro.last_obs, &ro.last_feats, e)?;
         let mut adv = vec![0.0; n];
         let mut ret = vec![0.0; n];
         let mut div = vec![0.0; n];
@@ -487,14 +513,15 @@ impl Agent {
                 let rets: Vec<f32> = chunk.iter().map(|&i| ret[i] as f32).collect();
                 let rets = Tensor::from_vec(rets, b, &cpu())?;
 
-                let (lp, ent, out) = self.logp_entropy(&obs, &act)?;
+                let h = self.features(&obs)?;
+                let (lp, ent, out) = self.logp_entropy(&h, &act)?;
                 let log_ratio = (&lp - &old_lp)?;
                 let ratio = log_ratio.exp()?;
                 let clip = ppo.clip.0;
                 let s1 = (&ratio * &a)?;
                 let s2 = (ratio.clamp(1.0 - clip, 1.0 + clip)? * &a)?;
                 let pg = s1.minimum(&s2)?.mean_all()?.neg()?;
-                let v = self.value.forward(&obs, None)?.squeeze(1)?;
+                let v = self.value.forward(&h, None)?.squeeze(1)?;
                 let vloss = (v - &rets)?.sqr()?.mean_all()?;
                 let bd_f = if fd == 0 {
                     None
@@ -502,7 +529,7 @@ impl Agent {
                     Some(tensor(gather(&ro.feats, fd), b, fd)?)
                 };
                 let bd_t = tensor(gather(&bd_target, l), b, l)?;
-                let bdloss = (self.bd_est.forward(&obs, bd_f.as_ref())? - bd_t)?
+                let bdloss = (self.bd_est.forward(&h, bd_f.as_ref())? - bd_t)?
                     .sqr()?
                     .mean_all()?;
                 let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
@@ -546,7 +573,11 @@ impl Agent {
         n: usize,
     ) -> Result<f64> {
         let t = tensor(targets.to_vec(), n, self.dims.bds)?;
-        let loss = (self.bd_forward(obs, feats, n)? - t)?.sqr()?.mean_all()?;
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        let f = self.feats_tensor(feats, n)?;
+        let loss = (self.bd_est.forward(&h, f.as_ref())? - t)?
+            .sqr()?
+            .mean_all()?;
         let v = loss.to_scalar::<f32>()? as f64;
         self.opt.step(&loss, 0.0)?;
         Ok(v)

@@ -104,56 +104,73 @@ mod unit {
         assert!((p_one(&agent) - before).abs() < 0.1);
     }
 
+    /// Both CNN layouts act and update: one CNN per net (`policy.conv0.w`
+    /// first) or one shared CNN (`trunk.conv0.w`, once in the optimizer);
+    /// the first kernel moves in an update either way.
     #[test]
     fn nature_cnn_agent_acts_and_updates() {
-        let ppo = PpoConfig {
-            update_epochs: crate::train::config::Count(1),
-            ..PpoConfig::default()
-        };
-        let mut rng = rng_for(8, &[]);
-        let obs_w = 4 * 84 * 84;
-        let d = Dims {
-            obs: obs_w,
-            feats: 2,
-            bds: 1,
-            space: ActSpace::Discrete(3),
-            hidden: vec![8],
-            act: Activation::Relu,
-            kind: NetKind::NatureCnn { frame: [4, 84, 84] },
-        };
-        let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
-        let obs: Vec<f32> = (0..2 * obs_w).map(|i| (i % 256) as f32).collect();
-        let (acts, stored, logp) = agent.act(&obs, 2, &mut rng, false).unwrap();
-        assert_eq!((acts.len(), stored.len(), logp.len()), (2, 2, 2));
-        let mut ro = Rollout::new(1);
-        ro.steps = 2;
-        ro.obs = obs[..2 * obs_w].to_vec();
-        ro.feats = vec![0.1, 0.2, 0.3, 0.4];
-        ro.actions = stored;
-        ro.logp = logp;
-        ro.rewards = vec![1.0, 0.0];
-        ro.ends = vec![false, true];
-        ro.final_bd = vec![vec![], vec![0.5]];
-        ro.last_obs = obs[..obs_w].to_vec();
-        ro.last_feats = vec![0.0, 0.0];
-        let before: Vec<f32> = agent.named_vars()[0]
-            .1
-            .as_tensor()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        let ls = agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
-        assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
-        let after: Vec<f32> = agent.named_vars()[0]
-            .1
-            .as_tensor()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        assert_ne!(before, after, "the policy's first conv kernel moved");
-        assert_eq!(agent.named_vars()[0].0, "policy.conv0.w");
+        for shared in [false, true] {
+            let ppo = PpoConfig {
+                update_epochs: crate::train::config::Count(1),
+                ..PpoConfig::default()
+            };
+            let mut rng = rng_for(8, &[]);
+            let obs_w = 4 * 84 * 84;
+            let d = Dims {
+                obs: obs_w,
+                feats: 2,
+                bds: 1,
+                space: ActSpace::Discrete(3),
+                hidden: vec![8],
+                act: Activation::Relu,
+                kind: NetKind::NatureCnn {
+                    frame: [4, 84, 84],
+                    shared,
+                },
+            };
+            let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+            let names: Vec<String> = agent.named_vars().into_iter().map(|(n, _)| n).collect();
+            let convs = names.iter().filter(|n| n.contains(".conv0.w")).count();
+            assert_eq!(convs, if shared { 1 } else { 3 }, "{names:?}");
+            assert_eq!(
+                agent.opt.vars.len(),
+                names.len(),
+                "each parameter once in Adam"
+            );
+            let obs: Vec<f32> = (0..2 * obs_w).map(|i| (i % 256) as f32).collect();
+            let (acts, stored, logp) = agent.act(&obs, 2, &mut rng, false).unwrap();
+            assert_eq!((acts.len(), stored.len(), logp.len()), (2, 2, 2));
+            let mut ro = Rollout::new(1);
+            ro.steps = 2;
+            ro.obs = obs[..2 * obs_w].to_vec();
+            ro.feats = vec![0.1, 0.2, 0.3, 0.4];
+            ro.actions = stored;
+            ro.logp = logp;
+            ro.rewards = vec![1.0, 0.0];
+            ro.ends = vec![false, true];
+            ro.final_bd = vec![vec![], vec![0.5]];
+            ro.last_obs = obs[..obs_w].to_vec();
+            ro.last_feats = vec![0.0, 0.0];
+            let first = |a: &Agent| -> Vec<f32> {
+                a.named_vars()[0]
+                    .1
+                    .as_tensor()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1()
+                    .unwrap()
+            };
+            let before = first(&agent);
+            let ls = agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+            assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
+            assert_ne!(before, first(&agent), "the first conv kernel moved");
+            let want = if shared {
+                "trunk.conv0.w"
+            } else {
+                "policy.conv0.w"
+            };
+            assert_eq!(agent.named_vars()[0].0, want);
+        }
     }
 
     /// With no reward signal (every advantage 0, no entropy bonus), the

@@ -182,6 +182,11 @@ pub struct NetworkConfig {
     /// `nature_cnn`, of the BD estimator's head only.
     pub hidden: Vec<Count>,
     pub activation: Activation,
+    /// `nature_cnn` only (default true): one CNN under the policy, value and
+    /// BD-estimator heads, as CleanRL's PPO, instead of one CNN each; the
+    /// CNN is most of the compute, so this is ~3x less of it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shared_trunk: Option<bool>,
 }
 
 impl Default for NetworkConfig {
@@ -191,6 +196,7 @@ impl Default for NetworkConfig {
             frame: [Count(4), Count(84), Count(84)],
             hidden: vec![Count(64), Count(64)],
             activation: Activation::Tanh,
+            shared_trunk: None,
         }
     }
 }
@@ -212,6 +218,7 @@ impl NetworkConfig {
             NetworkKind::Mlp => NetKind::Mlp,
             NetworkKind::NatureCnn => NetKind::NatureCnn {
                 frame: self.frame.map(|c| c.0),
+                shared: self.shared_trunk.unwrap_or(true),
             },
         }
     }
@@ -514,6 +521,12 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
     if let Some(m) = c.env.max_episode_steps {
         checks.push((vec!["env", "max_episode_steps"], m.check()));
     }
+    if c.network.shared_trunk.is_some() && c.network.kind != NetworkKind::NatureCnn {
+        checks.push((
+            vec!["network", "shared_trunk"],
+            Err("`shared_trunk` is for `kind: nature_cnn`; the MLPs share nothing".into()),
+        ));
+    }
     for h in &c.network.hidden {
         checks.push((vec!["network", "hidden"], h.check()));
     }
@@ -659,12 +672,33 @@ mod tests {
         let c = parse(&src, "c.yaml", PathBuf::from(".")).unwrap();
         assert_eq!(
             c.config.network.net_kind(),
-            NetKind::NatureCnn { frame: [4, 84, 84] }
+            NetKind::NatureCnn {
+                frame: [4, 84, 84],
+                shared: true
+            }
         );
         assert!(c.check_obs_width(4 * 84 * 84).is_ok());
         let e = c.check_obs_width(3).unwrap_err().to_string();
         assert!(
             e.starts_with("c.yaml:7:3:") && e.contains("28224") && e.contains("observes 3"),
+            "{e}"
+        );
+        // `shared_trunk: false` gives one CNN per net; with `mlp` it is an error.
+        let src = format!("{OK}network: {{ kind: nature_cnn, shared_trunk: false }}\n");
+        let c = parse(&src, "c.yaml", PathBuf::from(".")).unwrap();
+        assert_eq!(
+            c.config.network.net_kind(),
+            NetKind::NatureCnn {
+                frame: [4, 84, 84],
+                shared: false
+            }
+        );
+        let src = format!("{OK}network: {{ shared_trunk: true }}\n");
+        let e = parse(&src, "c.yaml", PathBuf::from("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("shared_trunk") && e.contains("nature_cnn"),
             "{e}"
         );
         // Without `frame`, the default [4, 84, 84] is checked, located at `kind`.

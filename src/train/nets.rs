@@ -166,7 +166,7 @@ impl NatureCnn {
             .relu()
     }
 
-    fn vars(&self) -> Vec<Var> {
+    pub fn vars(&self) -> Vec<Var> {
         let mut out: Vec<Var> = self
             .convs
             .iter()
@@ -177,7 +177,7 @@ impl NatureCnn {
     }
 
     /// `{prefix}.conv{k}.w` / `.b` (kernels `[out, in, k, k]`), `{prefix}.fc.w` / `.b`.
-    fn named(&self, prefix: &str, out: &mut Vec<(String, Var)>) {
+    pub fn named(&self, prefix: &str, out: &mut Vec<(String, Var)>) {
         for (k, (w, b, _)) in self.convs.iter().enumerate() {
             out.push((format!("{prefix}.conv{k}.w"), w.clone()));
             out.push((format!("{prefix}.conv{k}.b"), b.clone()));
@@ -199,7 +199,12 @@ pub enum Trunk {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NetKind {
     Mlp,
-    NatureCnn { frame: [usize; 3] },
+    /// `shared`: one CNN under all of an agent's heads (the agent holds it;
+    /// its nets are heads on the CNN features), else one CNN per net.
+    NatureCnn {
+        frame: [usize; 3],
+        shared: bool,
+    },
 }
 
 /// A trunk on the observation, then an MLP head on the trunk's output
@@ -227,7 +232,7 @@ impl Net {
     ) -> Result<Net> {
         let (trunk, width) = match kind {
             NetKind::Mlp => (Trunk::Flat, obs),
-            NetKind::NatureCnn { frame } => (
+            NetKind::NatureCnn { frame, .. } => (
                 Trunk::NatureCnn(NatureCnn::new(frame, rng)?),
                 NATURE_FEATURES,
             ),
@@ -418,7 +423,10 @@ mod tests {
     }
 
     fn cnn_net(extra: usize, rng: &mut ChaCha8Rng) -> Net {
-        let kind = NetKind::NatureCnn { frame: [4, 84, 84] };
+        let kind = NetKind::NatureCnn {
+            frame: [4, 84, 84],
+            shared: false,
+        };
         Net::new(kind, 4 * 84 * 84, extra, &[], 3, Activation::Relu, 1.0, rng).unwrap()
     }
 
