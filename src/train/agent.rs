@@ -220,6 +220,16 @@ impl Agent {
         })
     }
 
+    /// A copy with its own parameters (and fresh optimizer state), frozen
+    /// against this agent's later updates: guidance's view of the best agent.
+    pub fn snapshot(&self, ppo: &PpoConfig) -> Result<Agent> {
+        let copy = Agent::new(self.dims.clone(), ppo, &mut super::nets::rng_for(0, &[]))?;
+        for ((_, to), (_, from)) in copy.named_vars().iter().zip(self.named_vars()) {
+            to.set(&from.as_tensor().copy()?)?;
+        }
+        Ok(copy)
+    }
+
     /// Every parameter by name (the checkpoint layout), in optimizer order.
     pub fn named_vars(&self) -> Vec<(String, Var)> {
         let mut out = Vec::new();

@@ -260,6 +260,34 @@ mod unit {
         );
     }
 
+    /// Guidance's frozen copy: the same outputs at first, unmoved when the
+    /// original updates.
+    #[test]
+    fn a_snapshot_is_frozen_against_later_updates() {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(12, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let obs = [1.0f32, 0.5];
+        let snap = agent.snapshot(&ppo).unwrap();
+        assert_eq!(
+            snap.policy_outputs(&obs, 1).unwrap(),
+            agent.policy_outputs(&obs, 1).unwrap()
+        );
+        let frozen = snap.policy_outputs(&obs, 1).unwrap();
+        let push = DiversityPush {
+            lambda: 1.0,
+            grad: vec![1.0],
+        };
+        for _ in 0..3 {
+            let ro = rollout(&agent, 128, &mut rng);
+            agent
+                .update(&ro, &ppo, Some(&push), true, None, &mut rng)
+                .unwrap();
+        }
+        assert_ne!(agent.policy_outputs(&obs, 1).unwrap(), frozen);
+        assert_eq!(snap.policy_outputs(&obs, 1).unwrap(), frozen);
+    }
+
     #[test]
     fn estimator_loss_decreases_toward_a_known_bd() {
         let ppo = PpoConfig::default();

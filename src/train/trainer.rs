@@ -5,7 +5,7 @@
 //! resume state are handled in agent order.
 
 use super::actor::{evaluate_agent, Actor, ActorError, Episode, EvalPlan, RowLayout, Timing};
-use super::agent::{Agent, Dims, DiversityPush, Guide, Losses, Rollout};
+use super::agent::{Agent, Dims, DiversityPush, Guide, Losses};
 use super::config::{Loaded, Method};
 use super::nets::rng_for;
 use super::rundir::{self, AgentState, Lock, State};
@@ -16,7 +16,6 @@ use crate::diversity::Matrix;
 use crate::env;
 use crate::lang::diag::{self, Style};
 use crate::score::{ArchiveWriter, Record};
-use rand::rngs::ChaCha8Rng;
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::io::Write;
@@ -320,14 +319,27 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
             })
             .collect();
         let iter = state.iteration;
-        // Phase 1: every agent collects its rollout (agents read-only).
-        type Collected = (Rollout, Vec<Episode>, Timing, ChaCha8Rng);
-        let collected: Vec<Result<Collected, ActorError>> = pool.install(|| {
+        // Guidance reads the best agent's policy as it was before this
+        // round's updates: a frozen copy, taken only when someone is guided.
+        let coefs = cfg.guidance.coefficients(&returns);
+        let best = (0..n).max_by(|&a, &b| returns[a].total_cmp(&returns[b]).then(b.cmp(&a)));
+        let guide_src = match best {
+            Some(b) if coefs.iter().any(|&c| c > 0.0) => Some((
+                b,
+                agents[b]
+                    .snapshot(&cfg.ppo)
+                    .map_err(|x| internal(format!("guidance: {x}")))?,
+            )),
+            _ => None,
+        };
+        type Out = (Losses, Vec<Episode>, Timing);
+        let results: Vec<Result<Out, ActorError>> = pool.install(|| {
             agents
-                .par_iter()
+                .par_iter_mut()
                 .zip(actors.par_iter_mut())
+                .zip(pushes.par_iter())
                 .enumerate()
-                .map(|(j, (agent, actor))| {
+                .map(|(j, ((agent, actor), push))| {
                     let mut rng = rng_for(cfg.seed, &[2, j as u64, iter]);
                     let shaping = cfg.ppo.reward_shaping == super::config::RewardShaping::Log;
                     let bootstrap = cfg.ppo.bootstrap_truncated.then_some(cfg.ppo.gamma.0);
@@ -341,44 +353,15 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
                         &mut rng,
                         &mut timing,
                     )?;
-                    Ok((ro, eps, timing, rng))
-                })
-                .collect()
-        });
-        let collected = collected
-            .into_iter()
-            .map(|r| r.map_err(|x| actor_error(x, &bd_file, &checked.source)))
-            .collect::<Result<Vec<_>, _>>()?;
-        // Phase 2: guidance targets, the best agent's policy on each guided
-        // agent's states (before anyone updates).
-        let coefs = cfg.guidance.coefficients(&returns);
-        let best = (0..n).max_by(|&a, &b| returns[a].total_cmp(&returns[b]).then(b.cmp(&a)));
-        let guides: Vec<Option<Guide>> = pool.install(|| {
-            collected
-                .par_iter()
-                .enumerate()
-                .map(|(j, (ro, ..))| match best {
-                    Some(b) if coefs[j] > 0.0 && b != j => agents[b]
-                        .policy_outputs(&ro.obs, ro.envs * ro.steps)
-                        .map(|targets| {
-                            Some(Guide {
-                                coef: coefs[j],
-                                targets,
-                            })
-                        })
-                        .map_err(|x| internal(format!("guidance: {x}"))),
-                    _ => Ok(None),
-                })
-                .collect::<Result<Vec<_>, _>>()
-        })?;
-        // Phase 3: every agent updates on its own rollout.
-        type Out = (Losses, Vec<Episode>, Timing);
-        let results: Vec<Result<Out, ActorError>> = pool.install(|| {
-            agents
-                .par_iter_mut()
-                .zip(collected.into_par_iter())
-                .zip(pushes.par_iter().zip(guides.par_iter()))
-                .map(|((agent, (ro, eps, mut timing, mut rng)), (push, guide))| {
+                    let guide = match &guide_src {
+                        Some((b, src)) if *b != j && coefs[j] > 0.0 => Some(Guide {
+                            coef: coefs[j],
+                            targets: src
+                                .policy_outputs(&ro.obs, ro.envs * ro.steps)
+                                .map_err(|x| ActorError::Env(format!("guidance: {x}")))?,
+                        }),
+                        _ => None,
+                    };
                     let l0 = Instant::now();
                     let losses = agent
                         .update(
