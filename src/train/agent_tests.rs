@@ -288,6 +288,25 @@ mod unit {
         assert_eq!(snap.policy_outputs(&obs, 1).unwrap(), frozen);
     }
 
+    /// Adam's moments are plain values: were they built from candle's
+    /// variable gradients as they come (still linked to the forward graph),
+    /// each step's graph would stay alive through the m/v chain — the
+    /// default run peaked at 12 GB that way.
+    #[test]
+    fn adam_moments_hold_no_graph() {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(13, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        for _ in 0..2 {
+            let ro = rollout(&agent, 64, &mut rng);
+            agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+        }
+        assert!(agent.opt.t > 0);
+        for (k, (m, v)) in agent.opt.m.iter().zip(&agent.opt.v).enumerate() {
+            assert!(!m.track_op() && !v.track_op(), "moment {k} carries a graph");
+        }
+    }
+
     #[test]
     fn estimator_loss_decreases_toward_a_known_bd() {
         let ppo = PpoConfig::default();

@@ -307,7 +307,15 @@ impl Adam {
     /// One step on `loss`; returns the gradient norm before clipping.
     pub fn step(&mut self, loss: &Tensor, max_grad_norm: f64) -> Result<f64> {
         let grads = loss.backward()?;
-        let gs: Vec<Option<Tensor>> = self.vars.iter().map(|v| grads.get(v).cloned()).collect();
+        // A variable's gradient comes out of candle's backward still linked to
+        // the forward graph (backward detaches only non-variable nodes), so a
+        // moment built from it would keep every step's graph alive through
+        // the m/v chain: 12 GB on the default run. Detach it first.
+        let gs: Vec<Option<Tensor>> = self
+            .vars
+            .iter()
+            .map(|v| grads.get(v).map(Tensor::detach))
+            .collect();
         let mut sq = 0.0f64;
         for g in gs.iter().flatten() {
             sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
