@@ -1,4 +1,4 @@
-# The default run: QSD-PBT on the tunnel testbed, ~2-4 minutes on 2 cores.
+# The default run: QSD-PBT on the tunnel testbed, ~10 s on 2 cores (after the build).
 #   cargo run --release -- train examples/testbed.yaml
 #   qsd score runs/testbed/archive.jsonl --diversity runs/testbed/config.yaml --plot runs/testbed/qsd.svg
 env:
