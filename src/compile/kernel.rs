@@ -254,11 +254,6 @@ fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t
     };
     if let Some((s, table)) = &a.fused {
         let xs = &bufs[s.index()][..n];
-        if n == 1 {
-            // The encoder's case: one test, no iterator set-up.
-            st[0] += f64::from(selected(0) && member(table, xs[0]));
-            return;
-        }
         let hits = match sel {
             Sel::All => xs.iter().filter(|&&x| member(table, x)).count(),
             Sel::Nothing => 0,
