@@ -104,6 +104,16 @@ pub struct EnvOptions {
 }
 
 impl EnvOptions {
+    /// These options, with `base`'s in place of any not set here.
+    pub fn or(&self, base: &EnvOptions) -> EnvOptions {
+        EnvOptions {
+            max_episode_steps: self.max_episode_steps.or(base.max_episode_steps),
+            reset_noise: self.reset_noise.or(base.reset_noise),
+            sticky: self.sticky.or(base.sticky),
+            full_action_space: self.full_action_space.or(base.full_action_space),
+        }
+    }
+
     /// Refuses every option that is set but not in `allowed` (an env that has
     /// no reset noise or no sticky actions says so instead of ignoring it).
     pub fn only(&self, id: &str, allowed: &[&'static str]) -> Result<(), EnvError> {

@@ -88,13 +88,7 @@ impl Policy {
 
     /// The run's env options, with any option `over` sets taking its place.
     pub fn env_options(&self, over: &EnvOptions) -> EnvOptions {
-        let run = self.run.config.env.options();
-        EnvOptions {
-            max_episode_steps: over.max_episode_steps.or(run.max_episode_steps),
-            reset_noise: over.reset_noise.or(run.reset_noise),
-            sticky: over.sticky.or(run.sticky),
-            full_action_space: over.full_action_space.or(run.full_action_space),
-        }
+        over.or(&self.run.config.env.options())
     }
 
     /// The action in `obs`: sampled from the policy, or its mode (`greedy`).
