@@ -2,8 +2,10 @@
 
 pub mod cli;
 pub mod compile;
+pub mod diag;
 pub mod diversity;
 pub mod env;
+pub mod fsio;
 pub mod ir;
 pub mod lang;
 pub mod schema;

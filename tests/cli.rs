@@ -231,13 +231,13 @@ fn explain() {
     assert_eq!(code(&o), 0);
     let words = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ");
     let out = words(&stdout(&o));
-    let long = words(qsd::lang::codes::Code::UnknownName.explanation());
+    let long = words(qsd::diag::codes::Code::UnknownName.explanation());
     assert!(out.contains(&long), "{out}");
     // Without the prefix too.
     assert_eq!(code(&qsd(&["explain", "nested-aggregate"])), 0);
     // Every code listed without an argument.
     let all = stdout(&qsd(&["explain"]));
-    for c in qsd::lang::codes::Code::ALL {
+    for c in qsd::diag::codes::Code::ALL {
         assert!(all.contains(c.id()), "{}", c.id());
     }
     let o = qsd(&["explain", "bd::no-such-code"]);

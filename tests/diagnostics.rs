@@ -2,8 +2,8 @@
 //! `tests/fixtures/diagnostics/<code>.bd`, rendered with the fixed
 //! `Style::PLAIN` theme and width.
 
-use qsd::lang::codes::{Code, Severity};
-use qsd::lang::diag::{render, Style};
+use qsd::diag::codes::{Code, Severity};
+use qsd::diag::{render, Style};
 use std::path::PathBuf;
 
 fn fixture(code: Code) -> PathBuf {

@@ -3,7 +3,7 @@
 //! all); ```` ```bd warning=bd::CODE ```` must be valid and report CODE;
 //! ```` ```bd error=bd::CODE ```` must be invalid and report CODE.
 
-use qsd::lang::codes::{Code, Severity};
+use qsd::diag::codes::{Code, Severity};
 
 #[derive(Debug)]
 struct Example {
@@ -91,7 +91,7 @@ fn run(file: &'static str) -> usize {
                 .diagnostics
                 .iter()
                 .map(|d| {
-                    qsd::lang::diag::render(d, "example", &c.source, qsd::lang::diag::Style::PLAIN)
+                    qsd::diag::render(d, "example", &c.source, qsd::diag::Style::PLAIN)
                 })
                 .collect();
             failures.push(format!(

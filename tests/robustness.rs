@@ -5,7 +5,7 @@
 //! must be refused with a diagnostic rather than crash the process.
 
 use proptest::prelude::*;
-use qsd::lang::codes::Code;
+use qsd::diag::codes::Code;
 use std::time::{Duration, Instant};
 
 /// Generous for a debug build on a busy machine; real specs take milliseconds.

@@ -1,7 +1,7 @@
 //! `qsd eval SPEC TRAJ`: the exact BD values of every episode of a trajectory file.
 
 use crate::compile::{Batch, Evaluator};
-use crate::lang::diag::{self, Style};
+use crate::diag::{self, Style};
 use clap::{Args, ValueEnum};
 use std::io::IsTerminal;
 use std::path::PathBuf;

@@ -1,7 +1,7 @@
 //! `qsd explain CODE`: the long description of a diagnostic code.
 
-use crate::lang::codes::Code;
-use crate::lang::diag::did_you_mean;
+use crate::diag::codes::Code;
+use crate::diag::did_you_mean;
 use clap::Args;
 use std::process::ExitCode;
 

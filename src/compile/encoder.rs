@@ -21,7 +21,7 @@ use super::plan::Plan;
 use super::unit::UnitProgram;
 use super::EvalError;
 use crate::ir::{AccKind, Program};
-use crate::lang::codes::Code;
+use crate::diag::codes::Code;
 use std::sync::Arc;
 
 #[derive(Debug, Clone)]

@@ -5,7 +5,7 @@ use super::kernel::{Fault, State};
 use super::plan::{Plan, CHUNK};
 use super::EvalError;
 use crate::ir::{Id, Level, Program, Term};
-use crate::lang::codes::Code;
+use crate::diag::codes::Code;
 use rayon::prelude::*;
 use std::sync::Arc;
 

@@ -19,9 +19,9 @@ pub mod unit;
 pub use encoder::Encoder;
 pub use eval::{Batch, Column, ColumnRef, Evaluator};
 
-use crate::lang::ast::Span;
-use crate::lang::codes::Code;
-use crate::lang::diag::{self, Diagnostic, Style};
+use crate::diag::Span;
+use crate::diag::codes::Code;
+use crate::diag::{self, Diagnostic, Style};
 
 /// A run-time failure: bad input, or a BD that could not be computed on an episode.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

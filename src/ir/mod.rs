@@ -14,7 +14,7 @@ mod print;
 pub use interval::Interval;
 pub use ops::{Op1, Op2};
 
-use crate::lang::ast::Span;
+use crate::diag::Span;
 use crate::schema::Schema;
 use std::collections::HashMap;
 

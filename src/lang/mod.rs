@@ -9,12 +9,10 @@
 
 pub mod ast;
 pub mod check;
-pub mod codes;
-pub mod diag;
 pub mod parse;
 
 use crate::ir::Program;
-use diag::Diagnostic;
+use crate::diag::Diagnostic;
 
 /// The result of checking one spec: the program when it has no error, and
 /// every diagnostic in source order.

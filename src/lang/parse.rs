@@ -2,8 +2,8 @@
 //! `grammar/bd.pest`.
 
 use super::ast::*;
-use super::codes::Code;
-use super::diag::Diagnostic;
+use crate::diag::codes::Code;
+use crate::diag::Diagnostic;
 use crate::schema::Bounds;
 use pest::iterators::Pair;
 use pest::Parser as _;

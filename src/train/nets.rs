@@ -352,15 +352,9 @@ impl Adam {
 /// Writes named tensors to a safetensors file atomically (temp + rename).
 pub fn save_tensors(path: &std::path::Path, tensors: &[(String, Tensor)]) -> std::io::Result<()> {
     let map: HashMap<String, Tensor> = tensors.iter().cloned().collect();
-    let dir = path.parent().unwrap_or(std::path::Path::new("."));
-    let tmp = tempfile::Builder::new()
-        .prefix(".qsd-tmp")
-        .suffix(".safetensors")
-        .tempfile_in(dir)?;
-    candle_core::safetensors::save(&map, tmp.path()).map_err(std::io::Error::other)?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    Ok(())
+    crate::fsio::write_atomic_with(path, ".safetensors", |_, tmp| {
+        candle_core::safetensors::save(&map, tmp).map_err(std::io::Error::other)
+    })
 }
 
 /// Reads a safetensors file written by [`save_tensors`].

@@ -14,7 +14,7 @@ use super::TrainError;
 use crate::compile::{Encoder, Evaluator};
 use crate::diversity::Matrix;
 use crate::env;
-use crate::lang::diag::{self, Style};
+use crate::diag::{self, Style};
 use crate::score::{ArchiveWriter, Record};
 use rayon::prelude::*;
 use std::collections::VecDeque;

@@ -431,19 +431,12 @@ pub fn write_npz(path: &Path, set: &TrajSet) -> Result<(), TrajError> {
             });
         }
     }
-    let file_name = path
-        .file_name()
-        .and_then(|f| f.to_str())
-        .unwrap_or("traj.npz");
-    let tmp = path.with_file_name(format!(".{file_name}.tmp{}", std::process::id()));
-    let result = write_to(&tmp, set, total);
-    let result = result.and_then(|()| std::fs::rename(&tmp, path).map_err(|e| e.to_string()));
-    result.map_err(|message| {
-        let _ = std::fs::remove_file(&tmp);
-        TrajError::Write {
-            path: path.into(),
-            message,
-        }
+    crate::fsio::write_atomic_with(path, ".npz", |_, tmp| {
+        write_to(tmp, set, total).map_err(std::io::Error::other)
+    })
+    .map_err(|e| TrajError::Write {
+        path: path.into(),
+        message: e.to_string(),
     })
 }
 

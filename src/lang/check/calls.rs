@@ -4,8 +4,8 @@
 use super::Checker;
 use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
 use crate::lang::ast::{Arg, Ident, Span};
-use crate::lang::codes::Code;
-use crate::lang::diag::{did_you_mean, Diagnostic};
+use crate::diag::codes::Code;
+use crate::diag::{did_you_mean, Diagnostic};
 
 const POINTWISE: &[(&str, usize)] = &[
     ("log", 1),

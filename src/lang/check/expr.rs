@@ -3,8 +3,8 @@
 use super::{Binding, Checker};
 use crate::ir::{ops, Elem, Id, Interval, Level, Op1, Op2, Term, Ty};
 use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
-use crate::lang::codes::Code;
-use crate::lang::diag::{did_you_mean, Diagnostic};
+use crate::diag::codes::Code;
+use crate::diag::{did_you_mean, Diagnostic};
 use crate::schema::StreamType;
 
 impl Checker {

@@ -11,8 +11,8 @@ mod expr;
 mod schema;
 
 use super::ast::{self, Item, Normalization, Span, Spec};
-use super::codes::Code;
-use super::diag::{did_you_mean, Diagnostic};
+use crate::diag::codes::Code;
+use crate::diag::{did_you_mean, Diagnostic};
 use crate::ir::{Bd, Builder, Elem, Id, Interval, Level, Program, Term, Ty, F64};
 use std::collections::{HashMap, HashSet};
 

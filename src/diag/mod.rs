@@ -4,8 +4,12 @@
 //! way. [`render`] turns them into miette reports (human output) and
 //! [`Diagnostic::to_json`] into the `--format json` objects.
 
-use super::ast::Span;
-use super::codes::{Code, Severity};
+pub mod codes;
+mod span;
+
+pub use span::Span;
+
+use codes::{Code, Severity};
 use miette::{GraphicalReportHandler, GraphicalTheme, LabeledSpan, NamedSource};
 
 /// One error or warning, pointing into the spec's source.
