@@ -1,7 +1,7 @@
 //! `qsd check SPEC...`: validate specs, list their BDs and accumulators.
 
-use crate::ir::{Interval, Program, Term};
 use crate::diag::{self, Style};
+use crate::ir::{Interval, Program, Term};
 use crate::lang::{self, Checked};
 use clap::{Args, ValueEnum};
 use std::io::IsTerminal;

@@ -11,8 +11,8 @@ pub mod ast;
 pub mod check;
 pub mod parse;
 
-use crate::ir::Program;
 use crate::diag::Diagnostic;
+use crate::ir::Program;
 
 /// The result of checking one spec: the program when it has no error, and
 /// every diagnostic in source order.
@@ -47,7 +47,7 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
             let source = String::from_utf8_lossy(bytes).into_owned();
             // Map the byte offset into the lossy text: everything before it is unchanged.
             let d = Diagnostic::new(
-                codes::Code::InvalidUtf8,
+                crate::diag::codes::Code::InvalidUtf8,
                 ast::Span::new(at, at + 1),
                 format!("invalid UTF-8 at byte {at}"),
             )

@@ -2,10 +2,10 @@
 //! streamability rule.
 
 use super::Checker;
-use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
-use crate::lang::ast::{Arg, Ident, Span};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
+use crate::lang::ast::{Arg, Ident, Span};
 
 const POINTWISE: &[(&str, usize)] = &[
     ("log", 1),

@@ -1,10 +1,10 @@
 //! Lowering expressions: types, levels, broadcasting, folding and ranges.
 
 use super::{Binding, Checker};
-use crate::ir::{ops, Elem, Id, Interval, Level, Op1, Op2, Term, Ty};
-use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::ir::{ops, Elem, Id, Interval, Level, Op1, Op2, Term, Ty};
+use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
 use crate::schema::StreamType;
 
 impl Checker {

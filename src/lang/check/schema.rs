@@ -1,8 +1,8 @@
 //! Resolving the spec's schema: `env NAME` or an inline `streams { }` block.
 
-use crate::lang::ast::{Item, Span, Spec, StreamTypeAst};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::lang::ast::{Item, Span, Spec, StreamTypeAst};
 use crate::schema::{self, DiscreteSet, Schema, Stream, StreamType};
 use std::collections::HashMap;
 
