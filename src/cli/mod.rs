@@ -6,6 +6,7 @@ pub mod check;
 pub mod envs;
 pub mod eval;
 pub mod explain;
+pub mod fmt;
 pub mod rollout;
 pub mod score;
 pub mod train;
@@ -27,6 +28,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Explain a diagnostic code (or list them all).
     Explain(explain::ExplainArgs),
+    /// Rewrite `.bd` specs in the canonical layout (`--check`: only report, with a diff).
+    Fmt(fmt::FmtArgs),
     /// Evaluate a spec's BDs exactly on every episode of a trajectory file.
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
@@ -44,6 +47,7 @@ impl Cli {
         match self.command {
             Command::Check(a) => check::run(a),
             Command::Explain(a) => explain::run(a),
+            Command::Fmt(a) => fmt::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
             Command::Envs(a) => envs::run(a),

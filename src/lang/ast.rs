@@ -19,6 +19,10 @@ pub struct Ident {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Spec {
     pub items: Vec<Item>,
+    /// The byte span of each item, keyword to last token (parallel to
+    /// `items`): what the formatter and the language server place
+    /// comments and outlines by.
+    pub item_spans: Vec<Span>,
 }
 
 #[derive(Debug, Clone, PartialEq)]

@@ -9,6 +9,7 @@
 
 pub mod ast;
 pub mod check;
+pub mod fmt;
 pub mod parse;
 
 use crate::diag::Diagnostic;

@@ -22,12 +22,16 @@ pub fn parse(source: &str) -> Result<Spec, Diagnostic> {
     pest::set_error_detail(true);
     let mut pairs = BdParser::parse(Rule::spec, source).map_err(|e| syntax_error(e, source))?;
     let spec = pairs.next().expect("the spec rule always yields one pair");
-    let items = spec
+    let pairs: Vec<Pair<Rule>> = spec
         .into_inner()
         .filter(|p| p.as_rule() != Rule::EOI)
-        .map(item)
-        .collect::<Result<_, _>>()?;
-    Ok(Spec { items })
+        .collect();
+    let item_spans = pairs
+        .iter()
+        .map(|p| trim_trivia(source, span_of(p)))
+        .collect();
+    let items = pairs.into_iter().map(item).collect::<Result<_, _>>()?;
+    Ok(Spec { items, item_spans })
 }
 
 /// Refuses input that nests deeper than [`MAX_DEPTH`] before the recursive
@@ -194,6 +198,26 @@ fn describe(rule: Rule) -> Option<&'static str> {
         Rule::range_op => "`..`",
         _ => return None,
     })
+}
+
+/// `span` without the whitespace and comments at its end: pest's span of a
+/// rule that ends in an optional or repeated part runs over the trivia it
+/// skipped looking for it.
+pub fn trim_trivia(source: &str, span: Span) -> Span {
+    let mut end = span.end.min(source.len());
+    loop {
+        let text = &source[span.start..end];
+        let trimmed = text.trim_end();
+        let line_start = trimmed.rfind('\n').map_or(0, |n| n + 1);
+        let cut = match trimmed[line_start..].find('#') {
+            Some(hash) => line_start + hash,
+            None => trimmed.len(),
+        };
+        if cut == text.len() {
+            return Span::new(span.start, span.start + cut);
+        }
+        end = span.start + cut;
+    }
 }
 
 fn span_of(p: &Pair<Rule>) -> Span {
