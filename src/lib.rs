@@ -8,6 +8,7 @@ pub mod env;
 pub mod fsio;
 pub mod ir;
 pub mod lang;
+pub mod lsp;
 pub mod schema;
 pub mod score;
 pub mod suggest;

@@ -7,6 +7,7 @@ pub mod envs;
 pub mod eval;
 pub mod explain;
 pub mod fmt;
+pub mod lsp;
 pub mod rollout;
 pub mod score;
 pub mod train;
@@ -30,6 +31,8 @@ pub enum Command {
     Explain(explain::ExplainArgs),
     /// Rewrite `.bd` specs in the canonical layout (`--check`: only report, with a diff).
     Fmt(fmt::FmtArgs),
+    /// Serve the Language Server Protocol over stdio for `.bd` files (docs/editors.md).
+    Lsp(lsp::LspArgs),
     /// Evaluate a spec's BDs exactly on every episode of a trajectory file.
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
@@ -48,6 +51,7 @@ impl Cli {
             Command::Check(a) => check::run(a),
             Command::Explain(a) => explain::run(a),
             Command::Fmt(a) => fmt::run(a),
+            Command::Lsp(a) => lsp::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
             Command::Envs(a) => envs::run(a),

@@ -297,6 +297,15 @@ impl Builder {
         &self.nodes[id.index()]
     }
 
+    /// How many nodes are interned so far.
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
     /// The folded value of a constant node.
     pub fn const_value(&self, id: Id) -> Option<Vec<f64>> {
         match &self.node(id).term {

@@ -23,6 +23,11 @@ pub struct Checked {
     pub source: String,
     pub program: Option<Program>,
     pub diagnostics: Vec<Diagnostic>,
+    /// The syntax tree, when the source parsed.
+    pub spec: Option<ast::Spec>,
+    /// What the checker resolved and inferred where (empty when the source
+    /// did not parse or its schema did not resolve): for editors.
+    pub index: check::Index,
 }
 
 impl Checked {
@@ -58,6 +63,8 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
                 source,
                 program: None,
                 diagnostics: vec![d],
+                spec: None,
+                index: check::Index::default(),
             }
         }
     }
@@ -66,10 +73,13 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
 /// Checks a spec's source text.
 pub fn check_source(source: &str) -> Checked {
     let run = || match parse::parse(source) {
-        Err(d) => (None, vec![d]),
-        Ok(spec) => check::check(&spec),
+        Err(d) => (None, vec![d], None, check::Index::default()),
+        Ok(spec) => {
+            let (program, diagnostics, index) = check::check_indexed(&spec);
+            (program, diagnostics, Some(spec), index)
+        }
     };
-    let (program, diagnostics) = std::thread::scope(|s| {
+    let (program, diagnostics, spec, index) = std::thread::scope(|s| {
         std::thread::Builder::new()
             .name("bd-front-end".into())
             .stack_size(FRONT_END_STACK)
@@ -82,5 +92,7 @@ pub fn check_source(source: &str) -> Checked {
         source: source.to_string(),
         program,
         diagnostics,
+        spec,
+        index,
     }
 }

@@ -7,7 +7,7 @@ use crate::diag::{did_you_mean, Diagnostic};
 use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
 use crate::lang::ast::{Arg, Ident, Span};
 
-const POINTWISE: &[(&str, usize)] = &[
+pub(crate) const POINTWISE: &[(&str, usize)] = &[
     ("log", 1),
     ("exp", 1),
     ("sqrt", 1),
@@ -20,7 +20,7 @@ const POINTWISE: &[(&str, usize)] = &[
     ("dot", 2),
     ("prev", 2),
 ];
-const AGGREGATES: &[&str] = &[
+pub(crate) const AGGREGATES: &[&str] = &[
     "sum",
     "count",
     "mean",

@@ -8,7 +8,7 @@ use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
 use crate::schema::StreamType;
 
 impl Checker {
-    pub(super) fn expr(&mut self, e: &Expr) -> Option<Id> {
+    pub(super) fn lower_expr(&mut self, e: &Expr) -> Option<Id> {
         match &e.kind {
             ExprKind::Number(v) => Some(self.constant_node(vec![*v], Ty::NUMBER, e.span)),
             ExprKind::Bool(b) => Some(self.constant_node(vec![*b as u8 as f64], Ty::BOOL, e.span)),

@@ -6,9 +6,12 @@
 //! reported and poisons only the expression containing it (`None`), so one
 //! run reports every independent error.
 
-mod calls;
+pub(crate) mod calls;
 mod expr;
+mod index;
 mod schema;
+
+pub use index::{BdInfo, Def, DefKind, Facts, Index, Ref};
 
 use super::ast::{self, Item, Normalization, Span, Spec};
 use crate::diag::codes::Code;
@@ -43,14 +46,22 @@ pub(crate) struct Checker {
     seen: HashSet<(Code, Span, String)>,
     /// The aggregates whose argument is being lowered (innermost last).
     aggregate_ctx: Vec<(String, Span)>,
+    /// Definitions, uses and facts by position, for editors.
+    index: index::Recorder,
 }
 
 /// Checks a parsed spec. Returns the program when there is no error, and
 /// every diagnostic (warnings included) either way.
 pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
+    let (program, diags, _) = check_indexed(spec);
+    (program, diags)
+}
+
+/// [`check`], with the side table of what was resolved and inferred where.
+pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
     let mut diags = Vec::new();
     let Some(schema) = schema::resolve(spec, &mut diags) else {
-        return (None, diags);
+        return (None, diags, Index::default());
     };
     let mut c = Checker {
         b: Builder::default(),
@@ -59,7 +70,12 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
         diags,
         seen: HashSet::new(),
         aggregate_ctx: Vec::new(),
+        index: index::Recorder::default(),
     };
+    for s in &c.schema.streams {
+        let span = declared_stream(spec, &s.name);
+        c.index.define(&s.name, DefKind::Stream, span, None);
+    }
     for (i, s) in c.schema.streams.iter().enumerate() {
         c.scope.insert(
             s.name.clone(),
@@ -115,7 +131,17 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
                     continue;
                 }
                 bd_names.insert(decl.name.name.clone(), decl.name.span);
+                let def = c
+                    .index
+                    .define(&decl.name.name, DefKind::Bd, Some(decl.name.span), None);
+                let before = bds.len();
                 c.bd(decl, &mut bds);
+                if let Some(first) = bds.get(before) {
+                    let width = c.b.node(first.value).ty.width();
+                    let dim = (bds.len() - before) * width;
+                    c.index
+                        .bd(def, first.value, dim, first.normalized, first.raw);
+                }
             }
         }
     }
@@ -142,6 +168,7 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
                 .help("remove it, or use it in a BD"),
         );
     }
+    let index = c.finish_index();
     let Checker {
         b,
         schema,
@@ -150,7 +177,18 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
     } = c;
     diags.sort_by_key(|d| (d.span.start, d.code));
     let ok = !diags.iter().any(|d| d.is_error());
-    (ok.then(|| b.finish(schema, bds)), diags)
+    (ok.then(|| b.finish(schema, bds)), diags, index)
+}
+
+/// Where a `streams { }` block declares `name`.
+fn declared_stream(spec: &Spec, name: &str) -> Option<Span> {
+    spec.items.iter().find_map(|i| match i {
+        Item::Streams { decls, .. } => decls
+            .iter()
+            .find(|d| d.name.name == name)
+            .map(|d| d.name.span),
+        _ => None,
+    })
 }
 
 fn spec_end(spec: &Spec) -> usize {
@@ -167,6 +205,21 @@ fn spec_end(spec: &Spec) -> usize {
 }
 
 impl Checker {
+    /// Lowers an expression, noting the name it uses and the facts of the
+    /// term for the side table.
+    fn expr(&mut self, e: &ast::Expr) -> Option<Id> {
+        if let ast::ExprKind::Name(id) = &e.kind {
+            if let Some(binding) = self.scope.get(&id.name).map(|e| e.binding) {
+                self.note_use(&id.name, id.span, binding);
+            }
+        }
+        let out = self.lower_expr(e);
+        if let Some(id) = out {
+            self.index.term(e.span, id);
+        }
+        out
+    }
+
     /// Records a diagnostic once (family instances re-check the same source).
     fn error(&mut self, d: Diagnostic) {
         if self.seen.insert((d.code, d.span, d.message.clone())) {
@@ -194,6 +247,12 @@ impl Checker {
             self.error(d);
             return;
         }
+        let (kind, value) = match binding {
+            Binding::Const(id) => (DefKind::Const, Some(id)),
+            Binding::Let(id) => (DefKind::Let, Some(id)),
+            _ => (DefKind::FamilyIndex, None),
+        };
+        self.index.define(&name.name, kind, Some(name.span), value);
         let used = name.name.starts_with('_');
         self.scope.insert(
             name.name.clone(),
@@ -229,6 +288,12 @@ impl Checker {
             self.define(&family.var, Binding::Index(0));
             return;
         }
+        self.index.define(
+            &family.var.name,
+            DefKind::FamilyIndex,
+            Some(family.var.span),
+            None,
+        );
         for j in family.lo..family.hi {
             self.scope.insert(
                 family.var.name.clone(),
@@ -265,6 +330,7 @@ impl Checker {
             }
         }
         self.scope.remove(&family.var.name);
+        self.index.forget(&family.var.name);
     }
 
     fn bd_instance(&mut self, decl: &ast::BdDecl, name: String) -> Option<Bd> {

@@ -122,17 +122,21 @@ pub fn number(v: f64) -> String {
 
 /// One stream declaration: `name: type`.
 pub fn stream_decl(d: &StreamDecl) -> String {
+    format!("{}: {}", d.name.name, stream_type(&d.ty))
+}
+
+/// A declared stream type: `number in [0, 1]`, `discrete { L, R }`.
+pub fn stream_type(ty: &StreamTypeAst) -> String {
     let bounds = |b: &Option<crate::schema::Bounds>| match b {
         None => String::new(),
         Some(b) => format!(" in [{}, {}]", number(b.lo), number(b.hi)),
     };
-    let ty = match &d.ty {
+    match ty {
         StreamTypeAst::Number(b) => format!("number{}", bounds(b)),
         StreamTypeAst::Bool => "bool".to_string(),
         StreamTypeAst::Vector { len, bounds: b } => format!("vector({len}){}", bounds(b)),
         StreamTypeAst::Discrete(names) => format!("discrete {{ {} }}", names_list(names)),
-    };
-    format!("{}: {ty}", d.name.name)
+    }
 }
 
 /// An item other than `streams` (whose layout spans lines) on one line.

@@ -15,7 +15,7 @@
 
 mod expr;
 
-pub use expr::{expr as format_expr, number};
+pub use expr::{expr as format_expr, number, stream_type};
 
 use crate::diag::codes::Code;
 use crate::diag::{Diagnostic, Span};

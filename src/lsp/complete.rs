@@ -1,0 +1,244 @@
+//! Completion: what may be written at the cursor, from the text before it.
+//!
+//! While a line is being typed the spec rarely parses, so the context is
+//! read from the text (after `has`, `==`, `in {`, `env`) and the names from
+//! the document's last resolved schema and the definitions written above.
+
+use super::document::Document;
+use crate::lang::check::calls::{AGGREGATES, POINTWISE};
+use crate::schema::{Schema, StreamType};
+use lsp_types::{CompletionItem, CompletionItemKind};
+
+/// Signatures of the built-in functions, for the completion detail.
+pub fn signature(f: &str) -> &'static str {
+    match f {
+        "log" => "log(x): natural logarithm, per entry",
+        "exp" => "exp(x)",
+        "sqrt" => "sqrt(x)",
+        "abs" => "abs(x)",
+        "log1p" => "log1p(x): log(1 + x)",
+        "sign" => "sign(x): -1, 0 or 1",
+        "norm" => "norm(v): Euclidean norm of a vector",
+        "softmax" => "softmax(v)",
+        "clamp" => "clamp(x, lo, hi)",
+        "dot" => "dot(u, v)",
+        "prev" => "prev(e, default): e at the previous step, default at t = 0",
+        "sum" => "sum(e [where p]): aggregate",
+        "count" => "count(p [where q]): aggregate, steps where p holds",
+        "mean" => "mean(e [where p]): aggregate, sum / count",
+        "min" => "min(e [where p]): aggregate; min(a, b): pointwise",
+        "max" => "max(e [where p]): aggregate; max(a, b): pointwise",
+        "var" => "var(e [where p]): aggregate, population variance",
+        "std" => "std(e [where p]): aggregate, sqrt(var)",
+        "first" => "first(e [where p]): aggregate",
+        "last" => "last(e [where p]): aggregate",
+        "changes" => "changes(e [where p]): aggregate, steps where e differs from the step before",
+        "discounted" => "discounted(e, gamma): aggregate, sum of gamma^t e_t",
+        _ => "",
+    }
+}
+
+const KEYWORDS: &[&str] = &[
+    "env",
+    "streams",
+    "const",
+    "let",
+    "bd",
+    "scale",
+    "normalize",
+    "in",
+    "where",
+    "if",
+    "then",
+    "else",
+    "and",
+    "or",
+    "not",
+    "has",
+    "true",
+    "false",
+];
+
+fn is_ident(b: u8) -> bool {
+    b.is_ascii_alphanumeric() || b == b'_'
+}
+
+/// The identifier that ends at `end` (after trailing blanks are skipped).
+fn word_before(text: &str, end: usize) -> (&str, usize) {
+    let trimmed = text[..end].trim_end();
+    let bytes = trimmed.as_bytes();
+    let mut start = bytes.len();
+    while start > 0 && is_ident(bytes[start - 1]) {
+        start -= 1;
+    }
+    (&trimmed[start..], start)
+}
+
+pub fn complete(doc: &Document, offset: usize) -> Vec<CompletionItem> {
+    let text = doc.text();
+    let (_, typed) = word_before(text, offset);
+    let typed = if text[..offset].ends_with(|c: char| c.is_whitespace()) {
+        offset
+    } else {
+        typed
+    };
+    let before = text[..typed].trim_end();
+    let schema = doc.schema.as_ref();
+    let has = word_before(before, before.len()).0 == "has";
+    if has || before.ends_with("==") || before.ends_with("!=") {
+        let op = if has { 3 } else { 2 };
+        let (stream, _) = word_before(before, before.len() - op);
+        return discrete_names(schema, stream, op == 3);
+    }
+    if let Some(stream) = inside_set(before) {
+        return discrete_names(schema, stream, false);
+    }
+    if word_before(before, before.len()).0 == "env" {
+        return crate::schema::builtins::builtin_names()
+            .into_iter()
+            .map(|n| item(n, CompletionItemKind::MODULE, "built-in schema"))
+            .collect();
+    }
+    general(doc, schema, typed)
+}
+
+/// In `e in { A, ` : the stream before `in`.
+fn inside_set(before: &str) -> Option<&str> {
+    let open = before.rfind('{')?;
+    if before[open..].contains('}') {
+        return None;
+    }
+    let head = before[..open].trim_end();
+    let (kw, at) = word_before(head, head.len());
+    (kw == "in").then(|| word_before(head, at).0)
+}
+
+/// The names a discrete stream's values can be tested against (`has` also
+/// takes the components of compound names, e.g. ALE's `UP` in `UPFIRE`).
+fn discrete_names(schema: Option<&Schema>, stream: &str, components: bool) -> Vec<CompletionItem> {
+    let Some(schema) = schema else {
+        return Vec::new();
+    };
+    let sets = schema.streams.iter().filter_map(|s| match &s.ty {
+        StreamType::Discrete(d) if s.name == stream || schema.stream(stream).is_none() => {
+            Some((s.name.as_str(), d))
+        }
+        _ => None,
+    });
+    let mut names: Vec<(String, String)> = Vec::new();
+    for (s, set) in sets {
+        let mut all: Vec<&String> = set.names.iter().collect();
+        if components {
+            all.extend(set.components.iter().flatten());
+        }
+        for n in all {
+            if !names.iter().any(|(m, _)| m == n) {
+                names.push((n.clone(), format!("a value of `{s}`")));
+            }
+        }
+    }
+    names
+        .into_iter()
+        .map(|(n, d)| item(&n, CompletionItemKind::ENUM_MEMBER, &d))
+        .collect()
+}
+
+fn general(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<CompletionItem> {
+    let mut out = Vec::new();
+    for s in schema.map(|s| s.streams.as_slice()).unwrap_or_default() {
+        out.push(item(
+            &s.name,
+            CompletionItemKind::FIELD,
+            &format!("stream: {}", s.ty.describe()),
+        ));
+    }
+    for (kw, name) in defined_above(doc.text(), offset) {
+        let kind = match kw {
+            "const" => CompletionItemKind::CONSTANT,
+            "let" => CompletionItemKind::VARIABLE,
+            _ => CompletionItemKind::PROPERTY,
+        };
+        out.push(item(name, kind, kw));
+    }
+    let functions = POINTWISE
+        .iter()
+        .map(|(n, _)| *n)
+        .chain(AGGREGATES.iter().copied());
+    for f in functions {
+        if !out.iter().any(|i| i.label == f) {
+            out.push(item(f, CompletionItemKind::FUNCTION, signature(f)));
+        }
+    }
+    out.push(item(
+        "len",
+        CompletionItemKind::VARIABLE,
+        "the episode's length (count(true))",
+    ));
+    out.push(item(
+        "t",
+        CompletionItemKind::VARIABLE,
+        "the step index, from 0",
+    ));
+    for k in KEYWORDS {
+        out.push(item(k, CompletionItemKind::KEYWORD, "keyword"));
+    }
+    out
+}
+
+/// `const`, `let` and `bd` names written before `offset`, in order (the
+/// language defines a name before its first use).
+fn defined_above(text: &str, offset: usize) -> Vec<(&'static str, &str)> {
+    let mut out = Vec::new();
+    for line in text[..offset].lines() {
+        let line = line.split('#').next().unwrap_or("");
+        let mut words = line.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'));
+        let mut prev = "";
+        for w in words.by_ref().filter(|w| !w.is_empty()) {
+            let kw = ["const", "let", "bd"].into_iter().find(|k| *k == prev);
+            if let Some(kw) = kw {
+                if !out.iter().any(|(_, n)| *n == w) {
+                    out.push((kw, w));
+                }
+            }
+            prev = w;
+        }
+    }
+    out
+}
+
+fn item(label: &str, kind: CompletionItemKind, detail: &str) -> CompletionItem {
+    CompletionItem {
+        label: label.to_string(),
+        kind: Some(kind),
+        detail: (!detail.is_empty()).then(|| detail.to_string()),
+        ..CompletionItem::default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_function_has_a_signature() {
+        for f in POINTWISE
+            .iter()
+            .map(|(n, _)| *n)
+            .chain(AGGREGATES.iter().copied())
+        {
+            assert!(signature(f).starts_with(&format!("{f}(")), "{f}");
+        }
+    }
+
+    #[test]
+    fn names_are_read_from_the_text_above() {
+        let text = "const k = 1 # let no\nlet a = 2\nbd b = a\nlet c = 3";
+        let at = text.find("let c").expect("c");
+        assert_eq!(
+            defined_above(text, at),
+            vec![("const", "k"), ("let", "a"), ("bd", "b")]
+        );
+        assert_eq!(inside_set("count(action in { LEFT, "), Some("action"));
+        assert_eq!(inside_set("streams { a: discrete {"), None);
+    }
+}
