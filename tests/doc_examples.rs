@@ -90,9 +90,7 @@ fn run(file: &'static str) -> usize {
             let rendered: String = c
                 .diagnostics
                 .iter()
-                .map(|d| {
-                    qsd::diag::render(d, "example", &c.source, qsd::diag::Style::PLAIN)
-                })
+                .map(|d| qsd::diag::render(d, "example", &c.source, qsd::diag::Style::PLAIN))
                 .collect();
             failures.push(format!(
                 "{}:{}: expected {:?}, got {:?}\n{}{rendered}",

@@ -8,8 +8,10 @@ use proptest::prelude::*;
 use qsd::diag::codes::Code;
 use std::time::{Duration, Instant};
 
-/// Generous for a debug build on a busy machine; real specs take milliseconds.
-const BOUND: Duration = Duration::from_secs(2);
+/// A hang detector, not a speed claim: real specs take milliseconds, but a
+/// 60 KB literal parses in ~2.5 s in a debug build on a machine loaded 5x
+/// over its cores (pest's generated parser is unoptimized there).
+const BOUND: Duration = Duration::from_secs(10);
 
 fn check_in_time(bytes: &[u8]) -> qsd::lang::Checked {
     let start = Instant::now();
@@ -167,6 +169,10 @@ fn assert_refused(what: &str, body: String) {
 
 const DEEP: usize = 100_000;
 
+/// Chains whose terms are long: 40 000 of them stay under the 1 MiB spec
+/// limit (`qsd::lang::limits::MAX_SPEC_BYTES`), so the depth guard is what refuses them.
+const DEEP_CHAIN: usize = 40_000;
+
 #[test]
 fn deep_parentheses() {
     assert_refused(
@@ -195,7 +201,7 @@ fn deep_calls() {
 fn deep_if_chain() {
     assert_refused(
         "if",
-        format!("{}len{}", "if true then 1 else ".repeat(DEEP), ""),
+        format!("{}len{}", "if true then 1 else ".repeat(DEEP_CHAIN), ""),
     );
 }
 
@@ -230,7 +236,7 @@ fn long_flat_chains() {
             "x_velocity"
         };
         let chain = |n: usize| vec![term; n].join(&format!(" {op} "));
-        assert_refused(op, format!("mean({})", chain(DEEP)));
+        assert_refused(op, format!("mean({})", chain(DEEP_CHAIN)));
         if op != "<" {
             let src = format!("env mujoco/hopper\nbd flat = count({})\n", chain(200));
             let c = check_in_time(src.as_bytes());

@@ -1,7 +1,7 @@
 //! `qsd check SPEC...`: validate specs, list their BDs and accumulators.
 
-use crate::ir::{Interval, Program, Term};
 use crate::diag::{self, Style};
+use crate::ir::{Interval, Program, Term};
 use crate::lang::{self, Checked};
 use clap::{Args, ValueEnum};
 use std::io::IsTerminal;
@@ -44,7 +44,7 @@ pub fn run(args: CheckArgs) -> ExitCode {
     };
     for path in &args.specs {
         let file = path.display().to_string();
-        let bytes = match std::fs::read(path) {
+        let bytes = match lang::read_spec(path) {
             Ok(b) => b,
             Err(e) => {
                 eprintln!("error: cannot read `{file}`: {e}");
@@ -66,9 +66,8 @@ pub fn run(args: CheckArgs) -> ExitCode {
         match args.format {
             Format::Json => json.push(to_json(&file, &checked, !failed)),
             Format::Human => {
-                for d in &checked.diagnostics {
-                    eprint!("{}", diag::render(d, &file, &checked.source, style));
-                }
+                let all = &checked.diagnostics;
+                eprint!("{}", diag::render_all(all, &file, &checked.source, style));
                 match (&checked.program, failed) {
                     (Some(p), false) => print!("{}", summary(&file, p)),
                     _ => eprintln!("{file}: invalid ({})", counts(&checked)),
@@ -173,6 +172,11 @@ fn to_json(file: &str, c: &Checked, ok: bool) -> serde_json::Value {
         ),
         None => (vec![], vec![]),
     };
-    let diagnostics: Vec<_> = c.diagnostics.iter().map(|d| d.to_json(&c.source)).collect();
-    serde_json::json!({"file": file, "ok": ok, "bds": bds, "accumulators": accs, "diagnostics": diagnostics})
+    // The same cap as the human output: `omitted` counts the rest.
+    let diagnostics: Vec<_> = (c.diagnostics.iter().take(diag::MAX_REPORTED))
+        .map(|d| d.to_json(&c.source))
+        .collect();
+    let omitted = c.diagnostics.len() - diagnostics.len();
+    serde_json::json!({"file": file, "ok": ok, "bds": bds, "accumulators": accs,
+        "diagnostics": diagnostics, "omitted": omitted})
 }

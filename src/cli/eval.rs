@@ -31,7 +31,7 @@ pub fn run(args: EvalArgs) -> ExitCode {
         width: 100,
     };
     let file = args.spec.display().to_string();
-    let bytes = match std::fs::read(&args.spec) {
+    let bytes = match crate::lang::read_spec(&args.spec) {
         Ok(b) => b,
         Err(e) => {
             eprintln!("error: cannot read `{file}`: {e}");
@@ -40,9 +40,11 @@ pub fn run(args: EvalArgs) -> ExitCode {
     };
     let checked = crate::lang::check_bytes(&bytes);
     let Some(program) = checked.program else {
-        for d in checked.diagnostics.iter().filter(|d| d.is_error()) {
-            eprint!("{}", diag::render(d, &file, &checked.source, style));
-        }
+        let errors = checked.diagnostics.iter().filter(|d| d.is_error());
+        eprint!(
+            "{}",
+            diag::render_all(errors, &file, &checked.source, style)
+        );
         eprintln!("{file}: invalid spec; run `qsd check {file}` for details");
         return ExitCode::from(1);
     };

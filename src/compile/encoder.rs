@@ -20,8 +20,8 @@ use super::kernel::{Fault, State};
 use super::plan::Plan;
 use super::unit::UnitProgram;
 use super::EvalError;
-use crate::ir::{AccKind, Program};
 use crate::diag::codes::Code;
+use crate::ir::{AccKind, Program};
 use std::sync::Arc;
 
 #[derive(Debug, Clone)]

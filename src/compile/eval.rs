@@ -4,8 +4,8 @@
 use super::kernel::{Fault, State};
 use super::plan::{Plan, CHUNK};
 use super::EvalError;
-use crate::ir::{Id, Level, Program, Term};
 use crate::diag::codes::Code;
+use crate::ir::{Id, Level, Program, Term};
 use rayon::prelude::*;
 use std::sync::Arc;
 

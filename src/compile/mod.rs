@@ -19,8 +19,8 @@ pub mod unit;
 pub use encoder::Encoder;
 pub use eval::{Batch, Column, ColumnRef, Evaluator};
 
-use crate::diag::Span;
 use crate::diag::codes::Code;
+use crate::diag::Span;
 use crate::diag::{self, Diagnostic, Style};
 
 /// A run-time failure: bad input, or a BD that could not be computed on an episode.

@@ -113,6 +113,13 @@ codes! {
         "A run-time error: `mean`, `min`, `max`, `first`, `last`, `var` and `std` have no value \
          over zero steps, and on some episode the `where` filter selected none. Widen the filter, \
          or use `sum`/`count`, which are 0 over no steps.";
+    Limit = "bd::limit", Error, "the spec exceeds a size limit",
+        "The front end bounds what a spec may ask for, so that no small file can make qsd \
+         allocate without bound: a spec file of at most 1 MiB, vector streams of at most \
+         10,000 entries, at most 10,000 BDs (index families expanded), and at most 65,536 \
+         values per step across the spec's expressions (the sum of their widths: the \
+         evaluator keeps a chunk of steps of each). Real specs stay far below each; the \
+         report names the one exceeded. See docs/language.md, \"Limits\".";
     NoBd = "bd::no-bd", Error, "the spec defines no BD",
         "A spec must define at least one `bd NAME = expr`.";
     MaybeUndefined = "bd::maybe-undefined", Warning, "an operation may be undefined on the inferred range",

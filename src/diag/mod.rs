@@ -5,7 +5,10 @@
 //! [`Diagnostic::to_json`] into the `--format json` objects.
 
 pub mod codes;
+mod plain;
 mod span;
+
+pub use plain::{clip, MAX_DRAWN_LINE, MAX_DRAWN_LINES};
 
 pub use span::Span;
 
@@ -155,8 +158,64 @@ impl miette::Diagnostic for Report<'_> {
     }
 }
 
-/// Renders one diagnostic as a miette report over `source` (named `file`).
+/// Longest message, label or help text (in bytes) a report prints: they
+/// quote names from the source, which may be as long as the file.
+pub const MAX_TEXT: usize = 500;
+
+/// Most diagnostics reported per file; the rest are counted in one line.
+/// A hand-written spec with more than a few dozen errors has one cause
+/// (a missing `env`, a renamed stream) that the first ones show.
+pub const MAX_REPORTED: usize = 50;
+
+/// Renders one diagnostic over `source` (named `file`): a miette report, or
+/// a plain one with a bounded excerpt where miette cannot draw the snippet
+/// (very long lines, huge spans; see `plain`). Never panics and never prints
+/// more than a few kilobytes, whatever the input.
 pub fn render(diag: &Diagnostic, file: &str, source: &str, style: Style) -> String {
+    let clipped = Diagnostic {
+        message: plain::clip(&diag.message, MAX_TEXT).into_owned(),
+        label: plain::clip(&diag.label, MAX_TEXT).into_owned(),
+        related: (diag.related.iter())
+            .map(|(s, l)| (*s, plain::clip(l, MAX_TEXT).into_owned()))
+            .collect(),
+        help: (diag.help.as_deref()).map(|h| plain::clip(h, MAX_TEXT).into_owned()),
+        ..diag.clone()
+    };
+    if !plain::fits_miette(&clipped, source) {
+        return plain::render(&clipped, file, source);
+    }
+    render_miette(&clipped, file, source, style)
+}
+
+/// Renders the diagnostics of one file, at most [`MAX_REPORTED`] of them,
+/// then one line counting the rest.
+pub fn render_all<'a>(
+    diags: impl IntoIterator<Item = &'a Diagnostic>,
+    file: &str,
+    source: &str,
+    style: Style,
+) -> String {
+    let (mut out, mut errors, mut warnings) = (String::new(), 0, 0);
+    for (i, d) in diags.into_iter().enumerate() {
+        if i < MAX_REPORTED {
+            out.push_str(&render(d, file, source, style));
+        } else if d.is_error() {
+            errors += 1;
+        } else {
+            warnings += 1;
+        }
+    }
+    if errors + warnings > 0 {
+        out.push_str(&format!(
+            "… and {} more in {file} ({errors} errors, {warnings} warnings): \
+             fix the first ones and check again\n",
+            errors + warnings
+        ));
+    }
+    out
+}
+
+fn render_miette(diag: &Diagnostic, file: &str, source: &str, style: Style) -> String {
     let theme = if style.color {
         GraphicalTheme::unicode()
     } else {
@@ -169,8 +228,8 @@ pub fn render(diag: &Diagnostic, file: &str, source: &str, style: Style) -> Stri
     };
     let mut out = String::new();
     if handler.render_report(&mut out, &report).is_err() {
-        // Rendering into a String cannot fail short of a formatter bug; keep the message anyway.
-        out = format!("{}: {}\n", diag.code.id(), diag.message);
+        // Rendering into a String cannot fail short of a formatter bug; keep the report anyway.
+        out = plain::render(diag, file, source);
     }
     out
 }

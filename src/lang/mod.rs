@@ -9,10 +9,11 @@
 
 pub mod ast;
 pub mod check;
+pub mod limits;
 pub mod parse;
 
-use crate::ir::Program;
 use crate::diag::Diagnostic;
+use crate::ir::Program;
 
 /// The result of checking one spec: the program when it has no error, and
 /// every diagnostic in source order.
@@ -38,8 +39,22 @@ impl Checked {
 /// threads get 2 MiB by default).
 const FRONT_END_STACK: usize = 64 << 20;
 
+/// Reads a spec file, at most one byte past [`limits::MAX_SPEC_BYTES`]:
+/// enough for [`check_bytes`] to refuse a larger one without reading it all.
+pub fn read_spec(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(limits::MAX_SPEC_BYTES as u64 + 1)
+        .read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
 /// Checks a spec given as raw bytes (a file's contents).
 pub fn check_bytes(bytes: &[u8]) -> Checked {
+    if bytes.len() > limits::MAX_SPEC_BYTES {
+        return too_large(String::from_utf8_lossy(&bytes[..limits::MAX_SPEC_BYTES]).into_owned());
+    }
     match std::str::from_utf8(bytes) {
         Ok(s) => check_source(s),
         Err(e) => {
@@ -47,7 +62,7 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
             let source = String::from_utf8_lossy(bytes).into_owned();
             // Map the byte offset into the lossy text: everything before it is unchanged.
             let d = Diagnostic::new(
-                codes::Code::InvalidUtf8,
+                crate::diag::codes::Code::InvalidUtf8,
                 ast::Span::new(at, at + 1),
                 format!("invalid UTF-8 at byte {at}"),
             )
@@ -62,8 +77,35 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
     }
 }
 
+/// A spec past the size limit: one `bd::limit` error at its start, and
+/// (a prefix of) its text for rendering.
+fn too_large(source: String) -> Checked {
+    let d = Diagnostic::new(
+        crate::diag::codes::Code::Limit,
+        ast::Span::new(0, 0),
+        format!(
+            "the spec is larger than the limit of {} bytes",
+            limits::MAX_SPEC_BYTES
+        ),
+    )
+    .label("the file is larger than 1 MiB")
+    .help("a spec this large is machine-written: split it, or use index families");
+    Checked {
+        source,
+        program: None,
+        diagnostics: vec![d],
+    }
+}
+
 /// Checks a spec's source text.
 pub fn check_source(source: &str) -> Checked {
+    if source.len() > limits::MAX_SPEC_BYTES {
+        let mut end = limits::MAX_SPEC_BYTES;
+        while !source.is_char_boundary(end) {
+            end -= 1;
+        }
+        return too_large(source[..end].to_string());
+    }
     let run = || match parse::parse(source) {
         Err(d) => (None, vec![d]),
         Ok(spec) => check::check(&spec),

@@ -12,9 +12,9 @@ use super::rundir::{self, AgentState, Lock, State};
 use super::schedule::lambdas;
 use super::TrainError;
 use crate::compile::{Encoder, Evaluator};
+use crate::diag::{self, Style};
 use crate::diversity::Matrix;
 use crate::env;
-use crate::diag::{self, Style};
 use crate::score::{ArchiveWriter, Record};
 use rayon::prelude::*;
 use std::collections::VecDeque;
@@ -99,19 +99,15 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     // --- the spec, the env, the measure -------------------------------------
     let bd_path = loaded.bd_path();
     let bd_file = bd_path.display().to_string();
-    let bytes = std::fs::read(&bd_path).map_err(|e| {
+    let bytes = crate::lang::read_spec(&bd_path).map_err(|e| {
         TrainError::Io(format!("{}: cannot read the BD spec (`bd:`): {e}", bd_file))
     })?;
     let checked = crate::lang::check_bytes(&bytes);
     let program = match (&checked.program, checked.has_errors()) {
         (Some(p), false) => p.clone(),
         _ => {
-            let text: String = checked
-                .diagnostics
-                .iter()
-                .filter(|d| d.is_error())
-                .map(|d| diag::render(d, &bd_file, &checked.source, Style::PLAIN))
-                .collect();
+            let errors = checked.diagnostics.iter().filter(|d| d.is_error());
+            let text = diag::render_all(errors, &bd_file, &checked.source, Style::PLAIN);
             return Err(TrainError::Spec(text));
         }
     };

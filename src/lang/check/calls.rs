@@ -2,10 +2,10 @@
 //! streamability rule.
 
 use super::Checker;
-use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
-use crate::lang::ast::{Arg, Ident, Span};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::ir::{AccKind, Elem, Id, Interval, Level, Op1, Op2, Term, Ty, F64};
+use crate::lang::ast::{Arg, Ident, Span};
 
 const POINTWISE: &[(&str, usize)] = &[
     ("log", 1),
@@ -137,12 +137,12 @@ impl Checker {
         self.join(&parts)?;
         let op1 = |op| self_unary(op);
         match f {
-            "min" => Some(self.binary(Op2::Min, ids[0], ids[1], span)),
-            "max" => Some(self.binary(Op2::Max, ids[0], ids[1], span)),
-            "dot" => Some(self.binary(Op2::Dot, ids[0], ids[1], span)),
+            "min" => self.binary(Op2::Min, ids[0], ids[1], span),
+            "max" => self.binary(Op2::Max, ids[0], ids[1], span),
+            "dot" => self.binary(Op2::Dot, ids[0], ids[1], span),
             "clamp" => {
-                let lower = self.binary(Op2::Max, ids[0], ids[1], span);
-                Some(self.binary(Op2::Min, lower, ids[2], span))
+                let lower = self.binary(Op2::Max, ids[0], ids[1], span)?;
+                self.binary(Op2::Min, lower, ids[2], span)
             }
             _ => self.unary(op1(f), ids[0], span),
         }

@@ -1,10 +1,10 @@
 //! Lowering expressions: types, levels, broadcasting, folding and ranges.
 
 use super::{Binding, Checker};
-use crate::ir::{ops, Elem, Id, Interval, Level, Op1, Op2, Term, Ty};
-use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::ir::{ops, Elem, Id, Interval, Level, Op1, Op2, Term, Ty};
+use crate::lang::ast::{BinOp, Expr, ExprKind, Ident, Span, UnOp};
 use crate::schema::StreamType;
 
 impl Checker {
@@ -202,6 +202,7 @@ impl Checker {
         if let Some(entry) = self.scope.get_mut(&id.name) {
             entry.used = true;
             return Some(match entry.binding {
+                Binding::Invalid => return None,
                 Binding::Const(n) | Binding::Let(n) | Binding::Value(n) => n,
                 Binding::Index(j) => self.constant_node(vec![j as f64], Ty::NUMBER, id.span),
                 Binding::Stream(s) => self.stream(s, id.span),
@@ -261,9 +262,12 @@ impl Checker {
                 vec![Interval::new(0.0, (set.names.len() as f64 - 1.0).max(0.0))],
             ),
         };
-        self.b
-            .intern(Term::Stream(s), ty, Level::Step, span, range)
-            .0
+        let (id, new) = self.b.intern(Term::Stream(s), ty, Level::Step, span, range);
+        if new {
+            // Over the limit the error is recorded and the spec fails; the node stays valid.
+            self.count_cells(ty.width(), span);
+        }
+        id
     }
 
     fn discrete_operand(&mut self, a: &Expr, what: &str) -> Option<(usize, Id)> {
@@ -437,11 +441,12 @@ impl Checker {
         }
         self.widths(&[(a_id, a.span), (b_id, b.span)])?;
         self.join(&[(a_id, a.span), (b_id, b.span)])?;
-        Some(self.binary(op2, a_id, b_id, span))
+        self.binary(op2, a_id, b_id, span)
     }
 
-    /// Builds `a op b` for operands already checked to fit together.
-    pub(super) fn binary(&mut self, op: Op2, a: Id, b: Id, span: Span) -> Id {
+    /// Builds `a op b` for operands already checked to fit together; `None`
+    /// when they are constants whose result is not finite (reported by `mk`).
+    pub(super) fn binary(&mut self, op: Op2, a: Id, b: Id, span: Span) -> Option<Id> {
         let (na, nb) = (self.b.node(a), self.b.node(b));
         let level = na.level.max(nb.level);
         let width = na.ty.vector.or(nb.ty.vector);
@@ -478,13 +483,9 @@ impl Checker {
                 .map(|i| op.range(self.entry_range(a, i), self.entry_range(b, i)))
                 .collect()
         };
-        // Folding can fail only for constants, which `mk` reports; fall back to the term itself.
+        // No fallback node when folding fails: a constant-level term that is not a
+        // `Term::Const` would reach the fold of every larger constant around it.
         self.mk(Term::Binary(op, a, b), ty, level, span, range)
-            .unwrap_or_else(|| {
-                self.b
-                    .intern(Term::Binary(op, a, b), ty, level, span, vec![Interval::ALL])
-                    .0
-            })
     }
 
     pub(super) fn unary(&mut self, op: Op1, a: Id, span: Span) -> Option<Id> {
@@ -604,7 +605,7 @@ impl Checker {
     ) -> Option<Id> {
         if level == Level::Const && !matches!(term, Term::Const(_)) {
             let values = self.fold(&term, ty.width());
-            if values.iter().any(|v| !v.is_finite()) {
+            let Some(values) = values.filter(|v| v.iter().all(|x| x.is_finite())) else {
                 self.error(
                     Diagnostic::new(
                         Code::ConstEval,
@@ -612,14 +613,20 @@ impl Checker {
                         "this constant evaluates to NaN or infinity",
                     )
                     .label("not finite")
-                    .help("check for a division by zero or a logarithm of a non-positive number"),
+                    .help(
+                        "check for a division by zero, a logarithm of a non-positive number \
+                         or an overflow (a product or power past 1.8e308)",
+                    ),
                 );
                 return None;
-            }
+            };
             return Some(self.constant_node(values, ty, span));
         }
         let (id, new) = self.b.intern(term, ty, level, span, range);
         if new {
+            if !self.count_cells(ty.width(), span) {
+                return None;
+            }
             self.warn_undefined(id);
         }
         Some(id)
@@ -653,15 +660,16 @@ impl Checker {
         }
     }
 
-    /// The value of a term whose operands are all constants.
-    fn fold(&self, term: &Term, width: usize) -> Vec<f64> {
-        let val = |id: Id| {
-            self.b
-                .const_value(id)
-                .expect("operands of a constant term are constants")
-        };
+    /// The value of a term whose operands are all constants (`Term::Const`
+    /// nodes, as `mk` leaves every constant-level term); `None` if one is not.
+    fn fold(&self, term: &Term, width: usize) -> Option<Vec<f64>> {
+        let children = term.children();
+        if children.iter().any(|&id| self.b.const_value(id).is_none()) {
+            return None;
+        }
+        let val = |id: Id| self.b.const_value(id).unwrap_or_default();
         let at = |v: &[f64], i: usize| v[if v.len() == 1 { 0 } else { i }];
-        match term {
+        let values = match term {
             Term::Unary(op, a) => {
                 let a = val(*a);
                 let mut out = vec![0.0; width];
@@ -689,8 +697,10 @@ impl Checker {
             Term::Index(a, i) => vec![val(*a)[*i]],
             Term::Slice(a, lo, hi) => val(*a)[*lo..*hi].to_vec(),
             Term::Pack(xs) => xs.iter().map(|x| val(*x)[0]).collect(),
-            t => unreachable!("not a constant term: {t:?}"),
-        }
+            // Streams, `t`, `prev` and aggregates are never constant-level.
+            _ => return None,
+        };
+        Some(values)
     }
 }
 

@@ -11,6 +11,7 @@ mod expr;
 mod schema;
 
 use super::ast::{self, Item, Normalization, Span, Spec};
+use super::limits;
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
 use crate::ir::{Bd, Builder, Elem, Id, Interval, Level, Program, Term, Ty, F64};
@@ -26,6 +27,9 @@ enum Binding {
     Index(i64),
     /// `x` inside `normalize`.
     Value(Id),
+    /// A `const` or `let` whose definition has an error, reported there:
+    /// its uses are poisoned without a second, misleading "unknown name".
+    Invalid,
 }
 
 #[derive(Debug)]
@@ -43,6 +47,8 @@ pub(crate) struct Checker {
     seen: HashSet<(Code, Span, String)>,
     /// The aggregates whose argument is being lowered (innermost last).
     aggregate_ctx: Vec<(String, Span)>,
+    /// Sum of the widths of the non-constant nodes so far (`limits::MAX_CELLS`).
+    cells: usize,
 }
 
 /// Checks a parsed spec. Returns the program when there is no error, and
@@ -59,6 +65,7 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
         diags,
         seen: HashSet::new(),
         aggregate_ctx: Vec::new(),
+        cells: 0,
     };
     for (i, s) in c.schema.streams.iter().enumerate() {
         c.scope.insert(
@@ -76,29 +83,28 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
         match item {
             Item::Env(_) | Item::Streams { .. } => {}
             Item::Const { name, value } => {
-                if let Some(id) = c.expr(value) {
-                    if c.b.node(id).level != Level::Const {
-                        c.error(
-                            Diagnostic::new(
-                                Code::NotConstant,
-                                value.span,
-                                format!("`const {}` is not a compile-time constant", name.name),
-                            )
-                            .label("depends on the trajectory")
-                            .help(format!(
-                                "use `let {} = ...` for values computed from streams",
-                                name.name
-                            )),
-                        );
-                    } else {
-                        c.define(name, Binding::Const(id));
-                    }
+                let id = c.expr(value);
+                if id.is_some_and(|id| c.b.node(id).level != Level::Const) {
+                    c.error(
+                        Diagnostic::new(
+                            Code::NotConstant,
+                            value.span,
+                            format!("`const {}` is not a compile-time constant", name.name),
+                        )
+                        .label("depends on the trajectory")
+                        .help(format!(
+                            "use `let {} = ...` for values computed from streams",
+                            name.name
+                        )),
+                    );
+                    c.define(name, Binding::Invalid);
+                } else {
+                    c.define(name, id.map_or(Binding::Invalid, Binding::Const));
                 }
             }
             Item::Let { name, value } => {
-                if let Some(id) = c.expr(value) {
-                    c.define(name, Binding::Let(id));
-                }
+                let id = c.expr(value);
+                c.define(name, id.map_or(Binding::Invalid, Binding::Let));
             }
             Item::Bd(decl) => {
                 if let Some(first) = bd_names.get(&decl.name.name) {
@@ -205,8 +211,65 @@ impl Checker {
         );
     }
 
+    /// Counts a new non-constant node of `width` values; false (and one
+    /// `bd::limit` error) once the program holds more than `MAX_CELLS`.
+    fn count_cells(&mut self, width: usize, span: Span) -> bool {
+        self.cells += width;
+        if self.cells <= limits::MAX_CELLS {
+            return true;
+        }
+        if self.cells - width <= limits::MAX_CELLS {
+            self.error(limits::exceeded(
+                span,
+                "the number of values per step across the spec's expressions",
+                self.cells,
+                limits::MAX_CELLS,
+                "slice or index wide vectors before computing with them, \
+                 or split the spec",
+            ));
+        }
+        false
+    }
+
+    /// Whether `n` more BDs fit in `MAX_BDS` after the `have` so far; reports
+    /// the limit at `span` when they do not.
+    fn bds_fit(&mut self, have: usize, n: usize, span: Span) -> bool {
+        if have.saturating_add(n) <= limits::MAX_BDS {
+            return true;
+        }
+        self.error(limits::exceeded(
+            span,
+            "the number of BDs (index families expanded)",
+            have.saturating_add(n),
+            limits::MAX_BDS,
+            "a diversity measure over this many BDs is dominated by noise: \
+             aggregate related entries (e.g. `norm(v[a..b])`)",
+        ));
+        false
+    }
+
     /// Checks one `bd` item (every instance of a family) and appends its BDs.
     fn bd(&mut self, decl: &ast::BdDecl, out: &mut Vec<Bd>) {
+        let n = decl
+            .family
+            .as_ref()
+            .map_or(1, |f| f.hi.saturating_sub(f.lo));
+        let span = decl.family.as_ref().map_or(decl.name.span, |f| f.span);
+        if !self.bds_fit(out.len(), n, span) {
+            return;
+        }
+        if let Some(f) = decl.family.as_ref().filter(|f| f.hi > limits::MAX_INDEX) {
+            let what = "the family's upper bound";
+            let help = "family indices are numbers in expressions: keep them exact";
+            self.error(limits::exceeded(
+                f.span,
+                what,
+                f.hi,
+                limits::MAX_INDEX,
+                help,
+            ));
+            return;
+        }
         let Some(family) = &decl.family else {
             if let Some(bd) = self.bd_instance(decl, decl.name.name.clone()) {
                 out.push(bd);
@@ -326,7 +389,7 @@ impl Checker {
         match n {
             Normalization::Scale(k) => {
                 let k = self.constant(k, "a `scale` factor")?;
-                Some(self.binary(Op2::Mul, k, raw, span))
+                self.binary(Op2::Mul, k, raw, span)
             }
             Normalization::Range(lo_e, hi_e) => {
                 let lo = self.constant(lo_e, "a normalization bound")?;
@@ -343,9 +406,9 @@ impl Checker {
                     );
                     return None;
                 }
-                let shifted = self.binary(Op2::Sub, raw, lo, raw_span);
-                let width = self.binary(Op2::Sub, hi, lo, hi_e.span);
-                Some(self.binary(Op2::Div, shifted, width, span))
+                let shifted = self.binary(Op2::Sub, raw, lo, raw_span)?;
+                let width = self.binary(Op2::Sub, hi, lo, hi_e.span)?;
+                self.binary(Op2::Div, shifted, width, span)
             }
             Normalization::Expr(e) => {
                 let shadowed = self.scope.insert(

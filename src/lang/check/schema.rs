@@ -1,8 +1,9 @@
 //! Resolving the spec's schema: `env NAME` or an inline `streams { }` block.
 
-use crate::lang::ast::{Item, Span, Spec, StreamTypeAst};
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
+use crate::lang::ast::{Item, Span, Spec, StreamTypeAst};
+use crate::lang::limits;
 use crate::schema::{self, DiscreteSet, Schema, Stream, StreamType};
 use std::collections::HashMap;
 
@@ -130,6 +131,17 @@ fn inline(decls: &[crate::lang::ast::StreamDecl], diags: &mut Vec<Diagnostic>) -
                     d.span,
                     "a vector stream needs at least one entry".into(),
                     "write `vector(n)` with n >= 1",
+                ));
+                continue;
+            }
+            StreamTypeAst::Vector { len, .. } if *len > limits::MAX_VECTOR_WIDTH => {
+                diags.push(limits::exceeded(
+                    d.span,
+                    "the vector width",
+                    *len,
+                    limits::MAX_VECTOR_WIDTH,
+                    "a wider stream is usually an image or a whole state: \
+                     declare the entries the BDs read",
                 ));
                 continue;
             }
