@@ -61,6 +61,17 @@ impl Evaluator {
     /// Evaluates every episode; row `e` of the result is episode `e`'s BD
     /// vector. On failure, the error is the lowest-index failing episode's.
     pub fn evaluate(&self, batch: &Batch) -> Result<Vec<Vec<f64>>, EvalError> {
+        if batch.episode_lengths.is_empty() {
+            // No BD values, and no mean of them (it would print as -0).
+            return Err(EvalError {
+                code: Code::NoEpisodes,
+                message: "the trajectory holds no episode: there is no BD value to report".into(),
+                label: String::new(),
+                span: None,
+                episode: None,
+                bd: None,
+            });
+        }
         let total: usize = batch.episode_lengths.iter().sum();
         for &s in &self.plan.streams {
             let stream = &self.plan.program.schema.streams[s];

@@ -70,6 +70,13 @@ impl EvalError {
                     .help(help);
                 diag::render(&d, file, source, style)
             }
+            None if self.code == Code::NoEpisodes => format!(
+                "error[{}]: {}\n  help: check that the file was written completely \
+                 (`qsd explain {}`)\n",
+                self.code.id(),
+                self.message,
+                self.code.id()
+            ),
             None => format!("error: {}\n", self.message),
         }
     }

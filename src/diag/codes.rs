@@ -113,6 +113,11 @@ codes! {
         "A run-time error: `mean`, `min`, `max`, `first`, `last`, `var` and `std` have no value \
          over zero steps, and on some episode the `where` filter selected none. Widen the filter, \
          or use `sum`/`count`, which are 0 over no steps.";
+    NoEpisodes = "bd::no-episodes", Error, "the trajectory holds no episode",
+        "A run-time error of `qsd eval`: the trajectory file holds no episode (an empty JSON \
+         Lines file, or an NPZ whose `episode_lengths` is empty), so there is no BD value to \
+         report, and no mean over episodes: it is refused rather than printed as 0. Check that \
+         the file was written completely, e.g. `qsd rollout ENV --episodes N --out FILE`.";
     NoBd = "bd::no-bd", Error, "the spec defines no BD",
         "A spec must define at least one `bd NAME = expr`.";
     MaybeUndefined = "bd::maybe-undefined", Warning, "an operation may be undefined on the inferred range",
@@ -131,7 +136,7 @@ codes! {
 impl Code {
     /// Codes raised when a spec is evaluated on a trajectory, not by `qsd check`.
     pub fn is_runtime(self) -> bool {
-        matches!(self, Code::NonFinite | Code::NoSteps)
+        matches!(self, Code::NonFinite | Code::NoSteps | Code::NoEpisodes)
     }
 
     /// Looks a code up by its id, with or without the `bd::` prefix.

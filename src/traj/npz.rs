@@ -86,6 +86,9 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
     })?;
     let file_len = file.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
     let mut zip = zip::ZipArchive::new(BufReader::new(file)).map_err(|e| corrupt(path, e))?;
+    // Every member the spec needs must exist before any data is inflated: a
+    // missing stream is reported from the zip's directory alone.
+    check_members(path, &zip, wanted)?;
 
     let lengths = read_lengths(path, &mut zip, file_len)?;
     let no_line = |_| None;
@@ -98,20 +101,18 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
             message: "episode_lengths overflow".into(),
         })?;
 
+    // Then every header (shape, dtype, the size it claims), still before
+    // any bulk read, so a bad last column does not cost reading the others.
+    let heads = wanted
+        .iter()
+        .map(|&(name, ty)| column_head(path, &mut zip, file_len, name, ty, total))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut set = TrajSet {
         episode_lengths: lengths,
         columns: Default::default(),
     };
-    for &(name, ty) in wanted {
-        let col = read_column(
-            path,
-            &mut zip,
-            file_len,
-            name,
-            ty,
-            total,
-            &set.episode_lengths,
-        )?;
+    for (&(name, ty), head) in wanted.iter().zip(&heads) {
+        let col = read_column(path, &mut zip, name, ty, head, &set.episode_lengths)?;
         validate_values(path, name, ty, &col, &set.episode_lengths, &no_line)?;
         set.columns.insert(name.to_string(), col);
     }
@@ -120,6 +121,65 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
 
 type Archive = zip::ZipArchive<BufReader<File>>;
 
+const LENGTHS: &str = "episode_lengths.npy";
+
+fn member_name(stream: &str) -> String {
+    npyz::npz::file_name_from_array_name(stream)
+}
+
+/// Checks, from the zip's central directory only, that `episode_lengths`
+/// and every wanted stream are present.
+fn check_members(
+    path: &Path,
+    zip: &Archive,
+    wanted: &[(&str, &StreamType)],
+) -> Result<(), TrajError> {
+    let names: std::collections::HashSet<&str> = zip.file_names().collect();
+    if !names.contains(LENGTHS) {
+        return Err(TrajError::BadEpisodeLengths {
+            path: path.into(),
+            message: "no `episode_lengths` array".into(),
+        });
+    }
+    match wanted
+        .iter()
+        .find(|(name, _)| !names.contains(member_name(name).as_str()))
+    {
+        Some((name, _)) => Err(TrajError::MissingStream {
+            path: path.into(),
+            stream: name.to_string(),
+            line: None,
+        }),
+        None => Ok(()),
+    }
+}
+
+fn open_member<'a>(
+    path: &Path,
+    zip: &'a mut Archive,
+    member: &str,
+) -> Result<zip::read::ZipFile<'a>, TrajError> {
+    zip.by_name(member)
+        .map_err(|e| corrupt(path, format!("member `{member}`: {e}")))
+}
+
+/// Reads what is left of a member to its end. The zip reader checks a
+/// member's CRC-32 only when it reaches the end, so without this a flipped
+/// byte in the data would go unnoticed (NumPy's `zipfile` refuses it).
+fn finish_member(path: &Path, entry: &mut impl Read, member: &str) -> Result<(), TrajError> {
+    match io::copy(entry, &mut io::sink()) {
+        Ok(_) => Ok(()),
+        Err(e) if e.to_string().contains("checksum") => Err(corrupt(
+            path,
+            format!(
+                "member `{member}` fails its CRC-32 check: the file is damaged \
+                 (NumPy refuses it too); write it again"
+            ),
+        )),
+        Err(e) => Err(corrupt(path, format!("member `{member}`: {e}"))),
+    }
+}
+
 /// An upper bound on an entry's real data size, for the up-front allocation:
 /// the sizes in a zip's directory are claims, but deflate expands at most
 /// ~1032:1, so the compressed size (itself at most the file) bounds them.
@@ -127,6 +187,35 @@ fn entry_bound(entry: &zip::read::ZipFile<'_>, file_len: u64) -> u64 {
     entry
         .size()
         .min(entry.compressed_size().min(file_len).saturating_mul(1032))
+}
+
+/// Refuses a header whose shape claims more data than its member can hold
+/// (checked arithmetic: the shape's product may overflow), before anything
+/// is allocated from it.
+fn check_claim(
+    path: &Path,
+    what: &str,
+    shape: &[u64],
+    item: usize,
+    bound: u64,
+) -> Result<(), TrajError> {
+    let claimed = shape
+        .iter()
+        .try_fold(item as u64, |acc, &d| acc.checked_mul(d));
+    match claimed {
+        Some(bytes) if bytes <= bound => Ok(()),
+        Some(bytes) => Err(corrupt(
+            path,
+            format!(
+                "`{what}`: array data is truncated: its header claims shape {shape:?} \
+                 ({bytes} bytes), the member holds at most {bound}"
+            ),
+        )),
+        None => Err(corrupt(
+            path,
+            format!("bad .npy header for `{what}`: absurd shape {shape:?}"),
+        )),
+    }
 }
 
 /// Parses an entry's `.npy` header. npyz computes the element count with an
@@ -151,13 +240,7 @@ fn read_lengths(path: &Path, zip: &mut Archive, file_len: u64) -> Result<Vec<usi
         path: path.into(),
         message,
     };
-    let mut entry = match zip.by_name("episode_lengths.npy") {
-        Ok(e) => e,
-        Err(zip::result::ZipError::FileNotFound) => {
-            return Err(bad("no `episode_lengths` array".into()))
-        }
-        Err(e) => return Err(corrupt(path, e)),
-    };
+    let mut entry = open_member(path, zip, LENGTHS)?;
     let size_hint = entry_bound(&entry, file_len);
     let h = header(path, &mut entry, "episode_lengths")?;
     if h.shape().len() != 1 {
@@ -173,11 +256,19 @@ fn read_lengths(path: &Path, zip: &mut Archive, file_len: u64) -> Result<Vec<usi
             descr(&h.dtype())
         )));
     };
+    check_claim(
+        path,
+        "episode_lengths",
+        h.shape(),
+        ts.size_field() as usize,
+        size_hint,
+    )?;
     let Raw::I64(v) =
         read_raw(&mut entry, &ts, h.len(), size_hint).map_err(|e| corrupt(path, e))?
     else {
         return Err(bad("`episode_lengths` is not integer".into()));
     };
+    finish_member(path, &mut entry, LENGTHS)?;
     v.iter()
         .enumerate()
         .map(|(e, &l)| {
@@ -201,26 +292,24 @@ fn plain(d: &DType) -> Option<TypeStr> {
     }
 }
 
-fn read_column(
+/// What a column's header says, checked against the stream's type, the
+/// episode lengths and the member's size.
+struct Head {
+    ts: TypeStr,
+    fortran: bool,
+    size_hint: u64,
+    n: u64,
+}
+
+fn column_head(
     path: &Path,
     zip: &mut Archive,
     file_len: u64,
     name: &str,
     ty: &StreamType,
     total: usize,
-    lengths: &[usize],
-) -> Result<Column, TrajError> {
-    let mut entry = match zip.by_name(&npyz::npz::file_name_from_array_name(name)) {
-        Ok(e) => e,
-        Err(zip::result::ZipError::FileNotFound) => {
-            return Err(TrajError::MissingStream {
-                path: path.into(),
-                stream: name.into(),
-                line: None,
-            })
-        }
-        Err(e) => return Err(corrupt(path, e)),
-    };
+) -> Result<Head, TrajError> {
+    let mut entry = open_member(path, zip, &member_name(name))?;
     let size_hint = entry_bound(&entry, file_len);
     let h = header(path, &mut entry, name)?;
     let width = ty.width();
@@ -287,10 +376,35 @@ fn read_column(
     if !kind_ok {
         return Err(wrong_dtype(expected_kinds));
     }
-    let raw = read_raw(&mut entry, &ts, h.len(), size_hint)
+    check_claim(path, name, shape, ts.size_field() as usize, size_hint)?;
+    Ok(Head {
+        ts,
+        // Fortran order only differs from C order for 2-D arrays of width > 1.
+        fortran: h.order() == Order::Fortran && width > 1,
+        size_hint,
+        n: h.len(),
+    })
+}
+
+/// Reads a column whose header [`column_head`] has checked: its data, then
+/// the rest of the member (for the CRC).
+fn read_column(
+    path: &Path,
+    zip: &mut Archive,
+    name: &str,
+    ty: &StreamType,
+    head: &Head,
+    lengths: &[usize],
+) -> Result<Column, TrajError> {
+    let member = member_name(name);
+    let mut entry = open_member(path, zip, &member)?;
+    header(path, &mut entry, name)?;
+    let width = ty.width();
+    let total = lengths.iter().sum::<usize>();
+    let fortran = head.fortran;
+    let raw = read_raw(&mut entry, &head.ts, head.n, head.size_hint)
         .map_err(|e| corrupt(path, format!("`{name}`: {e}")))?;
-    // Fortran order only differs from C order for 2-D arrays of width > 1.
-    let fortran = h.order() == Order::Fortran && width > 1;
+    finish_member(path, &mut entry, &member)?;
     let data = match (ty, raw) {
         (StreamType::Discrete(_), Raw::I64(v)) => {
             ColumnData::I64(maybe_transpose(v, total, width, fortran))
