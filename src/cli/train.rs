@@ -1,4 +1,4 @@
-//! `qsd train CONFIG.yaml [--resume RUN_DIR]`: train a population (docs/training.md).
+//! `qsd train CONFIG.yaml [--resume RUN_DIR | --overwrite]`: train a population (docs/training.md).
 
 use crate::train::{self, Options};
 use std::io::IsTerminal;
@@ -12,6 +12,10 @@ pub struct Args {
     /// Continue the run in RUN_DIR from its last checkpoint (after a crash or kill).
     #[arg(long, value_name = "RUN_DIR")]
     pub resume: Option<PathBuf>,
+    /// Start over in a directory that holds a run: the old run is moved to
+    /// `NAME.old-N/` (nothing is deleted).
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -34,6 +38,7 @@ pub fn run(args: Args) -> ExitCode {
     };
     let opts = Options {
         resume: args.resume.clone(),
+        overwrite: args.overwrite,
         stop_after: None,
         progress: !args.quiet && std::io::stderr().is_terminal(),
     };

@@ -7,8 +7,12 @@
 //! RUN/ckpt/aJ_sSTEP.safetensors   the checkpoints the archive references
 //! RUN/state/state.json     the resume point (written last, atomically)
 //! RUN/state/state-K.safetensors   every agent's parameters and Adam moments at it
-//! RUN/lock                 the writer's pid while a run is active
+//! RUN/spec.ir              the spec's canonical form, for `--resume` to compare
+//! RUN/lock                 the writer's pid; an OS lock while a run is active
 //! ```
+//!
+//! Taking the directory (fresh or resumed, without touching what qsd did
+//! not write) is [`prepare_fresh`] / [`prepare_resume`].
 
 use super::agent::Agent;
 use super::nets::{load_tensors, save_tensors};
@@ -17,68 +21,15 @@ use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
-/// Holds `RUN/lock` for the life of the run.
-pub struct Lock {
-    path: PathBuf,
-}
+mod lock;
+mod prepare;
+mod spec_id;
 
-impl Lock {
-    /// Takes the lock; a lock left by a dead process (`kill -9`) is taken
-    /// over, one held by a live process is an error.
-    pub fn acquire(dir: &Path) -> Result<Lock, String> {
-        let path = dir.join("lock");
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&path)
-            {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    let _ = writeln!(f, "{}", std::process::id());
-                    return Ok(Lock { path });
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let pid = std::fs::read_to_string(&path)
-                        .ok()
-                        .and_then(|s| s.trim().parse::<u32>().ok());
-                    let alive = pid.is_some_and(|p| p == std::process::id() || process_alive(p));
-                    if alive || !Path::new("/proc/self").exists() {
-                        return Err(format!(
-                            "{} is locked by another writer (pid {}); if no run is active, delete {}",
-                            dir.display(),
-                            pid.map_or("?".into(), |p| p.to_string()),
-                            path.display()
-                        ));
-                    }
-                    // Stale: its writer is gone.
-                    std::fs::remove_file(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-                }
-                Err(e) => return Err(format!("{}: {e}", path.display())),
-            }
-        }
-        Err(format!("{}: could not take the lock", path.display()))
-    }
-}
-
-impl Drop for Lock {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.path);
-    }
-}
-
-/// Whether process `pid` runs (Linux `/proc`; a zombie — killed, not yet
-/// reaped — counts as gone).
-fn process_alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state letter follows the parenthesized command name.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().next())
-            .is_some_and(|state| state != "Z" && state != "X"),
-        Err(_) => false,
-    }
-}
+pub use lock::Lock;
+pub use prepare::{
+    clean_temp_files, expand_home, fresh_path, prepare_fresh, prepare_resume, Prepared,
+};
+pub use spec_id::{canonical as canonical_spec, differences as spec_differences};
 
 /// Per-agent state besides the tensors.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -218,19 +169,6 @@ pub fn save_checkpoint(path: &Path, agent: &Agent) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn lock_excludes_a_live_writer_and_takes_over_a_dead_ones() {
-        let d = tempfile::tempdir().unwrap();
-        let a = Lock::acquire(d.path()).unwrap();
-        let e = Lock::acquire(d.path()).err().unwrap();
-        assert!(e.contains("locked by another writer"), "{e}");
-        drop(a);
-        assert!(!d.path().join("lock").exists());
-        // A lock left by a process that no longer exists (kill -9).
-        std::fs::write(d.path().join("lock"), "4194000\n").unwrap();
-        let _b = Lock::acquire(d.path()).unwrap();
-    }
 
     #[test]
     fn truncation_keeps_headers_and_drops_torn_lines() {

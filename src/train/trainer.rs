@@ -8,7 +8,7 @@ use super::actor::{evaluate_agent, Actor, ActorError, Episode, EvalPlan, RowLayo
 use super::agent::{Agent, Dims, DiversityPush, Guide, Losses};
 use super::config::{Loaded, Method};
 use super::nets::rng_for;
-use super::rundir::{self, AgentState, Lock, State};
+use super::rundir::{self, AgentState, State};
 use super::schedule::lambdas;
 use super::TrainError;
 use crate::compile::{Encoder, Evaluator};
@@ -27,6 +27,9 @@ use std::time::Instant;
 pub struct Options {
     /// Continue the run in this directory from its last checkpoint.
     pub resume: Option<PathBuf>,
+    /// A fresh run into a directory holding a run moves that run aside
+    /// (`NAME.old-N`) instead of refusing.
+    pub overwrite: bool,
     /// Stop (as if killed) after this many updates of this process; for tests.
     pub stop_after: Option<u64>,
     /// Draw the progress bar (on a terminal).
@@ -158,49 +161,15 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     let total = cfg.total_steps.0 as u64;
 
     // --- the run directory ---------------------------------------------------
-    let run_dir = match &opts.resume {
-        Some(d) => d.clone(),
+    let run = match &opts.resume {
+        Some(d) => rundir::prepare_resume(d, loaded, &bytes, &program)?,
         None => {
-            let name = cfg.name.clone().unwrap_or_else(|| {
-                Path::new(&loaded.file)
-                    .file_stem()
-                    .map_or("run".into(), |s| s.to_string_lossy().into_owned())
-            });
-            cfg.out_dir.join(name)
+            let dir = rundir::fresh_path(loaded)?;
+            rundir::prepare_fresh(&dir, opts.overwrite, loaded, &bytes, &program)?
         }
     };
+    let (run_dir, _lock) = (run.dir, run.lock);
     let io = |p: &Path, e: std::io::Error| TrainError::Io(format!("{}: {e}", p.display()));
-    if opts.resume.is_none() && rundir::state_path(&run_dir).exists() {
-        return Err(TrainError::Io(format!(
-            "{} already holds a run; continue it with `--resume {}` or set another `name:`",
-            run_dir.display(),
-            run_dir.display()
-        )));
-    }
-    std::fs::create_dir_all(run_dir.join("ckpt")).map_err(|x| io(&run_dir, x))?;
-    let _lock = Lock::acquire(&run_dir).map_err(TrainError::Locked)?;
-    let cfg_copy = run_dir.join("config.yaml");
-    if opts.resume.is_some() {
-        let old = std::fs::read_to_string(&cfg_copy).map_err(|x| io(&cfg_copy, x))?;
-        let old = super::config::parse(&old, &cfg_copy.display().to_string(), loaded.dir.clone())
-            .map_err(TrainError::Config)?;
-        if old.config != loaded.config {
-            return Err(TrainError::Io(format!(
-                "{} differs from {}: resume with the run's own config",
-                loaded.file,
-                cfg_copy.display()
-            )));
-        }
-    } else {
-        let w = |p: &Path, b: &[u8]| {
-            crate::score::write_atomic(p, b).map_err(|x| TrainError::Io(x.to_string()))
-        };
-        w(&cfg_copy, loaded.src.as_bytes())?;
-        w(&run_dir.join("spec.bd"), &bytes)?;
-        for f in ["archive.jsonl", "metrics.jsonl"] {
-            let _ = std::fs::remove_file(run_dir.join(f));
-        }
-    }
 
     // --- the population -------------------------------------------------------
     let mut agents = (0..n)
@@ -228,7 +197,7 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     };
     let archive_path = run_dir.join("archive.jsonl");
     let metrics_path = run_dir.join("metrics.jsonl");
-    if opts.resume.is_some() {
+    if run.resume_point {
         state = rundir::load_state(&run_dir, &mut agents).map_err(TrainError::Io)?;
         for (w, s) in monitor.windows.iter_mut().zip(&state.agents) {
             *w = s.window.clone();
