@@ -307,3 +307,30 @@ fn out_dir_tilde_is_the_home_directory_not_a_literal_tilde() {
     assert!(home.join("qsd-runs/r/archive.jsonl").exists());
     assert!(!cwd.join("~").exists());
 }
+
+/// A fresh start killed before it wrote `config.yaml` leaves only its own
+/// files (`lock`, `spec.ir`, `spec.bd`, temporary files, an empty `ckpt/`):
+/// the next fresh start takes the directory. A `spec.bd` without `spec.ir`
+/// is someone else's file and is refused.
+#[test]
+fn a_start_killed_before_its_config_can_start_again() {
+    let s = setup();
+    std::fs::create_dir_all(s.run.join("ckpt")).unwrap();
+    std::fs::write(s.run.join("lock"), "4194000\n").unwrap();
+    std::fs::write(s.run.join(".qsd-tmpZ9.bd"), "half").unwrap();
+    std::fs::write(s.run.join("spec.bd"), "not mine to lose").unwrap();
+    let e = train_with(&s, &Options::default()).unwrap_err().to_string();
+    assert!(e.contains("`spec.bd`"), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(s.run.join("spec.bd")).unwrap(),
+        "not mine to lose"
+    );
+    std::fs::write(s.run.join("spec.ir"), "# qsd spec identity\n").unwrap();
+    let run = train_with(&s, &Options::default()).unwrap();
+    assert!(run.finished);
+    assert_eq!(
+        std::fs::read_to_string(s.run.join("spec.bd")).unwrap(),
+        SPEC
+    );
+    assert!(!s.run.join(".qsd-tmpZ9.bd").exists());
+}

@@ -86,7 +86,8 @@ pub fn expand_home(p: &Path, home: Option<std::ffi::OsString>) -> Result<PathBuf
 enum Found {
     Missing,
     /// Empty, or only the debris of a start killed before it wrote the
-    /// config (its lock, temporary files, empty `ckpt/`).
+    /// config (its lock, temporary files, empty `ckpt/`, `spec.ir` and the
+    /// `spec.bd` written after it).
     Empty,
     Run,
     Foreign(Vec<String>),
@@ -113,8 +114,12 @@ fn survey(dir: &Path) -> Result<Found, TrainError> {
     for entry in std::fs::read_dir(dir).map_err(|e| io_err(dir, e))? {
         let entry = entry.map_err(|e| io_err(dir, e))?;
         let name = entry.file_name().to_string_lossy().into_owned();
+        // `spec.ir` is written first and only by qsd, so with it `spec.bd`
+        // is ours too (a start killed before it wrote `config.yaml`).
         let debris = name.starts_with(TMP_PREFIX)
             || name == "lock"
+            || name == "spec.ir"
+            || (name == "spec.bd" && is_file("spec.ir"))
             || (name == "ckpt" && is_empty_dir(&entry.path()));
         if !debris {
             foreign.push(name);
