@@ -8,6 +8,7 @@ pub mod eval;
 pub mod explain;
 pub mod rollout;
 pub mod score;
+mod score_runs;
 pub mod train;
 
 use clap::{Parser, Subcommand};

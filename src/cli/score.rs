@@ -1,7 +1,8 @@
-//! `qsd score`: the QSD score of one or more archives.
+//! `qsd score`: the QSD score of one or more archives, or the paper's tables
+//! from run directories (`score_runs`).
 
 use crate::diversity::{self, ConfigError};
-use crate::score::{self, Archive, ArchiveError, QsdScore, Reduce, ScoreParams};
+use crate::score::{self, Archive, ArchiveError, QsdScore, Reduce, RunError, ScoreParams};
 use clap::{Args, ValueEnum};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -16,12 +17,28 @@ pub enum Format {
 /// Score archives of evaluated checkpoints by the QSD score (paper eq. 1).
 #[derive(Args, Debug)]
 pub struct ScoreArgs {
-    /// Archives (JSON Lines); several are scored over the same intervals.
+    /// Archives (JSON Lines), scored over the same intervals; or run
+    /// directories, grouped by method and aggregated over seeds (Tables 1-2).
     #[arg(required = true)]
     pub archives: Vec<PathBuf>,
-    /// The diversity measure: a `diversity:` mapping, bare or inside a training config.
+    /// The diversity measure: a `diversity:` mapping, bare or inside a training
+    /// config [default with run directories: the first run's config.yaml].
     #[arg(long)]
-    pub diversity: PathBuf,
+    pub diversity: Option<PathBuf>,
+    /// Run directories of several envs or specs: one column group per task
+    /// (without it, such a mix is an error).
+    #[arg(long)]
+    pub tasks: bool,
+    /// R_max of one task, as ENV=VALUE (repeatable); other tasks take --rmax
+    /// or their best quality.
+    #[arg(long, value_name = "ENV=VALUE")]
+    pub task_rmax: Vec<String>,
+    /// Score on these BDs only (comma-separated names): the per-BD decomposition.
+    #[arg(long, value_name = "NAMES", conflicts_with = "per_bd")]
+    pub bd: Option<String>,
+    /// Score on each BD alone, one table per BD (appendix B.3, Figure 9).
+    #[arg(long)]
+    pub per_bd: bool,
     /// M, the number of equal quality intervals.
     #[arg(long, default_value_t = 10)]
     pub intervals: usize,
@@ -51,11 +68,13 @@ pub struct ScoreArgs {
 
 /// Everything that stops the command; each knows its exit code.
 #[derive(Debug, thiserror::Error)]
-enum Error {
+pub(super) enum Error {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
     Archive(#[from] ArchiveError),
+    #[error(transparent)]
+    Run(#[from] RunError),
     #[error("{0}")]
     Invalid(String),
     #[error("{0}")]
@@ -67,6 +86,7 @@ impl Error {
         match self {
             Error::Config(e) => e.exit_code(),
             Error::Archive(e) => e.exit_code(),
+            Error::Run(e) => e.exit_code(),
             Error::Invalid(_) => 1,
             Error::Usage(_) => 2,
         }
@@ -92,12 +112,95 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
             "--intervals, --samples and --population must be at least 1".into(),
         ));
     }
-    let config = diversity::load_file(&args.diversity)?;
+    let dirs = args.archives.iter().filter(|p| p.is_dir()).count();
+    if dirs == args.archives.len() {
+        return super::score_runs::execute(args);
+    }
+    if dirs > 0 {
+        return Err(Error::Usage(
+            "give either archives (files) or run directories, not both".into(),
+        ));
+    }
+    let Some(diversity) = &args.diversity else {
+        return Err(Error::Usage(
+            "--diversity is needed with archive files (run directories default to their config.yaml)".into(),
+        ));
+    };
+    if args.tasks || !args.task_rmax.is_empty() {
+        return Err(Error::Usage(
+            "--tasks and --task-rmax group run directories; give run directories".into(),
+        ));
+    }
+    let config = diversity::load_file(diversity)?;
     let archives: Vec<Archive> = args
         .archives
         .iter()
         .map(|p| score::read(p))
         .collect::<Result<_, _>>()?;
+    let selections: Vec<Option<Vec<String>>> = match (&args.bd, args.per_bd) {
+        (_, true) => archives.first().map_or(Vec::new(), |a| {
+            a.bd_names.iter().map(|n| Some(vec![n.clone()])).collect()
+        }),
+        (Some(b), false) => vec![Some(b.split(',').map(|n| n.trim().to_string()).collect())],
+        (None, false) => vec![None],
+    };
+    let mut parts = Vec::new();
+    for sel in &selections {
+        let chosen: Vec<Archive> = match sel {
+            Some(names) => args
+                .archives
+                .iter()
+                .zip(&archives)
+                .map(|(p, a)| {
+                    score::select_bds(a, names)
+                        .map_err(|m| Error::Invalid(format!("{}: {m}", p.display())))
+                })
+                .collect::<Result<_, _>>()?,
+            None => archives.clone(),
+        };
+        parts.push((
+            sel,
+            score_archives(args, &config, &chosen, selections.len() > 1)?,
+        ));
+    }
+    Ok(match (args.format, parts.as_slice()) {
+        (_, [(None, out)]) => out.clone(),
+        (Format::Json, _) => {
+            let items: Vec<String> = parts
+                .iter()
+                .map(|(sel, out)| {
+                    let names = serde_json::to_string(sel).unwrap_or_default();
+                    format!("{{\"bds\": {names}, \"score\": {}}}", out.trim_end())
+                })
+                .collect();
+            format!("[\n{}\n]\n", items.join(",\n"))
+        }
+        (Format::Table, _) => parts
+            .iter()
+            .map(|(sel, out)| {
+                let names = sel.as_ref().map_or(String::new(), |n| n.join(", "));
+                format!("BD: {names}\n{out}")
+            })
+            .collect::<Vec<_>>()
+            .join("\n"),
+    })
+}
+
+/// The number of distinct agents in an archive: the default N.
+pub(super) fn agents(archive: &Archive) -> usize {
+    let mut agents: Vec<u64> = archive.records.iter().map(|r| r.agent).collect();
+    agents.sort_unstable();
+    agents.dedup();
+    agents.len().max(1)
+}
+
+/// Today's `qsd score ARCHIVE...`: every archive over the same intervals.
+fn score_archives(
+    args: &ScoreArgs,
+    config: &diversity::LoadedConfig,
+    archives: &[Archive],
+    per_bd: bool,
+) -> Result<String, Error> {
     // One rmax for all, so the archives share their intervals and can be compared.
     let rmax = match args.rmax {
         Some(r) => r,
@@ -123,14 +226,9 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
         )));
     }
     let mut results = Vec::new();
-    for (path, archive) in args.archives.iter().zip(&archives) {
+    for (path, archive) in args.archives.iter().zip(archives) {
         let measure = config.build(&archive.bd_names)?;
-        let population = args.population.unwrap_or_else(|| {
-            let mut agents: Vec<u64> = archive.records.iter().map(|r| r.agent).collect();
-            agents.sort_unstable();
-            agents.dedup();
-            agents.len().max(1)
-        });
+        let population = args.population.unwrap_or_else(|| agents(archive));
         let params = ScoreParams {
             intervals: args.intervals,
             rmin: args.rmin,
@@ -144,10 +242,11 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         results.push((path.clone(), population, s));
     }
-    if let Some(plot) = &args.plot {
+    // A per-BD plot would overwrite itself: plots of run directories per BD.
+    if let (Some(plot), false) = (&args.plot, per_bd) {
         let series: Vec<(String, QsdScore)> = results
             .iter()
-            .map(|(p, _, s)| (stem(p), s.clone()))
+            .map(|(p, _, s)| (legend_name(p), s.clone()))
             .collect();
         let svg = score::render_svg(&series).map_err(Error::Invalid)?;
         score::write_atomic(plot, svg.as_bytes())?;
@@ -158,11 +257,19 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
     })
 }
 
-fn stem(p: &Path) -> String {
-    p.file_stem().map_or_else(
-        || p.display().to_string(),
-        |s| s.to_string_lossy().into_owned(),
-    )
+/// The legend name of an archive: its run directory's name for a run's
+/// `archive.jsonl` (every run's archive has that name), else the file stem.
+fn legend_name(p: &Path) -> String {
+    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned());
+    let dir = p
+        .parent()
+        .and_then(Path::file_name)
+        .map(|s| s.to_string_lossy().into_owned());
+    match (stem, dir) {
+        (Some(s), Some(d)) if s == "archive" => d,
+        (Some(s), _) => s,
+        (None, _) => p.display().to_string(),
+    }
 }
 
 /// The `--format json` shape; fields in this order.

@@ -4,9 +4,15 @@
 mod archive;
 mod plot;
 mod qsd;
+mod runs;
+mod table;
 
 pub use archive::{read, rewrite, write_atomic, Archive, ArchiveError, ArchiveWriter, Record};
-pub use plot::render_svg;
+pub use plot::{render_curves, render_svg, Curve};
 pub use qsd::{
     boundaries, interval_of, score, IntervalScore, ParamError, QsdScore, Reduce, ScoreParams,
 };
+pub use runs::{
+    read_quality, read_run, steps_to_reach, QualityPoint, Run, RunError, CROSS_EVAL_MARKER,
+};
+pub use table::{by_method, select_bds, IntervalStat, MethodRow, RunScore, Stat, StepStat};

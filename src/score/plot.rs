@@ -1,5 +1,6 @@
 //! The SVG plot in the style of the paper's Figure 1: diversity per quality
-//! interval, one line per archive.
+//! interval, one line per archive, or one line per method with a band of
+//! ± one std over its seeds (Figures 1–2's error bands).
 //!
 //! plotters is built with the SVG backend only (no `ttf`): text is emitted as
 //! SVG `<text>` elements that the viewer renders, and plotters only estimates
@@ -8,13 +9,37 @@
 use super::qsd::QsdScore;
 use plotters::prelude::*;
 
+/// One line of the plot: (interval midpoint, mean Div, std of Div) per
+/// interval; a std of 0 draws no band.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Curve {
+    pub name: String,
+    pub points: Vec<(f64, f64, f64)>,
+}
+
 /// Renders the plot to an SVG string. `series` is (legend name, score); all
 /// scores should share their intervals (the CLI guarantees it).
 pub fn render_svg(series: &[(String, QsdScore)]) -> Result<String, String> {
+    let curves: Vec<Curve> = series
+        .iter()
+        .map(|(name, s)| Curve {
+            name: name.clone(),
+            points: s
+                .intervals
+                .iter()
+                .map(|i| ((i.lo + i.hi) / 2.0, i.div, 0.0))
+                .collect(),
+        })
+        .collect();
+    render_curves(&curves)
+}
+
+/// Renders curves with their ± std bands to an SVG string.
+pub fn render_curves(curves: &[Curve]) -> Result<String, String> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (800, 500)).into_drawing_area();
-        draw(&root, series).map_err(|e| format!("cannot draw the plot: {e}"))?;
+        draw(&root, curves).map_err(|e| format!("cannot draw the plot: {e}"))?;
         root.present()
             .map_err(|e| format!("cannot draw the plot: {e}"))?;
     }
@@ -26,15 +51,24 @@ type DrawResult =
 
 fn draw(
     root: &DrawingArea<SVGBackend<'_>, plotters::coord::Shift>,
-    series: &[(String, QsdScore)],
+    curves: &[Curve],
 ) -> DrawResult {
     root.fill(&WHITE)?;
-    let all = series.iter().flat_map(|(_, s)| s.intervals.iter());
+    let all = curves.iter().flat_map(|c| c.points.iter());
     let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
-    for i in all {
-        x0 = x0.min(i.lo);
-        x1 = x1.max(i.hi);
-        y1 = y1.max(i.div);
+    // The x range spans the interval midpoints plus half an interval each
+    // side, so the plot covers [rmin, rmax] as before.
+    let half = curves
+        .first()
+        .and_then(|c| match c.points.as_slice() {
+            [a, b, ..] => Some((b.0 - a.0) / 2.0),
+            _ => None,
+        })
+        .unwrap_or(0.5);
+    for &(x, m, s) in all {
+        x0 = x0.min(x - half);
+        x1 = x1.max(x + half);
+        y1 = y1.max(m + s);
     }
     if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
         (x0, x1) = (0.0, 1.0);
@@ -52,13 +86,24 @@ fn draw(
         .x_desc("quality (interval midpoint)")
         .y_desc("diversity")
         .draw()?;
-    for (k, (name, s)) in series.iter().enumerate() {
+    for (k, c) in curves.iter().enumerate() {
         let color = Palette99::pick(k).to_rgba();
-        let points: Vec<(f64, f64)> = s
-            .intervals
-            .iter()
-            .map(|i| ((i.lo + i.hi) / 2.0, i.div))
-            .collect();
+        let name = &c.name;
+        if c.points.iter().any(|p| p.2 > 0.0) {
+            // The band: upper edge left to right, lower edge back, clipped at 0.
+            let upper = c.points.iter().map(|&(x, m, s)| (x, m + s));
+            let lower = c
+                .points
+                .iter()
+                .rev()
+                .map(|&(x, m, s)| (x, (m - s).max(0.0)));
+            let outline: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart.draw_series(std::iter::once(Polygon::new(
+                outline,
+                color.mix(0.2).filled(),
+            )))?;
+        }
+        let points: Vec<(f64, f64)> = c.points.iter().map(|&(x, m, _)| (x, m)).collect();
         chart
             .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))?
             .label(name.clone())

@@ -1,0 +1,440 @@
+//! `qsd score RUN_DIR...`: the paper's tables (Tables 1–2) from run
+//! directories — runs grouped by method (their `config.yaml`), aggregated over
+//! seeds with one R_max per task, "#step" from `metrics.jsonl`, the per-BD
+//! decomposition (B.3), and the Div-per-interval plot with ± std bands.
+
+use super::score::{Error, ScoreArgs};
+use crate::diversity::{self, LoadedConfig};
+use crate::score::{self, MethodRow, Run, RunScore, ScoreParams, Stat};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One task: runs of one env and one spec, scored with one R_max.
+struct Task {
+    label: String,
+    env_id: String,
+    runs: Vec<usize>,
+    rmax: f64,
+}
+
+/// A table: every task scored on one selection of BDs.
+struct Table {
+    /// `None`: every BD of the spec.
+    bds: Option<Vec<String>>,
+    tasks: Vec<(usize, Vec<RunScore>, Vec<MethodRow>)>,
+}
+
+pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
+    let runs: Vec<Run> = args
+        .archives
+        .iter()
+        .map(|p| score::read_run(p))
+        .collect::<Result<_, _>>()?;
+    let mut tasks = group_tasks(&runs, args.tasks)?;
+    for t in &mut tasks {
+        t.rmax = task_rmax(args, t, &runs)?;
+    }
+    let config = match &args.diversity {
+        Some(p) => diversity::load_file(p)?,
+        None => diversity::load_file(&runs[0].dir.join("config.yaml"))?,
+    };
+    for (k, run) in runs.iter().enumerate() {
+        if let Err(m) = &run.quality {
+            let _ = k;
+            eprintln!(
+                "note: {m}: no #step for {}; its scores are still given",
+                run.dir.display()
+            );
+        }
+    }
+    let mut tables = Vec::new();
+    for bds in selections(args, &runs[0])? {
+        let mut scored = Vec::new();
+        for (k, t) in tasks.iter().enumerate() {
+            let rs = score_task(args, &config, t, &runs, bds.as_deref())?;
+            let rows = score::by_method(&rs);
+            scored.push((k, rs, rows));
+        }
+        tables.push(Table { bds, tasks: scored });
+    }
+    if let Some(plot) = &args.plot {
+        write_plots(plot, &tasks, &tables)?;
+    }
+    Ok(match args.format {
+        super::score::Format::Json => json(args, &tasks, &tables),
+        super::score::Format::Table => text(args, &tasks, &tables),
+    })
+}
+
+/// The key that tells tasks apart: the env, and the spec's text (or the BD
+/// names for a run directory without `spec.bd`).
+fn task_key(r: &Run) -> (String, String) {
+    let spec = r
+        .spec
+        .as_ref()
+        .map_or_else(|| r.archive.bd_names.join(","), |s| s.trim().to_string());
+    (r.env_id.clone(), spec)
+}
+
+fn group_tasks(runs: &[Run], several: bool) -> Result<Vec<Task>, Error> {
+    let mut tasks: Vec<(Task, (String, String))> = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        let key = task_key(r);
+        match tasks.iter_mut().find(|(_, k)| *k == key) {
+            Some((t, _)) => t.runs.push(i),
+            None => {
+                if let (false, Some((t, _))) = (several, tasks.first()) {
+                    return Err(Error::Invalid(different_tasks(&runs[t.runs[0]], r)));
+                }
+                tasks.push((
+                    Task {
+                        label: r.env_id.clone(),
+                        env_id: r.env_id.clone(),
+                        runs: vec![i],
+                        rmax: f64::NAN,
+                    },
+                    key,
+                ));
+            }
+        }
+    }
+    // Two specs on one env: number them so the column groups differ.
+    let mut out: Vec<Task> = tasks.into_iter().map(|(t, _)| t).collect();
+    for k in 0..out.len() {
+        let same = out.iter().filter(|t| t.env_id == out[k].env_id).count();
+        if same > 1 {
+            let spec = runs[out[k].runs[0]].dir.join("spec.bd");
+            out[k].label = format!("{} ({})", out[k].env_id, spec.display());
+        }
+    }
+    Ok(out)
+}
+
+fn different_tasks(a: &Run, b: &Run) -> String {
+    let what = |r: &Run| {
+        let spec = if r.spec.is_some() {
+            r.dir.join("spec.bd").display().to_string()
+        } else {
+            format!("BDs {}", r.archive.bd_names.join(", "))
+        };
+        format!("{} (env `{}`, spec {spec})", r.dir.display(), r.env_id)
+    };
+    let differ = if a.env_id != b.env_id {
+        "envs"
+    } else {
+        "specs"
+    };
+    format!(
+        "{} and {} are runs of different {differ}; one table compares runs of one env and one spec \
+         (hint: pass --tasks to score each task in its own column group)",
+        what(a),
+        what(b)
+    )
+}
+
+/// R_max of a task: `--task-rmax ENV=VALUE`, else `--rmax`, else the best
+/// quality in the task's archives (shared by all its methods, as the paper).
+fn task_rmax(args: &ScoreArgs, t: &Task, runs: &[Run]) -> Result<f64, Error> {
+    for kv in &args.task_rmax {
+        let (env, v) = kv.split_once('=').ok_or_else(|| {
+            Error::Usage(format!(
+                "--task-rmax `{kv}`: expected ENV=VALUE, e.g. testbed/tunnel=150"
+            ))
+        })?;
+        if env == t.env_id {
+            return v
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| Error::Usage(format!("--task-rmax `{kv}`: `{v}` is not a number")));
+        }
+    }
+    if let Some(r) = args.rmax {
+        return Ok(r);
+    }
+    t.runs
+        .iter()
+        .flat_map(|&i| runs[i].archive.records.iter().map(|r| r.quality))
+        .fold(None, |m: Option<f64>, q| Some(m.map_or(q, |m| m.max(q))))
+        .ok_or_else(|| {
+            Error::Invalid(format!(
+                "the runs of `{}` hold no archive records; give --rmax to score them anyway",
+                t.label
+            ))
+        })
+}
+
+/// The BD selections to score: all BDs, `--bd A,B`, or each BD alone (`--per-bd`).
+fn selections(args: &ScoreArgs, first: &Run) -> Result<Vec<Option<Vec<String>>>, Error> {
+    if args.per_bd {
+        return Ok(first
+            .archive
+            .bd_names
+            .iter()
+            .map(|n| Some(vec![n.clone()]))
+            .collect());
+    }
+    Ok(vec![args.bd.as_ref().map(|s| {
+        s.split(',')
+            .map(|n| n.trim().to_string())
+            .filter(|n| !n.is_empty())
+            .collect()
+    })])
+}
+
+fn score_task(
+    args: &ScoreArgs,
+    config: &LoadedConfig,
+    t: &Task,
+    runs: &[Run],
+    bds: Option<&[String]>,
+) -> Result<Vec<RunScore>, Error> {
+    if !(args.rmin.is_finite() && t.rmax.is_finite() && args.rmin < t.rmax) {
+        return Err(Error::Invalid(format!(
+            "{}: need rmin < rmax, got rmin {} and rmax {}",
+            t.label, args.rmin, t.rmax
+        )));
+    }
+    let mut out = Vec::new();
+    for &i in &t.runs {
+        let run = &runs[i];
+        let archive = match bds {
+            Some(names) => score::select_bds(&run.archive, names)
+                .map_err(|m| Error::Invalid(format!("{}: {m}", run.dir.display())))?,
+            None => run.archive.clone(),
+        };
+        let measure = config.build(&archive.bd_names)?;
+        let params = ScoreParams {
+            intervals: args.intervals,
+            rmin: args.rmin,
+            rmax: t.rmax,
+            population: args
+                .population
+                .unwrap_or_else(|| super::score::agents(&archive)),
+            samples: args.samples,
+            reduce: args.reduce,
+            seed: args.seed,
+        };
+        let s = score::score(&archive.records, &measure, &params)
+            .map_err(|e| Error::Invalid(format!("{}: {e}", run.dir.display())))?;
+        let threshold = 0.9 * t.rmax;
+        out.push(RunScore {
+            dir: run.dir.clone(),
+            method: run.method.clone(),
+            seed: run.seed,
+            score: s,
+            steps: run
+                .quality
+                .as_ref()
+                .map(|q| score::steps_to_reach(q, threshold))
+                .map_err(Clone::clone),
+        });
+    }
+    Ok(out)
+}
+
+fn ms(s: &Stat) -> String {
+    format!("{:.3} ± {:.3}", s.mean, s.std)
+}
+
+/// "#step" in thousands of env steps per agent, as the paper's tables.
+fn steps_cell(row: &MethodRow) -> String {
+    let st = &row.steps;
+    match (&st.reached, st.runs_with_metrics) {
+        (_, 0) => "n/a".into(),
+        (None, _) => "—".into(),
+        (Some(s), with) => {
+            let cell = format!("{:.1} ± {:.1}", s.mean / 1e3, s.std / 1e3);
+            if s.n < with {
+                format!("{cell} ({}/{with} reached)", s.n)
+            } else {
+                cell
+            }
+        }
+    }
+}
+
+fn text(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
+    let mut out = String::new();
+    for (n, table) in tables.iter().enumerate() {
+        if n > 0 {
+            out.push('\n');
+        }
+        if let Some(b) = &table.bds {
+            let _ = writeln!(out, "BD: {}", b.join(", "));
+        }
+        for &(k, ref rs, _) in &table.tasks {
+            let t = &tasks[k];
+            let _ = writeln!(
+                out,
+                "{}: R_max {}, M = {}, {} runs, #step = env steps per agent until the mean quality reaches 0.9 R_max = {}",
+                t.label,
+                t.rmax,
+                args.intervals,
+                rs.len(),
+                0.9 * t.rmax
+            );
+        }
+        let several = table.tasks.len() > 1;
+        let prefix = |k: usize| {
+            if several {
+                format!("{}: ", tasks[k].label)
+            } else {
+                String::new()
+            }
+        };
+        let mut head = String::from("| method |");
+        let mut rule = String::from("|---|");
+        for &(k, ..) in &table.tasks {
+            let p = prefix(k);
+            let _ = write!(
+                head,
+                " {p}runs | {p}score > 0 % | {p}score > 60 % | {p}#step (k) |"
+            );
+            rule.push_str("---|---|---|---|");
+        }
+        let _ = writeln!(out, "{head}\n{rule}");
+        for method in method_order(table) {
+            let mut line = format!("| {method} |");
+            for (_, _, rows) in &table.tasks {
+                match rows.iter().find(|r| r.method == method) {
+                    Some(r) => {
+                        let _ = write!(
+                            line,
+                            " {} | {} | {} | {} |",
+                            r.runs,
+                            ms(&r.qsd_score),
+                            ms(&r.qsd_score_above_60),
+                            steps_cell(r)
+                        );
+                    }
+                    None => line.push_str(" 0 | — | — | — |"),
+                }
+            }
+            let _ = writeln!(out, "{line}");
+        }
+    }
+    out
+}
+
+/// Every method of a table, in order of first appearance over its tasks.
+fn method_order(table: &Table) -> Vec<String> {
+    let mut order: Vec<String> = Vec::new();
+    for (_, _, rows) in &table.tasks {
+        for r in rows {
+            if !order.contains(&r.method) {
+                order.push(r.method.clone());
+            }
+        }
+    }
+    order
+}
+
+#[derive(serde::Serialize)]
+struct JsonRun<'a> {
+    dir: String,
+    method: &'a str,
+    seed: Option<u64>,
+    qsd_score: f64,
+    qsd_score_above_60: f64,
+    /// Env steps per agent until 0.9 R_max; null when never reached.
+    steps_to_threshold: Option<u64>,
+    /// Why there is no "#step" (no readable metrics.jsonl).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    steps_error: Option<&'a str>,
+    intervals: &'a [score::IntervalScore],
+}
+
+fn json(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
+    let v: Vec<serde_json::Value> = tables
+        .iter()
+        .map(|table| {
+            let ts: Vec<serde_json::Value> = table
+                .tasks
+                .iter()
+                .map(|(k, rs, rows)| {
+                    let t = &tasks[*k];
+                    let runs: Vec<JsonRun> = rs
+                        .iter()
+                        .map(|r| JsonRun {
+                            dir: r.dir.display().to_string(),
+                            method: &r.method,
+                            seed: r.seed,
+                            qsd_score: r.score.qsd_score,
+                            qsd_score_above_60: r.score.qsd_score_above_60,
+                            steps_to_threshold: r.steps.as_ref().ok().copied().flatten(),
+                            steps_error: r.steps.as_ref().err().map(String::as_str),
+                            intervals: &r.score.intervals,
+                        })
+                        .collect();
+                    serde_json::json!({
+                        "task": t.label, "env": t.env_id, "rmin": args.rmin, "rmax": t.rmax,
+                        "threshold": 0.9 * t.rmax, "methods": rows, "runs": runs,
+                    })
+                })
+                .collect();
+            serde_json::json!({"bds": table.bds, "tasks": ts})
+        })
+        .collect();
+    // Finite numbers and strings only: serialisation cannot fail.
+    serde_json::to_string_pretty(&serde_json::json!({ "tables": v })).unwrap_or_default() + "\n"
+}
+
+/// One SVG per task and BD selection: the path as given for one, with
+/// `-TASK` / `-BD` inserted before the extension for several.
+fn write_plots(plot: &Path, tasks: &[Task], tables: &[Table]) -> Result<(), Error> {
+    let many_tasks = tasks.len() > 1;
+    let many_tables = tables.len() > 1;
+    for table in tables {
+        for (k, _, rows) in &table.tasks {
+            let mut suffix = String::new();
+            if many_tasks {
+                suffix.push('-');
+                suffix.push_str(&sanitize(&tasks[*k].label));
+            }
+            if let (true, Some(b)) = (many_tables, &table.bds) {
+                suffix.push('-');
+                suffix.push_str(&sanitize(&b.join("+")));
+            }
+            let curves: Vec<score::Curve> = rows
+                .iter()
+                .map(|r| score::Curve {
+                    name: format!("{} ({} runs)", r.method, r.runs),
+                    points: r
+                        .intervals
+                        .iter()
+                        .map(|i| ((i.lo + i.hi) / 2.0, i.div.mean, i.div.std))
+                        .collect(),
+                })
+                .collect();
+            let svg = score::render_curves(&curves).map_err(Error::Invalid)?;
+            score::write_atomic(&with_suffix(plot, &suffix), svg.as_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn with_suffix(p: &Path, suffix: &str) -> PathBuf {
+    if suffix.is_empty() {
+        return p.to_path_buf();
+    }
+    let stem = p
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let name = match p.extension() {
+        Some(e) => format!("{stem}{suffix}.{}", e.to_string_lossy()),
+        None => format!("{stem}{suffix}"),
+    };
+    p.with_file_name(name)
+}
