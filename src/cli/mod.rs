@@ -6,6 +6,7 @@ pub mod check;
 pub mod envs;
 pub mod eval;
 pub mod explain;
+mod play;
 pub mod rollout;
 pub mod score;
 mod score_runs;

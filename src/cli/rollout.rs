@@ -3,12 +3,11 @@
 //! stream; `obs` is the observation each action was chosen in), ready for
 //! `qsd eval`.
 
-use crate::env::{self, Action, EnvOptions, EnvRng, Space, StreamValue};
+use crate::env::{self, Action, EnvOptions, EnvRng, Space};
 use crate::schema::{Schema, StreamType};
 use crate::train::nets::rng_for;
 use crate::train::policy::Policy;
-use crate::traj::{self, Column, ColumnData, NpyValues, TrajSet};
-use rand::rngs::ChaCha8Rng;
+use crate::traj::{self, ColumnData, NpyValues};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -25,8 +24,11 @@ pub struct Args {
     /// Stop after this many episodes (default 1 when --steps is not given).
     #[arg(long)]
     pub episodes: Option<usize>,
-    /// Play the actions of this .npy: ids, shape (N,), for discrete envs;
-    /// shape (N, k) for continuous ones. Stops when they run out.
+    /// Play the actions of this .npy: indices into the env's action set, shape
+    /// (N,), for discrete envs; shape (N, k) for continuous ones. Or replay the
+    /// `action` stream of a recorded .npz (a rollout's or a run's: schema ids,
+    /// e.g. ALE ids, mapped back to the action set) with all its episodes;
+    /// give the --seed it was recorded with. Stops when they run out.
     #[arg(long, conflicts_with = "random")]
     pub actions: Option<PathBuf>,
     /// Play uniformly random actions (the default).
@@ -56,13 +58,6 @@ pub struct Args {
     pub out: PathBuf,
 }
 
-/// Where the next action comes from.
-enum Source {
-    File(Vec<Action>),
-    Random(Box<EnvRng>),
-    Policy(Box<(Policy, ChaCha8Rng)>),
-}
-
 pub fn run(args: Args) -> ExitCode {
     match rollout(&args) {
         Ok(summary) => {
@@ -76,7 +71,7 @@ pub fn run(args: Args) -> ExitCode {
     }
 }
 
-type Fail = (u8, String);
+use super::play::{Fail, Source};
 
 fn rollout(args: &Args) -> Result<String, Fail> {
     let invalid = |e: &dyn std::fmt::Display| (1u8, e.to_string());
@@ -112,69 +107,36 @@ fn rollout(args: &Args) -> Result<String, Fail> {
         None => None,
     };
     let mut env = env::make(&args.env_id, &opts).map_err(|e| invalid(&e))?;
-    let schema = env.schema();
     let space = env.action_space();
+    let mut recorded_episodes = None;
     let mut source = match (&args.actions, policy) {
+        (Some(p), _) if is_npz(p) => {
+            let (actions, episodes) = load_recorded(p, &args.env_id, &env.schema(), &space)?;
+            recorded_episodes = Some(episodes);
+            Source::File(actions)
+        }
         (Some(p), _) => Source::File(load_actions(p, &space)?),
         (None, Some(policy)) => Source::Policy(Box::new((policy, rng_for(args.seed, &[0x9011C7])))),
         (None, None) => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
     };
     let (max_steps, max_episodes) = match (args.steps, args.episodes) {
-        (None, None) => (usize::MAX, 1),
+        // A recording replays whole: all its episodes.
+        (None, None) => (usize::MAX, recorded_episodes.unwrap_or(1)),
         (s, e) => (s.unwrap_or(usize::MAX), e.unwrap_or(usize::MAX)),
     };
     if max_steps == 0 || max_episodes == 0 {
         return Err((2, "--steps and --episodes must be at least 1".into()));
     }
 
-    let mut rec = Recorder::new(&schema, env.observation_space().size());
-    let mut obs = env.reset(Some(args.seed)).map_err(|e| invalid(&e))?;
-    let mut returns = vec![0.0];
-    let mut ep_len = 0usize;
-    let mut t = 0usize;
-    while t < max_steps && rec.lengths.len() < max_episodes {
-        let action = match &mut source {
-            Source::File(v) => match v.get(t) {
-                Some(a) => a.clone(),
-                None => break,
-            },
-            Source::Random(rng) => random_action(rng, &space),
-            Source::Policy(p) => {
-                p.0.act(&obs, &mut p.1, args.greedy)
-                    .map_err(|m| (1, format!("step {t}: {m}")))?
-            }
-        };
-        let step = env
-            .step(&action)
-            .map_err(|e| (1, format!("step {t}: {e}")))?;
-        rec.push(&schema, &action, &obs, &step)
-            .map_err(|m| (1, m))?;
-        if let Some(r) = returns.last_mut() {
-            *r += step.reward;
-        }
-        t += 1;
-        ep_len += 1;
-        let done = step.done();
-        obs = step.obs;
-        if done {
-            rec.lengths.push(ep_len);
-            ep_len = 0;
-            if rec.lengths.len() < max_episodes && t < max_steps {
-                obs = env.reset(None).map_err(|e| invalid(&e))?;
-                returns.push(0.0);
-            }
-        }
-    }
-    if ep_len > 0 {
-        rec.lengths.push(ep_len);
-    }
-    if t == 0 {
-        return Err((
-            1,
-            "no step was played (is the --actions file empty?)".into(),
-        ));
-    }
-    let set = rec.finish();
+    let played = super::play::play(
+        env.as_mut(),
+        &mut source,
+        args.seed,
+        max_steps,
+        max_episodes,
+        args.greedy,
+    )?;
+    let (set, returns, t) = (played.set, played.returns, played.steps);
     traj::write_npz(&args.out, &set).map_err(|e| (2, e.to_string()))?;
     let mean = returns.iter().sum::<f64>() / returns.len() as f64;
     Ok(format!(
@@ -184,6 +146,61 @@ fn rollout(args: &Args) -> Result<String, Fail> {
         t,
         args.out.display()
     ))
+}
+
+fn is_npz(p: &std::path::Path) -> bool {
+    p.extension().and_then(|e| e.to_str()) == Some("npz")
+}
+
+/// A recorded trajectory's actions and its number of episodes. Its `action`
+/// stream holds schema ids (what a `.bd` spec sees: ALE ids on Atari), which
+/// map back to the env's action set by name; an id outside the set (a
+/// recording made with the full action space) is an error with a hint.
+fn load_recorded(
+    path: &std::path::Path,
+    env_id: &str,
+    schema: &Schema,
+    space: &Space,
+) -> Result<(Vec<Action>, usize), Fail> {
+    let set = traj::read(path, schema, &["action"]).map_err(|e| {
+        let io = matches!(e, traj::TrajError::Io { .. });
+        (if io { 2 } else { 1 }, e.to_string())
+    })?;
+    let bad = |m: String| (1u8, format!("{}: {m}", path.display()));
+    let col = set
+        .columns
+        .get("action")
+        .ok_or_else(|| bad("has no `action` stream".into()))?;
+    let episodes = set.episode_lengths.len();
+    let actions = match (space, &col.data, schema.stream("action").map(|s| &s.ty)) {
+        (Space::Discrete { names }, ColumnData::I64(ids), Some(StreamType::Discrete(d))) => ids
+            .iter()
+            .enumerate()
+            .map(|(t, &id)| {
+                let name = usize::try_from(id)
+                    .ok()
+                    .and_then(|i| d.names.get(i))
+                    .ok_or_else(|| bad(format!("step {t}: action id {id} is not in the schema")))?;
+                names.iter().position(|n| n == name).map(Action::Discrete).ok_or_else(|| {
+                    bad(format!(
+                        "step {t}: the recorded action `{name}` (id {id}) is not in `{env_id}`'s \
+                         action set ({}); hint: it was recorded with --full-action-space, replay with it",
+                        names.join(", ")
+                    ))
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+        (Space::Box { low, .. }, ColumnData::F64(v), _) if col.width == low.len() => v
+            .chunks_exact(col.width)
+            .map(|c| Action::Continuous(c.to_vec()))
+            .collect(),
+        _ => {
+            return Err(bad(format!(
+                "its `action` stream does not fit `{env_id}`'s action space"
+            )))
+        }
+    };
+    Ok((actions, episodes))
 }
 
 fn load_actions(path: &std::path::Path, space: &Space) -> Result<Vec<Action>, Fail> {
@@ -229,123 +246,6 @@ fn load_actions(path: &std::path::Path, space: &Space) -> Result<Vec<Action>, Fa
             Ok(v.chunks_exact(k)
                 .map(|c| Action::Continuous(c.to_vec()))
                 .collect())
-        }
-    }
-}
-
-fn random_action(rng: &mut EnvRng, space: &Space) -> Action {
-    match space {
-        Space::Discrete { names } => {
-            Action::Discrete(rng.below(names.len().max(1) as u64) as usize)
-        }
-        Space::Box { low, high } => Action::Continuous(
-            low.iter()
-                .zip(high)
-                .map(|(&l, &h)| {
-                    // Unbounded boxes sample a unit normal-ish range instead of infinity.
-                    let (l, h) = (
-                        if l.is_finite() { l } else { -1.0 },
-                        if h.is_finite() { h } else { 1.0 },
-                    );
-                    rng.uniform(l, h)
-                })
-                .collect(),
-        ),
-    }
-}
-
-/// Builds the columns step by step, in schema order.
-struct Recorder {
-    cols: Vec<(String, Column)>,
-    lengths: Vec<usize>,
-}
-
-impl Recorder {
-    /// One column per schema stream, plus `obs` (of `obs_width`) when the
-    /// schema has none, so every recording carries the observations.
-    fn new(schema: &Schema, obs_width: usize) -> Self {
-        let mut cols: Vec<(String, Column)> = schema
-            .streams
-            .iter()
-            .map(|s| {
-                let data = match s.ty {
-                    StreamType::Discrete(_) => ColumnData::I64(Vec::new()),
-                    StreamType::Bool => ColumnData::Bool(Vec::new()),
-                    _ => ColumnData::F64(Vec::new()),
-                };
-                (
-                    s.name.clone(),
-                    Column {
-                        width: s.ty.width(),
-                        data,
-                    },
-                )
-            })
-            .collect();
-        if schema.stream("obs").is_none() {
-            let data = ColumnData::F64(Vec::new());
-            cols.push((
-                "obs".into(),
-                Column {
-                    width: obs_width,
-                    data,
-                },
-            ));
-        }
-        Recorder {
-            cols,
-            lengths: Vec::new(),
-        }
-    }
-
-    fn push(
-        &mut self,
-        schema: &Schema,
-        action: &Action,
-        obs: &[f64],
-        step: &env::Step,
-    ) -> Result<(), String> {
-        for (name, col) in &mut self.cols {
-            let value = match name.as_str() {
-                // An env may report the action it played (Atari: the ALE id).
-                "action" => match step.info.iter().find(|(n, _)| *n == "action") {
-                    Some((_, v)) => v.clone(),
-                    None => match action {
-                        Action::Discrete(a) => StreamValue::Id(*a as i64),
-                        Action::Continuous(v) => StreamValue::Vector(v.clone()),
-                    },
-                },
-                "obs" => StreamValue::Vector(obs.to_vec()),
-                "reward" => StreamValue::Number(step.reward),
-                other => match step.info.iter().find(|(n, _)| *n == other) {
-                    Some((_, v)) => v.clone(),
-                    None => {
-                        return Err(format!(
-                            "env `{}` did not report stream `{other}`",
-                            schema.name
-                        ))
-                    }
-                },
-            };
-            match (&mut col.data, value) {
-                (ColumnData::F64(d), StreamValue::Number(x)) if col.width == 1 => d.push(x),
-                (ColumnData::F64(d), StreamValue::Vector(v)) if v.len() == col.width => d.extend(v),
-                (ColumnData::I64(d), StreamValue::Id(x)) => d.push(x),
-                (ColumnData::Bool(d), StreamValue::Bool(b)) => d.push(b),
-                (_, v) => {
-                    return Err(format!(
-                        "stream `{name}`: value {v:?} does not fit its schema type"
-                    ))
-                }
-            }
-        }
-        Ok(())
-    }
-
-    fn finish(self) -> TrajSet {
-        TrajSet {
-            episode_lengths: self.lengths,
-            columns: self.cols.into_iter().collect(),
         }
     }
 }

@@ -1,0 +1,211 @@
+//! Playing an env from a source of actions (a file, random, a trained
+//! policy) and recording every schema stream: what `qsd rollout` writes and
+//! what `qsd cross-eval` evaluates, one loop so both see the same episodes.
+
+use crate::env::{self, Action, Env, EnvRng, Space, StreamValue};
+use crate::schema::{Schema, StreamType};
+use crate::train::policy::Policy;
+use crate::traj::{Column, ColumnData, TrajSet};
+use rand::rngs::ChaCha8Rng;
+
+/// An exit code and a message.
+pub(super) type Fail = (u8, String);
+
+/// Where the next action comes from.
+pub(super) enum Source {
+    File(Vec<Action>),
+    Random(Box<EnvRng>),
+    Policy(Box<(Policy, ChaCha8Rng)>),
+}
+
+/// What was played.
+pub(super) struct Played {
+    pub set: TrajSet,
+    /// The return of each episode (the last one possibly cut short).
+    pub returns: Vec<f64>,
+    pub steps: usize,
+}
+
+/// Plays from `reset(Some(seed))` until `max_steps` steps or `max_episodes`
+/// episodes (later episodes continue the env's RNG), or a file runs out.
+pub(super) fn play(
+    env: &mut dyn Env,
+    source: &mut Source,
+    seed: u64,
+    max_steps: usize,
+    max_episodes: usize,
+    greedy: bool,
+) -> Result<Played, Fail> {
+    let invalid = |e: &dyn std::fmt::Display| (1u8, e.to_string());
+    let schema = env.schema();
+    let space = env.action_space();
+    let mut rec = Recorder::new(&schema, env.observation_space().size());
+    let mut obs = env.reset(Some(seed)).map_err(|e| invalid(&e))?;
+    let mut returns = vec![0.0];
+    let mut ep_len = 0usize;
+    let mut t = 0usize;
+    while t < max_steps && rec.lengths.len() < max_episodes {
+        let action = match source {
+            Source::File(v) => match v.get(t) {
+                Some(a) => a.clone(),
+                None => break,
+            },
+            Source::Random(rng) => random_action(rng, &space),
+            Source::Policy(p) => {
+                p.0.act(&obs, &mut p.1, greedy)
+                    .map_err(|m| (1, format!("step {t}: {m}")))?
+            }
+        };
+        let step = env
+            .step(&action)
+            .map_err(|e| (1, format!("step {t}: {e}")))?;
+        rec.push(&schema, &action, &obs, &step)
+            .map_err(|m| (1, m))?;
+        if let Some(r) = returns.last_mut() {
+            *r += step.reward;
+        }
+        t += 1;
+        ep_len += 1;
+        let done = step.done();
+        obs = step.obs;
+        if done {
+            rec.lengths.push(ep_len);
+            ep_len = 0;
+            if rec.lengths.len() < max_episodes && t < max_steps {
+                obs = env.reset(None).map_err(|e| invalid(&e))?;
+                returns.push(0.0);
+            }
+        }
+    }
+    if ep_len > 0 {
+        rec.lengths.push(ep_len);
+    }
+    if t == 0 {
+        return Err((
+            1,
+            "no step was played (is the --actions file empty?)".into(),
+        ));
+    }
+    Ok(Played {
+        set: rec.finish(),
+        returns,
+        steps: t,
+    })
+}
+
+fn random_action(rng: &mut EnvRng, space: &Space) -> Action {
+    match space {
+        Space::Discrete { names } => {
+            Action::Discrete(rng.below(names.len().max(1) as u64) as usize)
+        }
+        Space::Box { low, high } => Action::Continuous(
+            low.iter()
+                .zip(high)
+                .map(|(&l, &h)| {
+                    // Unbounded boxes sample a unit normal-ish range instead of infinity.
+                    let (l, h) = (
+                        if l.is_finite() { l } else { -1.0 },
+                        if h.is_finite() { h } else { 1.0 },
+                    );
+                    rng.uniform(l, h)
+                })
+                .collect(),
+        ),
+    }
+}
+
+/// Builds the columns step by step, in schema order.
+struct Recorder {
+    cols: Vec<(String, Column)>,
+    lengths: Vec<usize>,
+}
+
+impl Recorder {
+    /// One column per schema stream, plus `obs` (of `obs_width`) when the
+    /// schema has none, so every recording carries the observations.
+    fn new(schema: &Schema, obs_width: usize) -> Self {
+        let mut cols: Vec<(String, Column)> = schema
+            .streams
+            .iter()
+            .map(|s| {
+                let data = match s.ty {
+                    StreamType::Discrete(_) => ColumnData::I64(Vec::new()),
+                    StreamType::Bool => ColumnData::Bool(Vec::new()),
+                    _ => ColumnData::F64(Vec::new()),
+                };
+                (
+                    s.name.clone(),
+                    Column {
+                        width: s.ty.width(),
+                        data,
+                    },
+                )
+            })
+            .collect();
+        if schema.stream("obs").is_none() {
+            let data = ColumnData::F64(Vec::new());
+            cols.push((
+                "obs".into(),
+                Column {
+                    width: obs_width,
+                    data,
+                },
+            ));
+        }
+        Recorder {
+            cols,
+            lengths: Vec::new(),
+        }
+    }
+
+    fn push(
+        &mut self,
+        schema: &Schema,
+        action: &Action,
+        obs: &[f64],
+        step: &env::Step,
+    ) -> Result<(), String> {
+        for (name, col) in &mut self.cols {
+            let value = match name.as_str() {
+                // An env may report the action it played (Atari: the ALE id).
+                "action" => match step.info.iter().find(|(n, _)| *n == "action") {
+                    Some((_, v)) => v.clone(),
+                    None => match action {
+                        Action::Discrete(a) => StreamValue::Id(*a as i64),
+                        Action::Continuous(v) => StreamValue::Vector(v.clone()),
+                    },
+                },
+                "obs" => StreamValue::Vector(obs.to_vec()),
+                "reward" => StreamValue::Number(step.reward),
+                other => match step.info.iter().find(|(n, _)| *n == other) {
+                    Some((_, v)) => v.clone(),
+                    None => {
+                        return Err(format!(
+                            "env `{}` did not report stream `{other}`",
+                            schema.name
+                        ))
+                    }
+                },
+            };
+            match (&mut col.data, value) {
+                (ColumnData::F64(d), StreamValue::Number(x)) if col.width == 1 => d.push(x),
+                (ColumnData::F64(d), StreamValue::Vector(v)) if v.len() == col.width => d.extend(v),
+                (ColumnData::I64(d), StreamValue::Id(x)) => d.push(x),
+                (ColumnData::Bool(d), StreamValue::Bool(b)) => d.push(b),
+                (_, v) => {
+                    return Err(format!(
+                        "stream `{name}`: value {v:?} does not fit its schema type"
+                    ))
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> TrajSet {
+        TrajSet {
+            episode_lengths: self.lengths,
+            columns: self.cols.into_iter().collect(),
+        }
+    }
+}
