@@ -3,6 +3,7 @@
 //! (0 ok, 1 invalid input, 2 unreadable file or usage).
 
 pub mod check;
+pub mod cross_eval;
 pub mod envs;
 pub mod eval;
 pub mod explain;
@@ -33,6 +34,8 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
     Score(score::ScoreArgs),
+    /// Re-evaluate a run's archived checkpoints under another spec by playing them again (B.2 "CE").
+    CrossEval(cross_eval::Args),
     /// List environment ids, their stream schemas, and whether this build includes them.
     Envs(envs::Args),
     /// Play fixed or random actions in an environment and write the trajectory (.npz).
@@ -48,6 +51,7 @@ impl Cli {
             Command::Explain(a) => explain::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
+            Command::CrossEval(a) => cross_eval::run(a),
             Command::Envs(a) => envs::run(a),
             Command::Rollout(a) => rollout::run(a),
             Command::Train(a) => train::run(a),
