@@ -1,15 +1,24 @@
-# The paper's MsPacMan task (section 4.2, Tables 8 and 10). Needs the `atari`
+# The paper's MsPacMan task (section 4.2, Tables 2, 8 and 10). Needs the `atari`
 # cargo feature: `cargo run --release --features atari -- train examples/ms_pacman.yaml`.
 # Table 10 values: N = 10, Adam 1e-4, γ = 0.99, GAE 0.95, clip 0.2, c1 = 0.5,
 # log reward shaping, mini-batch 256 per agent, λ0 = 0.1, t0 = 5e5, PBT every
-# 20k steps with truncation 0.2. The paper trains ~1M steps per agent on 700
-# CPUs and 8 GPUs; on 2 cores this is a smoke run (the budget below).
-# Networks: the Nature-DQN CNN on the 4×84×84 frame stack (docs/training.md).
+# 20k steps with truncation 0.2. Networks: the Nature-DQN CNN on the 4×84×84
+# frame stack (docs/training.md).
+# Paper budget: the paper trains on 700 CPUs and 8 GPUs and states no total;
+# Table 2 gives R_max = 15k here and #step (k env steps per agent until the
+# population's mean reaches 0.9 R_max) of 456 ± 86, 269 ± 52, 415 ± 52, 902 ± 108
+# (PPO, PBT, DvD-PPO, QSD-PBT); `total_steps: 1000000` covers every #step of
+# Table 2 (the largest is 902 k). On 2 cores the budget below is a smoke run:
+# 10 agents × 20 000 steps at ≈ 50 env steps/s (the shared CNN,
+# docs/training.md) is about an hour. docs/evaluation.md has the time a full
+# reproduction would take and how to score it (`qsd score RUN...`).
+# Spec: Table 8 with its logs guarded for training; bd_specs/atari.bd is Table
+# 8 as written, for evaluation (same BD names, same values where finite).
 env:
   id: atari/ms_pacman
   num_envs: 4
   sticky: 0.25
-bd: ../bd_specs/atari.bd
+bd: ../bd_specs/atari_train.bd   # Table 8, guarded (the file says how)
 diversity:
   measure: mean_pairwise
 method: qsd-pbt

@@ -1,0 +1,49 @@
+# The paper's Boxing task (section 4.2, Tables 2, 8 and 10). Needs the `atari`
+# cargo feature: `cargo run --release --features atari -- train examples/boxing.yaml`.
+# Table 10 values: N = 10, Adam 1e-4, γ = 0.99, GAE 0.95, clip 0.2, c1 = 0.5,
+# log reward shaping, mini-batch 256 per agent, λ0 = 0.1, t0 = 5e5, PBT every
+# 20k steps with truncation 0.2. Networks: the Nature-DQN CNN on the 4×84×84
+# frame stack (docs/training.md).
+# Paper budget: the paper trains on 700 CPUs and 8 GPUs and states no total;
+# Table 2 gives R_max = 100 here and #step (k env steps per agent until the
+# population's mean reaches 0.9 R_max) of 24 ± 4, 23 ± 1, 29 ± 7, 27 ± 3
+# (PPO, PBT, DvD-PPO, QSD-PBT); `total_steps: 1000000` covers every #step of
+# Table 2 (the largest is 902 k). On 2 cores the budget below is a smoke run:
+# 10 agents × 20 000 steps at ≈ 50 env steps/s (the shared CNN,
+# docs/training.md) is about an hour. docs/evaluation.md has the time a full
+# reproduction would take and how to score it (`qsd score RUN...`).
+# Spec: Table 8 with its logs guarded for training; bd_specs/atari.bd is Table
+# 8 as written, for evaluation (same BD names, same values where finite).
+env:
+  id: atari/boxing
+  num_envs: 4
+  sticky: 0.25
+bd: ../bd_specs/atari_train.bd   # Table 8, guarded (the file says how)
+diversity:
+  measure: mean_pairwise
+method: qsd-pbt
+population: 10
+total_steps: 20000        # smoke-run budget per agent on 2 cores
+seed: 0
+threads: 2
+ppo:
+  rollout_steps: 128
+  learning_rate: 0.0001
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip: 0.2
+  value_coef: 0.5
+  reward_shaping: log
+  minibatch_size: 256
+  update_epochs: 4
+network: { kind: nature_cnn }   # frame: [4, 84, 84] by default
+lambda:
+  lambda0: 0.1
+  t0: 500000
+  adaptive: true
+pbt:
+  interval: 20000
+  truncation: 0.2
+archive:
+  every: 5000
+  eval_episodes: 2
