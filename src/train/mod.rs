@@ -13,6 +13,7 @@
 
 pub mod actor;
 pub mod agent;
+pub mod backbone;
 pub mod config;
 pub mod nets;
 pub mod policy;

@@ -1,0 +1,3 @@
+//! The learning backbones behind the population loop.
+
+pub mod td3;

@@ -1,0 +1,349 @@
+//! The TD3 update against hand-computed targets and finite differences.
+
+use super::nets::{q, q_bd, Shape, Td3Nets};
+use super::replay::Batch;
+use super::update::{Guide, Hyper, Learner, Signal};
+use crate::train::nets::rng_for;
+use candle_core::{DType, Device, Tensor};
+
+fn t(data: &[f64], dims: (usize, usize), dtype: DType) -> Tensor {
+    Tensor::from_vec(data.to_vec(), dims, &Device::Cpu)
+        .unwrap()
+        .to_dtype(dtype)
+        .unwrap()
+}
+
+fn set(nets: &Td3Nets, name: &str, data: &[f64]) {
+    let var = nets
+        .var(name)
+        .unwrap_or_else(|| panic!("no parameter {name}"));
+    let v = Tensor::from_vec(data.to_vec(), var.dims(), &Device::Cpu)
+        .unwrap()
+        .to_dtype(nets.dtype)
+        .unwrap();
+    var.set(&v).unwrap();
+}
+
+fn col(x: &Tensor) -> Vec<f64> {
+    x.to_dtype(DType::F64)
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .to_vec1()
+        .unwrap()
+}
+
+fn hyper(normalize: bool) -> Hyper {
+    Hyper {
+        gamma: 0.9,
+        tau: 0.25,
+        policy_noise: 0.5,
+        noise_clip: 0.5,
+        policy_delay: 2,
+        normalize,
+    }
+}
+
+/// Linear networks (no hidden layer) on 1-d obs, features and actions in
+/// [−2, 2], with target weights set so the targets can be worked by hand:
+/// π'(s) = 2·tanh(0.5·s), Q1'(s, a) = a, Q2'(s, a) = 1.5 − a,
+/// Q_B'(s, f, a) = [s + a, f + a].
+fn hand_learner() -> Learner {
+    let shape = Shape {
+        obs: 1,
+        feats: 1,
+        bd: 2,
+        low: vec![-2.0],
+        high: vec![2.0],
+        hidden: vec![],
+    };
+    let nets = Td3Nets::new(&shape, DType::F32, &mut rng_for(1, &[])).unwrap();
+    set(&nets, "target.actor.0.w", &[0.5]);
+    set(&nets, "target.actor.0.b", &[0.0]);
+    set(&nets, "target.critic1.0.w", &[0.0, 1.0]);
+    set(&nets, "target.critic1.0.b", &[0.0]);
+    set(&nets, "target.critic2.0.w", &[0.0, -1.0]);
+    set(&nets, "target.critic2.0.b", &[1.5]);
+    set(&nets, "target.q_bd.0.w", &[1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
+    set(&nets, "target.q_bd.0.b", &[0.0, 0.0]);
+    Learner::new(nets, hyper(true), 1e-3, 1e-8).unwrap()
+}
+
+/// Four transitions: 0 runs on, 1 is cut by the time limit (truncated),
+/// 2 terminates, 3 runs on.
+fn hand_batch() -> Batch {
+    let f = DType::F32;
+    let zeros = t(&[0.0; 4], (4, 1), f);
+    Batch {
+        obs: zeros.clone(),
+        feats: zeros.clone(),
+        action: zeros,
+        reward: t(&[1.0, 2.0, 3.0, 4.0], (4, 1), f),
+        terminated: t(&[0.0, 0.0, 1.0, 0.0], (4, 1), f),
+        ended: t(&[0.0, 1.0, 1.0, 0.0], (4, 1), f),
+        // tanh(±20) is ±1 in f32: π'(±40) = ±2 exactly, π'(0) = 0.
+        next_obs: t(&[0.0, 0.0, 40.0, -40.0], (4, 1), f),
+        next_feats: t(&[10.0, 20.0, 30.0, 40.0], (4, 1), f),
+        final_bd: t(&[0.0, 0.0, 7.0, -7.0, 8.0, -8.0, 0.0, 0.0], (4, 2), f),
+    }
+}
+
+fn close(got: &[f64], want: &[f64], tol: f64) {
+    assert_eq!(got.len(), want.len());
+    for (g, w) in got.iter().zip(want) {
+        assert!((g - w).abs() <= tol, "{got:?} vs {want:?}");
+    }
+}
+
+#[test]
+fn td3_targets_on_a_hand_computed_batch() {
+    let l = hand_learner();
+    let b = hand_batch();
+    // σ·ε = 0.2 (inside the clip), 1.5 → 0.5 (clipped), 0.5, −1 → −0.5; ×2 (scale).
+    let eps = t(&[0.4, 3.0, 1.0, -2.0], (4, 1), DType::F32);
+    // a' = 0 + 0.4, 0 + 1, 2 + 1 → 2 (bound), −2 − 1 → −2 (bound).
+    close(
+        &col(&l.target_action(&b.next_obs, &eps).unwrap()),
+        &[0.4, 1.0, 2.0, -2.0],
+        1e-6,
+    );
+    let (y_r, y_b) = l.targets(&b, &eps).unwrap();
+    // min(Q1', Q2') = min(a', 1.5 − a') = 0.4 (Q1'), 0.5 (Q2'), −0.5, −2 (Q1').
+    // y = r + 0.9·(1 − terminated)·min: 1.36; 2.45 (truncated still
+    // bootstraps: 2 if the cut stopped it, 1.55 without the noise clip);
+    // exactly 3 (terminated); 2.2 (1.3 without the action bounds).
+    let y = col(&y_r);
+    close(&y, &[1.36, 2.45, 3.0, 2.2], 1e-6);
+    assert_eq!(
+        y[2], 3.0,
+        "a terminated step's target is exactly its reward"
+    );
+    // Q_B: bootstrapped [s' + a', f' + a'] where the episode runs on,
+    // exactly the final BD where it ended (truncated or terminated).
+    let yb = y_b.to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap();
+    close(&yb[0], &[0.4, 10.4], 1e-6);
+    assert_eq!(yb[1], [7.0, -7.0]);
+    assert_eq!(yb[2], [8.0, -8.0]);
+    close(&yb[3], &[-42.0, 38.0], 1e-6);
+}
+
+#[test]
+fn delayed_actor_and_polyak_targets() {
+    let mut l = hand_learner();
+    let b = hand_batch();
+    let before = col(&l
+        .nets
+        .var("target.critic1.0.w")
+        .unwrap()
+        .as_detached_tensor());
+    let sig = Signal {
+        weights: &[0.0, 0.0],
+        lambda: 0.0,
+    };
+    let mut rng = rng_for(2, &[]);
+    let first = l.update(&b, &mut rng, sig, None).unwrap();
+    assert!(first.actor.is_none());
+    assert_eq!(
+        col(&l
+            .nets
+            .var("target.critic1.0.w")
+            .unwrap()
+            .as_detached_tensor()),
+        before
+    );
+    let second = l.update(&b, &mut rng, sig, None).unwrap();
+    assert!(second.actor.is_some());
+    let online = col(&l.nets.var("critic1.0.w").unwrap().as_detached_tensor());
+    let after = col(&l
+        .nets
+        .var("target.critic1.0.w")
+        .unwrap()
+        .as_detached_tensor());
+    let want: Vec<f64> = online
+        .iter()
+        .zip(&before)
+        .map(|(o, t)| 0.25 * o + 0.75 * t)
+        .collect();
+    close(&after, &want, 1e-6);
+}
+
+/// Small f64 networks with a hidden layer, a batch of 5 and a teacher.
+fn fd_setup(normalize: bool) -> (Learner, Td3Nets, Tensor, Tensor) {
+    let shape = Shape {
+        obs: 2,
+        feats: 1,
+        bd: 2,
+        low: vec![-1.0, -0.5],
+        high: vec![1.0, 1.5],
+        hidden: vec![4],
+    };
+    let nets = Td3Nets::new(&shape, DType::F64, &mut rng_for(3, &[])).unwrap();
+    let teacher = Td3Nets::new(&shape, DType::F64, &mut rng_for(4, &[])).unwrap();
+    let mut rng = rng_for(5, &[]);
+    let obs = super::update::standard_normal(&[5, 2], DType::F64, &mut rng).unwrap();
+    let feats = super::update::standard_normal(&[5, 1], DType::F64, &mut rng).unwrap();
+    (
+        Learner::new(nets, hyper(normalize), 1e-3, 1e-8).unwrap(),
+        teacher,
+        obs,
+        feats,
+    )
+}
+
+/// The actor's parameters' gradients of the actor loss, flattened in name order.
+fn actor_grads(
+    l: &Learner,
+    obs: &Tensor,
+    feats: &Tensor,
+    sig: Signal,
+    guide: Option<&Guide>,
+) -> Vec<f64> {
+    let al = l.actor_loss(obs, feats, sig, guide).unwrap();
+    let grads = al.loss.backward().unwrap();
+    l.nets
+        .params_of(&["actor"])
+        .iter()
+        .flat_map(|(_, v)| col(grads.get(v).unwrap()))
+        .collect()
+}
+
+#[test]
+fn actor_loss_gradient_matches_central_finite_differences() {
+    for normalize in [true, false] {
+        let (l, teacher, obs, feats) = fd_setup(normalize);
+        let sig = Signal {
+            weights: &[0.7, -1.3],
+            lambda: 0.4,
+        };
+        let guide = Guide {
+            teacher: &teacher,
+            coef: 0.3,
+        };
+        let al = l.actor_loss(&obs, &feats, sig, Some(&guide)).unwrap();
+        let (c_r, c_d) = al.scales;
+        assert!(c_r > 0.0 && c_d > 0.0);
+        // L with the scales held at their values (they are detached).
+        let n = &l.nets;
+        let w = t(sig.weights, (2, 1), DType::F64);
+        let loss = || -> f64 {
+            let a = n.act(&obs).unwrap();
+            let qr = q(&n.critic1, &obs, &a).unwrap().mean_all().unwrap();
+            let d = q_bd(&n.q_bd, &obs, &feats, &a)
+                .unwrap()
+                .matmul(&w)
+                .unwrap()
+                .mean_all()
+                .unwrap();
+            let pull = (&a - teacher.act(&obs).unwrap())
+                .unwrap()
+                .sqr()
+                .unwrap()
+                .mean_all()
+                .unwrap();
+            let s = |x: Tensor| x.to_scalar::<f64>().unwrap();
+            -c_r * s(qr) - sig.lambda * c_d * s(d) + guide.coef * s(pull)
+        };
+        assert!(
+            (al.value - loss()).abs() < 1e-12,
+            "{} vs {}",
+            al.value,
+            loss()
+        );
+        let analytic = actor_grads(&l, &obs, &feats, sig, Some(&guide));
+        let mut k = 0;
+        let h = 1e-6;
+        for (name, var) in n.params_of(&["actor"]) {
+            let base = col(var.as_tensor());
+            for i in 0..base.len() {
+                let shifted = |d: f64| {
+                    let mut v = base.clone();
+                    v[i] += d;
+                    var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    loss()
+                };
+                let fd = (shifted(h) - shifted(-h)) / (2.0 * h);
+                shifted(0.0);
+                let g = analytic[k];
+                assert!(
+                    (g - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "{name}[{i}]: autograd {g}, central difference {fd}"
+                );
+                k += 1;
+            }
+        }
+        assert_eq!(k, analytic.len());
+    }
+}
+
+fn scale_last_layer(nets: &Td3Nets, net: &str, mul: f64, add: f64) {
+    let (w, b) = (format!("{net}.1.w"), format!("{net}.1.b"));
+    let wv = col(nets.var(&w).unwrap().as_tensor());
+    let bv = col(nets.var(&b).unwrap().as_tensor());
+    set(nets, &w, &wv.iter().map(|x| x * mul).collect::<Vec<_>>());
+    set(
+        nets,
+        &b,
+        &bv.iter().map(|x| x * mul + add).collect::<Vec<_>>(),
+    );
+}
+
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+#[test]
+fn normalized_terms_ignore_the_units_of_rewards_and_bds() {
+    let (l, _, obs, feats) = fd_setup(true);
+    let sig = Signal {
+        weights: &[0.7, -1.3],
+        lambda: 0.4,
+    };
+    let base = actor_grads(&l, &obs, &feats, sig, None);
+    // Rewards ×100 (+ an offset) and BDs ×1000 (+ an offset): Q_R and Q_B
+    // scale with them; the normalized actor gradient does not move.
+    scale_last_layer(&l.nets, "critic1", 100.0, 7.0);
+    scale_last_layer(&l.nets, "q_bd", 1000.0, -3.0);
+    close(
+        &actor_grads(&l, &obs, &feats, sig, None),
+        &base,
+        1e-9 * (1.0 + base.iter().map(|x| x.abs()).sum::<f64>()),
+    );
+    // So does a larger ∂f/∂B̂ (only λ sets the diversity term's weight).
+    let big = Signal {
+        weights: &[7.0, -13.0],
+        lambda: 0.4,
+    };
+    assert!(rel_diff(&actor_grads(&l, &obs, &feats, big, None), &base) < 1e-9);
+    // Without normalization the same rescaling changes the gradient.
+    let (raw, _, obs, feats) = fd_setup(false);
+    let raw_base = actor_grads(&raw, &obs, &feats, sig, None);
+    scale_last_layer(&raw.nets, "critic1", 100.0, 7.0);
+    assert!(rel_diff(&actor_grads(&raw, &obs, &feats, sig, None), &raw_base) > 1.0);
+}
+
+#[test]
+fn without_a_push_q_bd_does_not_touch_the_actor() {
+    let (l, _, obs, feats) = fd_setup(true);
+    let none = Signal {
+        weights: &[0.7, -1.3],
+        lambda: 0.0,
+    };
+    let zero = Signal {
+        weights: &[0.0, 0.0],
+        lambda: 0.4,
+    };
+    let base = actor_grads(&l, &obs, &feats, none, None);
+    scale_last_layer(&l.nets, "q_bd", -50.0, 1.0);
+    assert_eq!(actor_grads(&l, &obs, &feats, none, None), base);
+    assert_eq!(actor_grads(&l, &obs, &feats, zero, None), base);
+    // With the push, λ sets the ratio of the two unit-RMS pushes: λ = 1
+    // moves the gradient away from the quality-only one.
+    let push = Signal {
+        weights: &[0.7, -1.3],
+        lambda: 1.0,
+    };
+    assert!(rel_diff(&actor_grads(&l, &obs, &feats, push, None), &base) > 0.1);
+}
