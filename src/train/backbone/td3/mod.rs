@@ -16,3 +16,7 @@ mod update_tests;
 pub use config::Td3Config;
 #[cfg(test)]
 mod agent_tests;
+#[cfg(test)]
+mod reach_tests;
+#[cfg(test)]
+mod torque_tests;
