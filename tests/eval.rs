@@ -133,8 +133,13 @@ fn a_non_finite_bd_names_the_bd_the_episode_and_the_sub_expression() {
         err.contains("BD `left_right` is NaN or infinite on episode 1"),
         "{err}"
     );
-    // The span is the `log(...)` call on line 12 of the spec.
-    assert!(err.contains("atari.bd:12:17"), "{err}");
+    // The span is the `log(...)` call of `bd left_right` in the spec.
+    let spec = std::fs::read_to_string("bd_specs/atari.bd").unwrap();
+    let line = 1 + spec
+        .lines()
+        .position(|l| l.starts_with("bd left_right"))
+        .unwrap();
+    assert!(err.contains(&format!("atari.bd:{line}:17")), "{err}");
 }
 
 #[test]
