@@ -13,8 +13,10 @@ use lsp_types::{
 pub struct Document {
     pub uri: Url,
     pub version: i32,
+    /// The whole text (the front end reads at most `lang::limits`' worth).
+    text: String,
     pub lines: LineIndex,
-    /// What `qsd check` sees: the text is `checked.source`.
+    /// What `qsd check` reports on the text.
     pub checked: Checked,
     /// The schema of the last version whose `env` / `streams` resolved: while
     /// a line is being typed the spec does not parse, and completion still
@@ -29,14 +31,15 @@ impl Document {
         Document {
             uri,
             version,
-            lines: LineIndex::new(&checked.source),
+            lines: LineIndex::new(&text),
+            text,
             checked,
             schema,
         }
     }
 
     pub fn text(&self) -> &str {
-        &self.checked.source
+        &self.text
     }
 
     /// The front end's diagnostics, as `qsd check` reports them.
