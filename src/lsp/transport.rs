@@ -92,7 +92,12 @@ fn decode(body: &[u8]) -> Frame {
         Err(e) => return Frame::Bad(parse_error(format!("the message is not JSON: {e}"))),
     };
     let id = request_id(&value);
-    match serde_json::from_value::<Message>(value) {
+    // serde reads a struct from an array too: only an object is a message.
+    let message = match value {
+        serde_json::Value::Object(_) => serde_json::from_value::<Message>(value),
+        _ => Err(serde::de::Error::custom("the body is not a JSON object")),
+    };
+    match message {
         Ok(m) => Frame::Message(m),
         Err(e) => Frame::Bad(Response::new_err(
             id,

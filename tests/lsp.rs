@@ -1,0 +1,467 @@
+//! `qsd lsp` driven as an editor drives it: the binary spawned, JSON-RPC
+//! over its stdin/stdout. Responses are snapshot-tested; diagnostics are
+//! compared with `qsd check --format json`; bad input gets error responses
+//! and the server keeps answering.
+
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader, Write};
+
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{channel, Receiver};
+use std::time::{Duration, Instant};
+
+/// Far above any answer's time: a reply that takes this long is a hang.
+const HANG: Duration = Duration::from_secs(30);
+
+struct Client {
+    child: Child,
+    stdin: ChildStdin,
+    replies: Receiver<Value>,
+    next_id: i64,
+}
+
+impl Client {
+    fn spawn() -> Client {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_qsd"))
+            .arg("lsp")
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("qsd lsp starts");
+        let stdin = child.stdin.take().expect("stdin");
+        let mut out = BufReader::new(child.stdout.take().expect("stdout"));
+        let (tx, replies) = channel();
+        std::thread::spawn(move || {
+            while let Some(v) = read_frame(&mut out) {
+                if tx.send(v).is_err() {
+                    break;
+                }
+            }
+        });
+        Client {
+            child,
+            stdin,
+            replies,
+            next_id: 1,
+        }
+    }
+
+    fn send_raw(&mut self, body: &[u8]) {
+        write!(self.stdin, "Content-Length: {}\r\n\r\n", body.len()).expect("write");
+        self.stdin.write_all(body).expect("write");
+        self.stdin.flush().expect("flush");
+    }
+
+    fn notify(&mut self, method: &str, params: Value) {
+        let m = json!({"jsonrpc": "2.0", "method": method, "params": params});
+        self.send_raw(m.to_string().as_bytes());
+    }
+
+    /// Sends a request and returns its response (notifications met on the way are dropped).
+    fn request(&mut self, method: &str, params: Value) -> Value {
+        let id = self.next_id;
+        self.next_id += 1;
+        let m = json!({"jsonrpc": "2.0", "id": id, "method": method, "params": params});
+        self.send_raw(m.to_string().as_bytes());
+        self.reply_to(json!(id))
+    }
+
+    fn reply_to(&mut self, id: Value) -> Value {
+        loop {
+            let v = self.next();
+            if v.get("id") == Some(&id) && v.get("method").is_none() {
+                return v;
+            }
+        }
+    }
+
+    fn next(&mut self) -> Value {
+        self.replies
+            .recv_timeout(HANG)
+            .expect("the server answers in time (no hang, no crash)")
+    }
+
+    /// The next `publishDiagnostics` notification.
+    fn diagnostics(&mut self) -> Value {
+        loop {
+            let v = self.next();
+            if v["method"] == "textDocument/publishDiagnostics" {
+                return v["params"].clone();
+            }
+        }
+    }
+
+    fn initialize(&mut self) -> Value {
+        let r = self.request(
+            "initialize",
+            json!({"capabilities": {}, "processId": null, "rootUri": null}),
+        );
+        self.notify("initialized", json!({}));
+        r
+    }
+
+    fn open(&mut self, uri: &str, text: &str) -> Value {
+        self.notify(
+            "textDocument/didOpen",
+            json!({"textDocument": {"uri": uri, "languageId": "bd", "version": 1, "text": text}}),
+        );
+        self.diagnostics()
+    }
+
+    fn at(&mut self, method: &str, uri: &str, line: u32, character: u32) -> Value {
+        let mut params = json!({"textDocument": {"uri": uri}, "position": {"line": line, "character": character}});
+        if method == "textDocument/references" {
+            params["context"] = json!({"includeDeclaration": true});
+        }
+        self.request(method, params)
+    }
+
+    /// Shuts down and returns the exit status.
+    fn shutdown(mut self) -> i32 {
+        let r = self.request("shutdown", Value::Null);
+        assert_eq!(r["result"], Value::Null);
+        self.notify("exit", Value::Null);
+        let start = Instant::now();
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait") {
+                return status.code().expect("exit code");
+            }
+            assert!(start.elapsed() < HANG, "the server exits after `exit`");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
+
+fn read_frame(r: &mut impl BufRead) -> Option<Value> {
+    let mut len = None;
+    loop {
+        let mut line = String::new();
+        if r.read_line(&mut line).ok()? == 0 {
+            return None;
+        }
+        let line = line.trim_end();
+        if line.is_empty() {
+            break;
+        }
+        if let Some(v) = line.strip_prefix("Content-Length: ") {
+            len = v.parse().ok();
+        }
+    }
+    let mut body = vec![0; len?];
+    r.read_exact(&mut body).ok()?;
+    serde_json::from_slice(&body).ok()
+}
+
+/// A JSON value snapshot, pretty-printed.
+fn snap(name: &str, v: &Value) {
+    let text = serde_json::to_string_pretty(v).expect("JSON");
+    insta::assert_snapshot!(name, text);
+}
+
+fn fixture(path: &str) -> String {
+    std::fs::read_to_string(format!("{}/{path}", env!("CARGO_MANIFEST_DIR"))).expect("fixture")
+}
+
+/// (line, column, code, severity, message) of `qsd check --format json`.
+fn check_json(path: &str) -> Vec<(u64, u64, String, String, String)> {
+    let out = Command::new(env!("CARGO_BIN_EXE_qsd"))
+        .args(["check", "--format", "json", path])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("qsd check");
+    let v: Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    v["diagnostics"]
+        .as_array()
+        .expect("diagnostics")
+        .iter()
+        .map(|d| {
+            (
+                d["line"].as_u64().expect("line") - 1,
+                d["column"].as_u64().expect("column") - 1,
+                d["code"].as_str().expect("code").to_string(),
+                d["severity"].as_str().expect("severity").to_lowercase(),
+                d["message"].as_str().expect("message").to_string(),
+            )
+        })
+        .collect()
+}
+
+const URI: &str = "file:///work/spec.bd";
+
+#[test]
+fn diagnostics_on_open_equal_qsd_checks() {
+    let mut c = Client::spawn();
+    let init = c.initialize();
+    snap("initialize", &init["result"]);
+    for fixture_path in [
+        "tests/fixtures/diagnostics/unknown-name.bd",
+        "tests/fixtures/diagnostics/type-mismatch.bd",
+        "tests/fixtures/diagnostics/unused.bd",
+        "tests/fixtures/diagnostics/syntax.bd",
+    ] {
+        let published = c.open(URI, &fixture(fixture_path));
+        let got: Vec<_> = published["diagnostics"]
+            .as_array()
+            .expect("diagnostics")
+            .iter()
+            .map(|d| {
+                let sev = match d["severity"].as_u64() {
+                    Some(1) => "error",
+                    Some(2) => "warning",
+                    other => panic!("severity {other:?}"),
+                };
+                (
+                    d["range"]["start"]["line"].as_u64().expect("line"),
+                    d["range"]["start"]["character"]
+                        .as_u64()
+                        .expect("character"),
+                    d["code"].as_str().expect("code").to_string(),
+                    sev.to_string(),
+                    d["message"].as_str().expect("message").to_string(),
+                )
+            })
+            .collect();
+        assert!(!got.is_empty(), "{fixture_path}: a spec with errors");
+        assert_eq!(got, check_json(fixture_path), "{fixture_path}");
+    }
+    let published = c.open(URI, &fixture("tests/fixtures/diagnostics/unknown-name.bd"));
+    snap("unknown_name_diagnostics", &published);
+    assert_eq!(c.shutdown(), 0);
+}
+
+const SPEC: &str = "env atari\n\
+                    const fps = 15\n\
+                    let fire = count(action has FIRE)\n\
+                    bd fire_rate = fps * fire / len scale 1 / 15\n\
+                    bd up = mean(reward where action has UP)\n";
+
+#[test]
+fn hover_completion_definition_references_symbols() {
+    let mut c = Client::spawn();
+    c.initialize();
+    let d = c.open(URI, SPEC);
+    assert_eq!(d["diagnostics"], json!([]), "a clean spec");
+    // Hover: a let at its use, a BD at its name, an aggregate's accumulator.
+    snap(
+        "hover_let_use",
+        &c.at("textDocument/hover", URI, 3, 22)["result"],
+    );
+    snap("hover_bd", &c.at("textDocument/hover", URI, 3, 5)["result"]);
+    snap(
+        "hover_aggregate",
+        &c.at("textDocument/hover", URI, 2, 12)["result"],
+    );
+    // Definition of the `let` from its use; references of it.
+    snap(
+        "definition_let",
+        &c.at("textDocument/definition", URI, 3, 22)["result"],
+    );
+    snap(
+        "references_let",
+        &c.at("textDocument/references", URI, 2, 5)["result"],
+    );
+    snap(
+        "symbols",
+        &c.request(
+            "textDocument/documentSymbol",
+            json!({"textDocument": {"uri": URI}}),
+        )["result"],
+    );
+    // Completion after `action has ` while the line is half typed (the spec does not parse).
+    let typing = format!("{SPEC}bd left = count(action has ");
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 2}, "contentChanges": [{"text": typing}]}),
+    );
+    let d = c.diagnostics();
+    assert_eq!(d["diagnostics"][0]["code"], "bd::syntax");
+    let items = c.at("textDocument/completion", URI, 5, 27)["result"].clone();
+    let labels: Vec<&str> = items
+        .as_array()
+        .expect("items")
+        .iter()
+        .map(|i| i["label"].as_str().expect("label"))
+        .collect();
+    snap("completion_after_has", &json!(labels));
+    assert_eq!(c.shutdown(), 0);
+}
+
+#[test]
+fn formatting_and_quick_fixes() {
+    let mut c = Client::spawn();
+    c.initialize();
+    c.open(URI, "env atari\nbd   x=count(action has FIRE)/lenn\n");
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": {"uri": URI}, "options": {"tabSize": 4, "insertSpaces": true}}),
+    );
+    snap("formatting", &fmt["result"]);
+    let actions = c.request(
+        "textDocument/codeAction",
+        json!({"textDocument": {"uri": URI}, "range": {"start": {"line": 1, "character": 0},
+               "end": {"line": 1, "character": 40}}, "context": {"diagnostics": []}}),
+    );
+    let fix = &actions["result"][0];
+    assert_eq!(fix["title"], "Replace with `len`");
+    assert_eq!(fix["edit"]["changes"][URI][0]["newText"], "len");
+    assert_eq!(c.shutdown(), 0);
+}
+
+#[test]
+fn bad_input_gets_error_responses_and_the_server_goes_on() {
+    let mut c = Client::spawn();
+    // A request before `initialize`.
+    let r = c.request("textDocument/hover", json!({}));
+    assert_eq!(r["error"]["code"], -32002, "{r}");
+    c.initialize();
+    // Invalid UTF-8 and broken JSON: parse errors, id null.
+    c.send_raw(b"{\"jsonrpc\": \"2.0\", \"id\": 99, \"method\": \"x\xff\"}");
+    let r = c.next();
+    assert_eq!(
+        (r["error"]["code"].clone(), r["id"].clone()),
+        (json!(-32700), Value::Null),
+        "{r}"
+    );
+    c.send_raw(b"{not json");
+    assert_eq!(c.next()["error"]["code"], -32700);
+    // A body that is JSON but no message.
+    c.send_raw(b"[1, 2]");
+    assert_eq!(c.next()["error"]["code"], -32600);
+    // Unknown method; bad parameters; a document not open.
+    assert_eq!(
+        c.request("qsd/frobnicate", json!({}))["error"]["code"],
+        -32601
+    );
+    assert_eq!(
+        c.request("textDocument/hover", json!({"nope": 1}))["error"]["code"],
+        -32602
+    );
+    assert_eq!(
+        c.at("textDocument/hover", "file:///not-open.bd", 0, 0)["error"]["code"],
+        -32602
+    );
+    // Positions past the end.
+    c.open(URI, SPEC);
+    let r = c.at("textDocument/hover", URI, 400, 0);
+    assert_eq!(r["error"]["code"], -32602, "{r}");
+    assert!(r["error"]["message"]
+        .as_str()
+        .expect("message")
+        .contains("past the end"));
+    let r = c.at("textDocument/completion", URI, 0, 4000);
+    assert!(
+        r["result"].is_array(),
+        "a character past the line's end is its end: {r}"
+    );
+    // A 10 MB document: answered (the front end refuses it with bd::limit), no hang.
+    let big = format!(
+        "{SPEC}{}",
+        "# padding padding padding padding padding padding padding\n".repeat(180_000)
+    );
+    assert!(big.len() > 10_000_000);
+    let start = Instant::now();
+    let d = c.open("file:///big.bd", &big);
+    assert_eq!(
+        d["diagnostics"][0]["code"], "bd::limit",
+        "{}",
+        d["diagnostics"][0]
+    );
+    let r = c.at("textDocument/hover", "file:///big.bd", 150_000, 3);
+    assert!(r.get("error").is_none(), "{r}");
+    assert!(start.elapsed() < HANG);
+    // Still serving.
+    assert!(c.at("textDocument/hover", URI, 3, 22)["result"]["contents"].is_object());
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Mutated copies of the shipped specs (the robustness test's splices):
+/// every request at several positions answers without an internal error.
+#[test]
+fn fuzzed_documents_never_crash_the_server() {
+    let mut specs: Vec<String> =
+        std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/bd_specs"))
+            .expect("bd_specs")
+            .map(|e| std::fs::read_to_string(e.expect("entry").path()).expect("spec"))
+            .collect();
+    specs.sort();
+    const SPLICES: &[&str] = &[
+        "(",
+        ")",
+        "[",
+        "{",
+        "}",
+        ",",
+        "..",
+        "^",
+        "-",
+        "==",
+        " has ",
+        " in { ",
+        " where ",
+        "if ",
+        "\u{e9}",
+        "#",
+        "\n",
+        "bd",
+        "let x = ",
+        "mean(",
+        "[j in 0..3]",
+    ];
+    let mut c = Client::spawn();
+    c.initialize();
+    let mut rng = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move |n: usize| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng % n as u64) as usize
+    };
+    let mut n = 0;
+    for spec in &specs {
+        for _ in 0..6 {
+            let mut text = spec.clone();
+            for _ in 0..1 + next(4) {
+                let mut at = next(text.len() + 1);
+                while !text.is_char_boundary(at) {
+                    at -= 1;
+                }
+                if next(3) == 0 {
+                    let mut end = (at + next(8)).min(text.len());
+                    while !text.is_char_boundary(end) {
+                        end -= 1;
+                    }
+                    text.replace_range(at..end, "");
+                } else {
+                    text.insert_str(at, SPLICES[next(SPLICES.len())]);
+                }
+            }
+            let uri = format!("file:///fuzz{n}.bd");
+            n += 1;
+            c.open(&uri, &text);
+            let lines = text.lines().count().max(1) as u32;
+            for method in [
+                "textDocument/hover",
+                "textDocument/completion",
+                "textDocument/definition",
+                "textDocument/references",
+            ] {
+                let (line, ch) = (next(lines as usize) as u32, next(60) as u32);
+                let r = c.at(method, &uri, line, ch);
+                assert!(
+                    r.get("error").is_none(),
+                    "{method} at {line}:{ch} of\n{text}\n{r}"
+                );
+            }
+            for method in ["textDocument/documentSymbol", "textDocument/formatting"] {
+                let r = c.request(method, json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true}}));
+                let code = r["error"]["code"].as_i64();
+                assert!(
+                    code.is_none() || code == Some(-32803),
+                    "{method} of\n{text}\n{r}"
+                );
+            }
+        }
+    }
+    assert_eq!(c.shutdown(), 0);
+}
