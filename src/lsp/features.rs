@@ -2,7 +2,7 @@
 //! fixes: each reads the checker's side table ([`crate::lang::check::Index`])
 //! or the syntax tree of one document.
 
-use super::document::{suggestion, Document};
+use super::document::Document;
 use crate::diag::Span;
 use crate::ir::Level;
 use crate::lang::ast::{Item, StreamDecl};
@@ -267,7 +267,7 @@ pub fn formatting(doc: &Document) -> Result<Vec<TextEdit>, String> {
     Ok(vec![TextEdit::new(whole, formatted)])
 }
 
-/// Quick fixes for the diagnostics that touch `range` and propose a replacement.
+/// Quick fixes ([`super::fixes`]) for the diagnostics that touch `range`.
 pub fn code_actions(doc: &Document, range: Range) -> Vec<CodeActionOrCommand> {
     let text = doc.text();
     let (Ok(from), Ok(to)) = (
@@ -283,11 +283,11 @@ pub fn code_actions(doc: &Document, range: Range) -> Vec<CodeActionOrCommand> {
         .zip(lsp_diags)
         .filter(|(d, _)| d.span.start <= to && from <= d.span.end)
         .filter_map(|(d, lsp_d)| {
-            let new = suggestion(d)?;
-            let edit = TextEdit::new(doc.lines.range(text, d.span), new.clone());
+            let fix = super::fixes::fix(d, doc.checked.spec.as_ref(), text)?;
+            let edit = TextEdit::new(doc.lines.range(text, fix.span), fix.text);
             let changes = HashMap::from([(doc.uri.clone(), vec![edit])]);
             Some(CodeActionOrCommand::CodeAction(CodeAction {
-                title: format!("Replace with `{new}`"),
+                title: fix.title,
                 kind: Some(CodeActionKind::QUICKFIX),
                 diagnostics: Some(vec![lsp_d]),
                 edit: Some(WorkspaceEdit::new(changes)),

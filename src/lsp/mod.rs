@@ -15,6 +15,7 @@
 mod complete;
 mod document;
 mod features;
+mod fixes;
 pub mod position;
 pub mod transport;
 
