@@ -438,29 +438,70 @@ fn fuzzed_documents_never_crash_the_server() {
             }
             let uri = format!("file:///fuzz{n}.bd");
             n += 1;
-            c.open(&uri, &text);
-            let lines = text.lines().count().max(1) as u32;
-            for method in [
-                "textDocument/hover",
-                "textDocument/completion",
-                "textDocument/definition",
-                "textDocument/references",
-            ] {
-                let (line, ch) = (next(lines as usize) as u32, next(60) as u32);
-                let r = c.at(method, &uri, line, ch);
-                assert!(
-                    r.get("error").is_none(),
-                    "{method} at {line}:{ch} of\n{text}\n{r}"
-                );
-            }
-            for method in ["textDocument/documentSymbol", "textDocument/formatting"] {
-                let r = c.request(method, json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true}}));
-                let code = r["error"]["code"].as_i64();
-                assert!(
-                    code.is_none() || code == Some(-32803),
-                    "{method} of\n{text}\n{r}"
-                );
-            }
+            exercise(&mut c, &uri, &text, &mut next);
+        }
+    }
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Opens `text` and sends every request at a few positions: none may fail
+/// but formatting an unparseable spec (`RequestFailed`).
+fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) -> usize) {
+    c.open(uri, text);
+    let lines = text.lines().count().max(1);
+    for method in [
+        "textDocument/hover",
+        "textDocument/completion",
+        "textDocument/definition",
+        "textDocument/references",
+    ] {
+        let (line, ch) = (next(lines) as u32, next(60) as u32);
+        let r = c.at(method, uri, line, ch);
+        assert!(
+            r.get("error").is_none(),
+            "{method} at {line}:{ch} of\n{text}\n{r}"
+        );
+    }
+    for method in ["textDocument/documentSymbol", "textDocument/formatting"] {
+        let params =
+            json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true}});
+        let r = c.request(method, params);
+        let code = r["error"]["code"].as_i64();
+        assert!(
+            code.is_none() || code == Some(-32803),
+            "{method} of\n{text}\n{r}"
+        );
+    }
+}
+
+/// The diagnostic fixtures and, where it exists, the fuzz harness's seed
+/// corpus of specs (tests/fuzz_corpus/spec/), read as an editor would
+/// (lossily for bytes that are not UTF-8).
+#[test]
+fn fixtures_and_the_fuzz_corpus_never_crash_the_server() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut files = Vec::new();
+    for dir in ["tests/fixtures/diagnostics", "tests/fuzz_corpus/spec"] {
+        let Ok(entries) = std::fs::read_dir(format!("{root}/{dir}")) else {
+            continue;
+        };
+        files.extend(entries.map(|e| e.expect("entry").path()));
+    }
+    files.sort();
+    assert!(files.len() >= 25, "the fixtures are there");
+    let mut c = Client::spawn();
+    c.initialize();
+    let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+    let mut next = move |n: usize| {
+        rng ^= rng << 13;
+        rng ^= rng >> 7;
+        rng ^= rng << 17;
+        (rng % n as u64) as usize
+    };
+    for (i, path) in files.iter().enumerate() {
+        let text = String::from_utf8_lossy(&std::fs::read(path).expect("readable")).into_owned();
+        for _ in 0..3 {
+            exercise(&mut c, &format!("file:///corpus{i}.bd"), &text, &mut next);
         }
     }
     assert_eq!(c.shutdown(), 0);
