@@ -66,10 +66,10 @@ fn describe_def(doc: &Document, d: &Def) -> String {
         s.push_str(&describe(f));
     }
     if let Some(bd) = &d.bd {
-        let norm = if bd.normalized {
-            format!(" · normalized (raw range {})", bd.raw_range)
-        } else {
-            " · not normalized".to_string()
+        let norm = match (bd.normalized, normalization(doc, d.span)) {
+            (true, Some(how)) => format!(" · normalized by `{how}` (raw range {})", bd.raw_range),
+            (true, None) => format!(" · normalized (raw range {})", bd.raw_range),
+            (false, _) => " · not normalized".to_string(),
         };
         s.push_str(&format!("\n\nBD of dimension {}{norm}", bd.dim));
     }
@@ -77,6 +77,28 @@ fn describe_def(doc: &Document, d: &Def) -> String {
         s.push_str("the index of a BD family");
     }
     s
+}
+
+/// The normalization of the BD whose name is at `name`, as written canonically.
+fn normalization(doc: &Document, name: Option<Span>) -> Option<String> {
+    use crate::lang::ast::Normalization as N;
+    use crate::lang::fmt::format_expr as e;
+    let name = name?;
+    let bd = doc
+        .checked
+        .spec
+        .as_ref()?
+        .items
+        .iter()
+        .find_map(|i| match i {
+            Item::Bd(b) if b.name.span == name => Some(b),
+            _ => None,
+        })?;
+    Some(match bd.normalization.as_ref()? {
+        N::Scale(k) => format!("scale {}", e(k)),
+        N::Range(lo, hi) => format!("in [{}, {}]", e(lo), e(hi)),
+        N::Expr(x) => format!("normalize {}", e(x)),
+    })
 }
 
 pub fn hover(doc: &Document, offset: usize) -> Option<Hover> {
