@@ -369,6 +369,9 @@ fn bad_input_gets_error_responses_and_the_server_goes_on() {
     );
     let r = c.at("textDocument/hover", "file:///big.bd", 150_000, 3);
     assert!(r.get("error").is_none(), "{r}");
+    let params = json!({"textDocument": {"uri": "file:///big.bd"}, "options": {"tabSize": 4, "insertSpaces": true}});
+    let r = c.request("textDocument/formatting", params);
+    assert_eq!(r["error"]["code"], -32803, "formatting refuses it: {r}");
     assert!(start.elapsed() < HANG);
     // Still serving.
     assert!(c.at("textDocument/hover", URI, 3, 22)["result"]["contents"].is_object());

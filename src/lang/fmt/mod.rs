@@ -27,6 +27,16 @@ const INDENT: &str = "    ";
 /// Formats a spec's source. Fails with the parse error when it does not
 /// parse (a spec with type errors formats fine: only the syntax matters).
 pub fn format(source: &str) -> Result<String, Diagnostic> {
+    let limit = crate::lang::limits::MAX_SPEC_BYTES;
+    if source.len() > limit {
+        return Err(Diagnostic::new(
+            Code::Limit,
+            Span::new(0, 0),
+            format!("the spec is larger than the limit of {limit} bytes"),
+        )
+        .label("not formatted")
+        .help("a spec this large is machine-written: split it, or use index families"));
+    }
     let spec = parse::parse(source)?;
     let comments = comments(source);
     let mut out = Layout::default();

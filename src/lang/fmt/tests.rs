@@ -89,3 +89,10 @@ fn empty_and_comment_only_specs() {
     assert_eq!(fmt("\n\n# only\n\n"), "# only\n");
     assert_eq!(fmt("streams {  }\nbd a = 1"), "streams {}\nbd a = 1\n");
 }
+
+#[test]
+fn a_spec_over_the_size_limit_is_refused() {
+    let big = "# pad\n".repeat(crate::lang::limits::MAX_SPEC_BYTES / 6 + 1);
+    let d = format(&big).unwrap_err();
+    assert_eq!(d.code, crate::diag::codes::Code::Limit);
+}
