@@ -230,6 +230,33 @@ mod tests {
         }
     }
 
+    fn labels(text: &str) -> Vec<String> {
+        let uri = lsp_types::Url::parse("file:///a.bd").expect("uri");
+        let doc = Document::new(uri, 1, text.to_string(), None);
+        complete(&doc, text.len())
+            .into_iter()
+            .map(|i| i.label)
+            .collect()
+    }
+
+    #[test]
+    fn discrete_names_after_eq_and_in_sets_and_envs_after_env() {
+        let head = "streams { a: discrete { LEFT, RIGHT }  x: number }\n";
+        assert_eq!(
+            labels(&format!("{head}bd b = count(a == ")),
+            ["LEFT", "RIGHT"]
+        );
+        assert_eq!(
+            labels(&format!("{head}bd b = count(a in {{ LEFT, ")),
+            ["LEFT", "RIGHT"]
+        );
+        assert!(labels("env ").contains(&"atari".to_string()));
+        let general = labels(&format!("{head}let speed = 1\nbd b = mean(s"));
+        for want in ["a", "x", "speed", "mean", "discounted", "len"] {
+            assert!(general.contains(&want.to_string()), "{want} in {general:?}");
+        }
+    }
+
     #[test]
     fn names_are_read_from_the_text_above() {
         let text = "const k = 1 # let no\nlet a = 2\nbd b = a\nlet c = 3";

@@ -27,7 +27,12 @@ pub struct Document {
 impl Document {
     pub fn new(uri: Url, version: i32, text: String, previous: Option<Schema>) -> Self {
         let checked = lang::check_source(&text);
-        let schema = checked.index.schema.clone().or(previous);
+        let schema = checked
+            .index
+            .schema
+            .clone()
+            .or(previous)
+            .or_else(|| header_schema(&text));
         Document {
             uri,
             version,
@@ -98,4 +103,26 @@ pub fn suggestion(d: &Diagnostic) -> Option<String> {
         .find_map(|o| help.find(o).map(|i| i + o.len()))?;
     let end = help[at..].find('`')?;
     Some(help[at..at + end].to_string())
+}
+
+/// The schema of a spec that does not parse, from its header: the lines
+/// before its first `const`, `let` or `bd` (where `env` and `streams` are
+/// written), checked on their own with a placeholder BD.
+fn header_schema(text: &str) -> Option<Schema> {
+    let mut end = 0;
+    for line in text.split_inclusive('\n') {
+        let first = line
+            .trim_start()
+            .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+            .next();
+        if matches!(first, Some("const" | "let" | "bd")) {
+            break;
+        }
+        end += line.len();
+    }
+    if end == 0 || end > crate::lang::limits::MAX_SPEC_BYTES {
+        return None;
+    }
+    let probe = format!("{}\nbd _probe = 0\n", &text[..end]);
+    lang::check_source(&probe).index.schema
 }
