@@ -10,6 +10,7 @@ pub mod ir;
 pub mod lang;
 pub mod schema;
 pub mod score;
+pub mod seeded;
 pub mod suggest;
 pub mod train;
 pub mod traj;

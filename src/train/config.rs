@@ -3,6 +3,7 @@
 //! a line, a column and a did-you-mean. The messages are made by the
 //! diversity config's helpers (`diversity::config`), shared, not duplicated.
 
+pub use super::nets::Activation;
 use super::nets::{NatureCnn, NetKind};
 use crate::diversity::{self, ConfigError, DiversityConfig, LoadedConfig, Location, Problem};
 use serde::{Deserialize, Serialize};
@@ -222,14 +223,6 @@ impl NetworkConfig {
             },
         }
     }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Activation {
-    #[default]
-    Tanh,
-    Relu,
 }
 
 /// λ_j = λ0 · exp(−(t/t0) · max_k R_k / R_j) (eq. 9), or λ0 · exp(−t/t0).

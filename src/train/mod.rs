@@ -11,18 +11,20 @@
 //! println!("{} steps in {:.1}s", summary.steps, summary.seconds);
 //! ```
 
-pub mod actor;
-pub mod agent;
+pub mod backbone;
 pub mod config;
+pub mod experience;
 pub mod nets;
 pub mod policy;
+pub mod population;
+pub mod rows;
 pub mod rundir;
 pub mod schedule;
-pub mod trainer;
+pub mod setup;
 
 pub use config::{load, parse, Loaded, Method, TrainConfig};
+pub use population::{train, Options, Summary};
 pub use schedule::{gae, lambdas};
-pub use trainer::{train, Options, Summary};
 
 /// Everything that stops a run; each knows its exit code.
 #[derive(Debug, thiserror::Error)]

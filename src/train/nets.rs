@@ -6,25 +6,25 @@
 //! candle's CPU random tensors are not seedable, so every weight is drawn
 //! from a ChaCha8 stream seeded from the run's seed.
 
-use super::config::Activation;
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
-use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
+/// The seeded draws every network and policy uses (defined once, in
+/// [`crate::seeded`]).
+pub use crate::seeded::{normal, rng_for, splitmix, unit_f32};
+
+/// The hidden layers' activation (`network.activation`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    #[default]
+    Tanh,
+    Relu,
+}
+
 pub type Result<T> = candle_core::Result<T>;
-
-/// Uniform in `[0, 1)` with 24 bits (an f32's mantissa).
-pub fn unit_f32(rng: &mut ChaCha8Rng) -> f32 {
-    (rng.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
-}
-
-/// A standard normal draw (Box–Muller).
-pub fn normal(rng: &mut ChaCha8Rng) -> f64 {
-    let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) * (1.0 / ((1u64 << 53) as f64 + 1.0));
-    let u2 = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-}
 
 /// A `Var` of `shape` uniform with variance `gain² / fan_in` (LeCun).
 fn uniform_var(shape: &[usize], fan_in: usize, gain: f32, rng: &mut ChaCha8Rng) -> Result<Var> {
@@ -273,8 +273,11 @@ impl Net {
 }
 
 /// Adam (as candle-nn's AdamW with weight decay 0), with global-norm
-/// gradient clipping and saveable moments.
+/// gradient clipping and moments that are saved, restored and copied by
+/// parameter name ([`Adam::state`], [`Adam::load_state`]).
 pub struct Adam {
+    /// The parameters' names (as in checkpoints), one per variable.
+    pub names: Vec<String>,
     pub vars: Vec<Var>,
     pub m: Vec<Tensor>,
     pub v: Vec<Tensor>,
@@ -285,14 +288,35 @@ pub struct Adam {
     pub beta2: f64,
 }
 
+/// An optimizer's state by parameter name: step counts per optimizer and
+/// the moments per parameter (`m.<param>`, `v.<param>`), so that a copy or
+/// a restore never depends on the order the parameters were listed in.
+#[derive(Debug, Clone, Default)]
+pub struct OptimizerState {
+    /// (optimizer name, steps taken).
+    pub steps: Vec<(String, u64)>,
+    pub moments: Vec<(String, Tensor)>,
+}
+
+impl OptimizerState {
+    /// Adds `other`'s entries (a backbone with several optimizers).
+    pub fn extend(&mut self, other: OptimizerState) {
+        self.steps.extend(other.steps);
+        self.moments.extend(other.moments);
+    }
+}
+
 impl Adam {
-    pub fn new(vars: Vec<Var>, lr: f64, eps: f64) -> Result<Adam> {
+    /// An optimizer over the named parameters `named`.
+    pub fn new(named: Vec<(String, Var)>, lr: f64, eps: f64) -> Result<Adam> {
+        let (names, vars): (Vec<String>, Vec<Var>) = named.into_iter().unzip();
         let m = vars
             .iter()
             .map(|v| v.zeros_like())
             .collect::<Result<Vec<_>>>()?;
         let v = m.clone();
         Ok(Adam {
+            names,
             vars,
             m,
             v,
@@ -302,6 +326,59 @@ impl Adam {
             beta1: 0.9,
             beta2: 0.999,
         })
+    }
+
+    /// The moments by parameter name and the step count under `optimizer`.
+    pub fn state(&self, optimizer: &str) -> OptimizerState {
+        let mut moments = Vec::with_capacity(2 * self.names.len());
+        for (k, name) in self.names.iter().enumerate() {
+            moments.push((format!("m.{name}"), self.m[k].clone()));
+            moments.push((format!("v.{name}"), self.v[k].clone()));
+        }
+        OptimizerState {
+            steps: vec![(optimizer.to_string(), self.t)],
+            moments,
+        }
+    }
+
+    /// Restores this optimizer's part of `state` (its step count under
+    /// `optimizer`, a moment pair per parameter); errors name what is
+    /// missing or has the wrong shape.
+    pub fn load_state(
+        &mut self,
+        optimizer: &str,
+        state: &OptimizerState,
+    ) -> std::result::Result<(), String> {
+        let t = state
+            .steps
+            .iter()
+            .find(|(n, _)| n == optimizer)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| format!("the step count of optimizer `{optimizer}` is missing"))?;
+        let find = |key: &str, like: &Tensor| -> std::result::Result<Tensor, String> {
+            let t = state
+                .moments
+                .iter()
+                .find(|(n, _)| n == key)
+                .map(|(_, t)| t.clone())
+                .ok_or_else(|| format!("optimizer moment `{key}` is missing"))?;
+            if t.dims() != like.dims() {
+                return Err(format!(
+                    "optimizer moment `{key}` has shape {:?}, the parameter {:?}",
+                    t.dims(),
+                    like.dims()
+                ));
+            }
+            Ok(t)
+        };
+        let mut m = Vec::with_capacity(self.names.len());
+        let mut v = Vec::with_capacity(self.names.len());
+        for (k, name) in self.names.iter().enumerate() {
+            m.push(find(&format!("m.{name}"), &self.m[k])?);
+            v.push(find(&format!("v.{name}"), &self.v[k])?);
+        }
+        (self.m, self.v, self.t) = (m, v, t);
+        Ok(())
     }
 
     /// One step on `loss`; returns the gradient norm before clipping.
@@ -362,23 +439,6 @@ pub fn load_tensors(path: &std::path::Path) -> std::io::Result<HashMap<String, T
     candle_core::safetensors::load(path, &Device::Cpu).map_err(std::io::Error::other)
 }
 
-/// A deterministic RNG for a purpose: the run seed mixed with stream labels.
-pub fn rng_for(seed: u64, labels: &[u64]) -> ChaCha8Rng {
-    let mut x = seed ^ 0x9E37_79B9_7F4A_7C15;
-    for &l in labels {
-        x = splitmix(x ^ splitmix(l.wrapping_add(0x632B_E59B_D9B4_E019)));
-    }
-    ChaCha8Rng::seed_from_u64(x)
-}
-
-/// SplitMix64's finalizer.
-pub fn splitmix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -387,7 +447,9 @@ mod tests {
     fn adam_fits_a_constant() {
         let mut rng = rng_for(1, &[]);
         let net = Mlp::new(2, &[8], 1, Activation::Tanh, 1.0, &mut rng).unwrap();
-        let mut opt = Adam::new(net.vars(), 1e-2, 1e-8).unwrap();
+        let mut named = Vec::new();
+        net.named("mlp", &mut named);
+        let mut opt = Adam::new(named, 1e-2, 1e-8).unwrap();
         let x = Tensor::from_vec(vec![0.5f32, -0.5, 1.0, 0.0], (2, 2), &Device::Cpu).unwrap();
         let loss = |n: &Mlp| {
             n.forward(&x)
@@ -406,6 +468,48 @@ mod tests {
         }
         let last = loss(&net).to_scalar::<f32>().unwrap();
         assert!(last < first * 0.01, "{first} -> {last}");
+    }
+
+    /// Moments go by parameter name: an optimizer that lists the same
+    /// parameters in another order restores them to the right ones, and a
+    /// missing or misshapen moment is an error that names it.
+    #[test]
+    fn adam_state_is_restored_by_name_not_position() {
+        let mut rng = rng_for(2, &[]);
+        let net = Mlp::new(2, &[3], 1, Activation::Tanh, 1.0, &mut rng).unwrap();
+        let mut named = Vec::new();
+        net.named("mlp", &mut named);
+        let mut a = Adam::new(named.clone(), 1e-2, 1e-8).unwrap();
+        let x = Tensor::from_vec(vec![0.5f32, -0.5], (1, 2), &Device::Cpu).unwrap();
+        for _ in 0..3 {
+            let l = net.forward(&x).unwrap().sqr().unwrap().mean_all().unwrap();
+            a.step(&l, 0.0).unwrap();
+        }
+        let state = a.state("adam");
+        assert_eq!(state.steps, [("adam".to_string(), 3)]);
+        let mut reversed = named.clone();
+        reversed.reverse();
+        let mut b = Adam::new(reversed, 1e-2, 1e-8).unwrap();
+        b.load_state("adam", &state).unwrap();
+        assert_eq!(b.t, 3);
+        for (k, name) in b.names.iter().enumerate() {
+            let j = a.names.iter().position(|n| n == name).unwrap();
+            let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            assert_eq!(flat(&b.m[k]), flat(&a.m[j]), "{name}");
+            assert_eq!(flat(&b.v[k]), flat(&a.v[j]), "{name}");
+        }
+        let mut torn = state.clone();
+        torn.moments.retain(|(n, _)| n != "v.mlp.1.b");
+        let e = b.load_state("adam", &torn).unwrap_err();
+        assert!(e.contains("`v.mlp.1.b` is missing"), "{e}");
+        let mut bad = state.clone();
+        bad.moments[0].1 = Tensor::zeros(7, DType::F32, &Device::Cpu).unwrap();
+        let e = b.load_state("adam", &bad).unwrap_err();
+        assert!(e.contains("shape"), "{e}");
+        assert!(b
+            .load_state("actor", &state)
+            .unwrap_err()
+            .contains("`actor`"));
     }
 
     #[test]
@@ -474,7 +578,9 @@ mod tests {
         let mut rng = rng_for(3, &[]);
         let net = cnn_net(0, &mut rng);
         let x = frames(2, &mut rng);
-        let mut opt = Adam::new(net.vars(), 1e-5, 1e-8).unwrap();
+        let mut named = Vec::new();
+        net.named("net", &mut named);
+        let mut opt = Adam::new(named, 1e-5, 1e-8).unwrap();
         let loss = |n: &Net| {
             n.forward(&x, None)
                 .unwrap()

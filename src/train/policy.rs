@@ -2,17 +2,17 @@
 //! with its run directory's `config.yaml` and `spec.bd` (which fix the
 //! networks' shapes), ready to act — for `qsd rollout --policy`.
 
-use super::agent::{Agent, Dims};
+use super::backbone::{self, Backbone};
 use super::config::{self, Loaded};
 use super::nets::{load_tensors, rng_for};
-use crate::compile::Encoder;
+use super::setup::{shapes, Spec};
 use crate::env::{self, Action, EnvOptions};
 use rand::rngs::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 
 /// An archived agent and the run it comes from.
 pub struct Policy {
-    pub agent: Agent,
+    pub agent: Box<dyn Backbone>,
     /// The run's config (its `env` says what the policy was trained on).
     pub run: Loaded,
     pub run_dir: PathBuf,
@@ -46,34 +46,21 @@ impl Policy {
             run_dir.clone(),
         )
         .map_err(|e| e.to_string())?;
-        let spec = read("spec.bd")?;
-        let checked = crate::lang::check_source(&spec);
-        let program = match (
-            checked.program,
-            checked.diagnostics.iter().any(|d| d.is_error()),
-        ) {
-            (Some(p), false) => p,
-            _ => {
-                return Err(format!(
-                    "{}: the run's spec has errors",
-                    run_dir.join("spec.bd").display()
-                ))
-            }
-        };
+        let spec_path = run_dir.join("spec.bd");
+        let spec = Spec::check(
+            &spec_path.display().to_string(),
+            read("spec.bd")?.into_bytes(),
+        )
+        .map_err(|_| format!("{}: the run's spec has errors", spec_path.display()))?;
         let cfg = &run.config;
         let probe = env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())?;
-        let horizon = cfg.env.max_episode_steps.map_or(1000, |c| c.0);
-        let encoder = Encoder::new(program.clone(), horizon);
-        let dims = Dims::for_run(cfg, probe.as_ref(), &encoder, program.entry_names().len());
-        let agent = Agent::new(dims, &cfg.ppo, &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
+        let (_, dims) = shapes(&run, &spec.program, probe.as_ref());
+        let mut agent =
+            backbone::build(cfg, dims, 1, &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
         let tensors = load_tensors(checkpoint).map_err(|e| format!("{ck}: {e}"))?;
-        for (name, var) in agent.named_vars() {
-            let t = tensors.get(&name).ok_or_else(|| {
-                format!("{ck}: tensor `{name}` is missing (a checkpoint of another run?)")
-            })?;
-            var.set(t)
-                .map_err(|e| format!("{ck}: `{name}` does not fit the run's networks: {e}"))?;
-        }
+        agent
+            .load(&tensors, None)
+            .map_err(|e| format!("{ck}: {e} (a checkpoint of another run?)"))?;
         Ok(Policy {
             agent,
             run,
@@ -94,8 +81,9 @@ impl Policy {
     /// The action in `obs`: sampled from the policy, or its mode (`greedy`).
     pub fn act(&self, obs: &[f64], rng: &mut ChaCha8Rng, greedy: bool) -> Result<Action, String> {
         let o: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-        let (mut actions, _, _) = self
+        let mut actions = self
             .agent
+            .actor()
             .act(&o, 1, rng, greedy)
             .map_err(|e| format!("policy: {e}"))?;
         actions.pop().ok_or_else(|| "policy: no action".to_string())

@@ -6,15 +6,15 @@
 //! RUN/archive.jsonl        `qsd score`'s format, one record per agent per archive point
 //! RUN/ckpt/aJ_sSTEP.safetensors   the checkpoints the archive references
 //! RUN/state/state.json     the resume point (written last, atomically)
-//! RUN/state/state-K.safetensors   every agent's parameters and Adam moments at it
+//! RUN/state/state-K.safetensors   every agent's parameters and optimizer moments at it, by name
 //! RUN/lock                 the writer's pid while a run is active
 //! ```
 
-use super::agent::Agent;
+use super::backbone::{Backbone, OptimizerState};
 use super::nets::{load_tensors, save_tensors};
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
 /// Holds `RUN/lock` for the life of the run.
@@ -80,14 +80,30 @@ fn process_alive(pid: u32) -> bool {
     }
 }
 
-/// Per-agent state besides the tensors.
+/// Per-agent state besides the tensors, by name.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct AgentState {
-    pub lr: f64,
-    pub entropy_coef: f64,
-    pub adam_t: u64,
+    /// The hyperparameters PBT perturbs (`Backbone::hyper`).
+    pub hyper: BTreeMap<String, f64>,
+    /// Steps taken per optimizer.
+    pub optimizer_steps: BTreeMap<String, u64>,
     /// The monitor's window: (return, final BD) of recent episodes.
     pub window: VecDeque<(f64, Vec<f64>)>,
+}
+
+impl AgentState {
+    /// `agent`'s scalars and the monitor's `window` for it.
+    pub fn of(agent: &dyn Backbone, window: VecDeque<(f64, Vec<f64>)>) -> AgentState {
+        AgentState {
+            hyper: agent
+                .hyper()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            optimizer_steps: agent.optimizer_state().steps.into_iter().collect(),
+            window,
+        }
+    }
 }
 
 /// `state/state.json`.
@@ -108,18 +124,21 @@ pub fn state_path(dir: &Path) -> PathBuf {
 
 /// Saves every agent's tensors and then `state.json` (both atomically), and
 /// removes the previous tensors file.
-pub fn save_state(dir: &Path, agents: &[Agent], mut state: State) -> Result<(), String> {
+pub fn save_state(
+    dir: &Path,
+    agents: &[Box<dyn Backbone>],
+    mut state: State,
+) -> Result<(), String> {
     let sdir = dir.join("state");
     std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
     let name = format!("state-{}.safetensors", state.iteration);
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (j, a) in agents.iter().enumerate() {
-        for (n, v) in a.named_vars() {
-            tensors.push((format!("a{j}.{n}"), v.as_tensor().clone()));
+        for (n, t) in a.parameters() {
+            tensors.push((format!("a{j}.{n}"), t));
         }
-        for (k, (m, v)) in a.opt.m.iter().zip(&a.opt.v).enumerate() {
-            tensors.push((format!("a{j}.adam.m.{k}"), m.clone()));
-            tensors.push((format!("a{j}.adam.v.{k}"), v.clone()));
+        for (n, t) in a.optimizer_state().moments {
+            tensors.push((format!("a{j}.opt.{n}"), t));
         }
     }
     let path = sdir.join(&name);
@@ -138,7 +157,7 @@ pub fn save_state(dir: &Path, agents: &[Agent], mut state: State) -> Result<(), 
 }
 
 /// Reads the resume point and restores every agent's tensors from it.
-pub fn load_state(dir: &Path, agents: &mut [Agent]) -> Result<State, String> {
+pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State, String> {
     let p = state_path(dir);
     let text = std::fs::read_to_string(&p).map_err(|e| {
         format!(
@@ -157,26 +176,47 @@ pub fn load_state(dir: &Path, agents: &mut [Agent]) -> Result<State, String> {
     }
     let tp = dir.join("state").join(&state.tensors);
     let map = load_tensors(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
-    let get = |k: &str| {
-        map.get(k)
-            .cloned()
-            .ok_or_else(|| format!("{}: tensor `{k}` is missing", tp.display()))
-    };
     for (j, (a, s)) in agents.iter_mut().zip(&state.agents).enumerate() {
-        for (n, v) in a.named_vars() {
-            let t = get(&format!("a{j}.{n}"))?;
-            v.set(&t)
-                .map_err(|e| format!("{}: `a{j}.{n}`: {e}", tp.display()))?;
+        let (params, opt) = agent_tensors(&map, j, s);
+        a.load(&params, Some(&opt))
+            .map_err(|e| format!("{}: agent {j}: {e}", tp.display()))?;
+        for (name, v) in &s.hyper {
+            a.set_hyper(name, *v)
+                .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
         }
-        for k in 0..a.opt.m.len() {
-            a.opt.m[k] = get(&format!("a{j}.adam.m.{k}"))?;
-            a.opt.v[k] = get(&format!("a{j}.adam.v.{k}"))?;
-        }
-        a.opt.t = s.adam_t;
-        a.opt.lr = s.lr;
-        a.entropy_coef = s.entropy_coef;
     }
     Ok(state)
+}
+
+/// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,
+/// step counts from `s`) out of a resume state's tensors.
+fn agent_tensors(
+    map: &HashMap<String, Tensor>,
+    j: usize,
+    s: &AgentState,
+) -> (HashMap<String, Tensor>, OptimizerState) {
+    let prefix = format!("a{j}.");
+    let mut params = HashMap::new();
+    let mut opt = OptimizerState {
+        steps: s
+            .optimizer_steps
+            .iter()
+            .map(|(k, v)| (k.clone(), *v))
+            .collect(),
+        moments: Vec::new(),
+    };
+    for (k, t) in map {
+        let Some(name) = k.strip_prefix(&prefix) else {
+            continue;
+        };
+        match name.strip_prefix("opt.") {
+            Some(m) => opt.moments.push((m.to_string(), t.clone())),
+            None => {
+                params.insert(name.to_string(), t.clone());
+            }
+        }
+    }
+    (params, opt)
 }
 
 /// Keeps only the lines of a JSONL file whose `step` is at most `max_step`
@@ -205,14 +245,9 @@ pub fn truncate_jsonl(path: &Path, max_step: u64) -> Result<(), String> {
     crate::score::write_atomic(path, out.as_bytes()).map_err(|e| e.to_string())
 }
 
-/// Writes one agent's checkpoint (all its networks) for the archive.
-pub fn save_checkpoint(path: &Path, agent: &Agent) -> Result<(), String> {
-    let tensors: Vec<(String, Tensor)> = agent
-        .named_vars()
-        .into_iter()
-        .map(|(n, v)| (n, v.as_tensor().clone()))
-        .collect();
-    save_tensors(path, &tensors).map_err(|e| format!("{}: {e}", path.display()))
+/// Writes one agent's checkpoint (its parameters by name) for the archive.
+pub fn save_checkpoint(path: &Path, parameters: &[(String, Tensor)]) -> Result<(), String> {
+    save_tensors(path, parameters).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 #[cfg(test)]

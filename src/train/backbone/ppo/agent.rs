@@ -8,71 +8,13 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
-use super::config::{Activation, PpoConfig};
-use super::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
-use super::schedule::gae;
+use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal};
+use crate::train::config::PpoConfig;
+use crate::train::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
+use crate::train::schedule::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
-
-/// The action space as the policy sees it.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ActSpace {
-    Discrete(usize),
-    /// Gaussian policy; actions are clipped to `[low, high]` for the env only.
-    Continuous {
-        low: Vec<f64>,
-        high: Vec<f64>,
-    },
-}
-
-impl ActSpace {
-    pub fn width(&self) -> usize {
-        match self {
-            ActSpace::Discrete(n) => *n,
-            ActSpace::Continuous { low, .. } => low.len(),
-        }
-    }
-}
-
-/// Network sizes shared by the population.
-#[derive(Debug, Clone)]
-pub struct Dims {
-    pub obs: usize,
-    /// Encoder features.
-    pub feats: usize,
-    /// BD entries (L).
-    pub bds: usize,
-    pub space: ActSpace,
-    pub hidden: Vec<usize>,
-    pub act: Activation,
-    pub kind: NetKind,
-}
-
-impl Dims {
-    /// The networks' shapes for a run of `cfg` on `env`: its observation and
-    /// action spaces, the encoder's features and `bds` BD entries.
-    pub fn for_run(
-        cfg: &super::config::TrainConfig,
-        env: &dyn crate::env::Env,
-        encoder: &crate::compile::Encoder,
-        bds: usize,
-    ) -> Dims {
-        let space = match env.action_space() {
-            crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
-            crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },
-        };
-        Dims {
-            obs: env.observation_space().size(),
-            feats: encoder.num_features(),
-            bds,
-            space,
-            hidden: cfg.network.hidden.iter().map(|c| c.0).collect(),
-            act: cfg.network.activation,
-            kind: cfg.network.net_kind(),
-        }
-    }
-}
 
 pub struct Agent {
     /// The CNN under every head when the agent shares one
@@ -126,15 +68,8 @@ impl Rollout {
     }
 }
 
-/// The diversity term's inputs for one agent: λ_j and ∂f/∂B_j (L values).
-#[derive(Debug, Clone)]
-pub struct DiversityPush {
-    pub lambda: f64,
-    pub grad: Vec<f64>,
-}
-
-/// Mean losses of one update.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+/// Mean losses of one PPO update.
+#[derive(Debug, Clone, Default)]
 pub struct Losses {
     pub policy: f64,
     pub value: f64,
@@ -143,6 +78,20 @@ pub struct Losses {
     pub approx_kl: f64,
     /// The imitation loss toward the best agent (0 when not guided).
     pub guidance: f64,
+}
+
+impl Losses {
+    /// By name, in `metrics.jsonl`'s order.
+    pub fn named(&self) -> crate::train::backbone::Losses {
+        crate::train::backbone::Losses(vec![
+            ("policy", self.policy),
+            ("value", self.value),
+            ("bd", self.bd),
+            ("entropy", self.entropy),
+            ("approx_kl", self.approx_kl),
+            ("guidance", self.guidance),
+        ])
+    }
 }
 
 /// Guidance toward another agent for one update (`guidance:` in the config):
@@ -202,28 +151,29 @@ impl Agent {
             )?),
             ActSpace::Discrete(_) => None,
         };
-        let mut vars: Vec<Var> = trunk.iter().flat_map(NatureCnn::vars).collect();
-        vars.extend(policy.vars());
-        vars.extend(log_std.iter().cloned());
-        vars.extend(value.vars());
-        vars.extend(bd_est.vars());
-        let opt = Adam::new(vars, ppo.learning_rate.0, ppo.adam_eps.0)?;
-        Ok(Agent {
+        let mut agent = Agent {
             trunk,
             policy,
             log_std,
             value,
             bd_est,
-            opt,
+            opt: Adam::new(Vec::new(), ppo.learning_rate.0, ppo.adam_eps.0)?,
             entropy_coef: ppo.entropy_coef.0,
             dims,
-        })
+        };
+        // One optimizer over every parameter, in checkpoint order.
+        agent.opt = Adam::new(agent.named_vars(), ppo.learning_rate.0, ppo.adam_eps.0)?;
+        Ok(agent)
     }
 
     /// A copy with its own parameters (and fresh optimizer state), frozen
     /// against this agent's later updates: guidance's view of the best agent.
     pub fn snapshot(&self, ppo: &PpoConfig) -> Result<Agent> {
-        let copy = Agent::new(self.dims.clone(), ppo, &mut super::nets::rng_for(0, &[]))?;
+        let copy = Agent::new(
+            self.dims.clone(),
+            ppo,
+            &mut crate::train::nets::rng_for(0, &[]),
+        )?;
         for ((_, to), (_, from)) in copy.named_vars().iter().zip(self.named_vars()) {
             to.set(&from.as_tensor().copy()?)?;
         }
@@ -270,7 +220,7 @@ impl Agent {
                             .max_by(|&i, &j| w[i].total_cmp(&w[j]).then(j.cmp(&i)))
                             .unwrap_or(0)
                     } else {
-                        let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * z;
+                        let u = crate::seeded::unit_f64(rng) * z;
                         let mut acc = 0.0;
                         let mut pick = w.len() - 1;
                         for (i, x) in w.iter().enumerate() {
@@ -407,7 +357,7 @@ impl Agent {
         &self,
         ro: &Rollout,
         ppo: &PpoConfig,
-        push: Option<&DiversityPush>,
+        push: Option<&DiversitySignal>,
         normalize_div: bool,
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f32>)> {
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
@@ -470,7 +420,7 @@ impl Agent {
         &mut self,
         ro: &Rollout,
         ppo: &PpoConfig,
-        push: Option<&DiversityPush>,
+        push: Option<&DiversitySignal>,
         normalize_div: bool,
         guide: Option<&Guide>,
         rng: &mut ChaCha8Rng,
@@ -591,6 +541,22 @@ impl Agent {
         let v = loss.to_scalar::<f32>()? as f64;
         self.opt.step(&loss, 0.0)?;
         Ok(v)
+    }
+}
+
+impl Actor for Agent {
+    fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        rng: &mut ChaCha8Rng,
+        greedy: bool,
+    ) -> Result<Vec<crate::env::Action>> {
+        Ok(Agent::act(self, obs, n, rng, greedy)?.0)
+    }
+
+    fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.policy_outputs(obs, n)
     }
 }
 

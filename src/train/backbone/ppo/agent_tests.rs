@@ -3,7 +3,7 @@
 
 mod unit {
     use super::super::*;
-    use crate::train::nets::rng_for;
+    use crate::train::nets::{rng_for, Activation};
 
     fn dims() -> Dims {
         Dims {
@@ -68,7 +68,7 @@ mod unit {
         let mut rng = rng_for(5, &[]);
         let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
         let before = p_one(&agent);
-        let push = DiversityPush {
+        let push = DiversitySignal {
             lambda: 1.0,
             grad: vec![sign],
         };
@@ -274,7 +274,7 @@ mod unit {
             agent.policy_outputs(&obs, 1).unwrap()
         );
         let frozen = snap.policy_outputs(&obs, 1).unwrap();
-        let push = DiversityPush {
+        let push = DiversitySignal {
             lambda: 1.0,
             grad: vec![1.0],
         };
@@ -330,7 +330,7 @@ mod unit {
 
 mod bench {
     use super::super::*;
-    use crate::train::nets::rng_for;
+    use crate::train::nets::{rng_for, Activation};
 
     /// `cargo test --release --lib update_timing -- --ignored --nocapture`
     #[test]

@@ -1,0 +1,78 @@
+//! Seeded randomness shared by the envs and the trainer: labelled ChaCha8
+//! streams derived from a run's seed, and the uniform and normal draws made
+//! from them. One definition of each, so that every stage draws the same
+//! numbers from the same stream (results depend on it bit for bit).
+
+use rand::rngs::ChaCha8Rng;
+use rand::{Rng, SeedableRng};
+
+/// Uniform in `[0, 1)` with 53 random bits (an f64's mantissa).
+pub fn unit_f64<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+}
+
+/// Uniform in `[0, 1)` with 24 random bits (an f32's mantissa).
+pub fn unit_f32<R: Rng + ?Sized>(rng: &mut R) -> f32 {
+    (rng.next_u32() >> 8) as f32 * (1.0 / (1u32 << 24) as f32)
+}
+
+/// A standard normal draw (Box–Muller; the first uniform is in `(0, 1]`
+/// so its logarithm is finite).
+pub fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    let u1 = ((rng.next_u64() >> 11) as f64 + 1.0) * (1.0 / ((1u64 << 53) as f64 + 1.0));
+    let u2 = unit_f64(rng);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// A deterministic RNG for a purpose: the run seed mixed with stream labels.
+pub fn rng_for(seed: u64, labels: &[u64]) -> ChaCha8Rng {
+    let mut x = seed ^ 0x9E37_79B9_7F4A_7C15;
+    for &l in labels {
+        x = splitmix(x ^ splitmix(l.wrapping_add(0x632B_E59B_D9B4_E019)));
+    }
+    ChaCha8Rng::seed_from_u64(x)
+}
+
+/// SplitMix64's finalizer.
+pub fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn uniforms_stay_in_the_unit_interval_and_follow_the_stream() {
+        let mut a = rng_for(3, &[1, 2]);
+        let mut b = rng_for(3, &[1, 2]);
+        for _ in 0..1000 {
+            let (x, y) = (unit_f64(&mut a), unit_f64(&mut b));
+            assert_eq!(x, y);
+            assert!((0.0..1.0).contains(&x));
+            let f = unit_f32(&mut a);
+            assert_eq!(f, unit_f32(&mut b));
+            assert!((0.0..1.0).contains(&f));
+        }
+        assert_ne!(
+            unit_f64(&mut rng_for(3, &[1])),
+            unit_f64(&mut rng_for(3, &[2]))
+        );
+    }
+
+    #[test]
+    fn normal_draws_have_unit_moments() {
+        let mut rng = rng_for(9, &[]);
+        let n = 20_000;
+        let xs: Vec<f64> = (0..n).map(|_| normal(&mut rng)).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        // 5 standard errors.
+        assert!(mean.abs() < 5.0 / (n as f64).sqrt(), "{mean}");
+        assert!((var - 1.0).abs() < 5.0 * (2.0 / n as f64).sqrt(), "{var}");
+        assert!(xs.iter().all(|x| x.is_finite()));
+    }
+}

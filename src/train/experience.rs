@@ -1,0 +1,234 @@
+//! Backbone-neutral experience: an agent's envs with one streaming BD
+//! encoder each ([`Envs`]), stepped one vector step at a time into a
+//! [`Step`] that any backbone can learn from.
+
+use super::rows::RowLayout;
+use crate::compile::{Encoder, EvalError};
+use crate::env::{Action, Env};
+use std::time::Instant;
+
+/// One vector step of an agent's envs (`envs` of them, rows in env order).
+#[derive(Debug, Clone, Default)]
+pub struct Step {
+    pub envs: usize,
+    /// The observations the actions were chosen in, `envs × obs`.
+    pub obs: Vec<f32>,
+    /// Their encoder features (the sufficient statistics of the episode so
+    /// far, before this step), `envs × feats`.
+    pub feats: Vec<f32>,
+    /// The actions as the envs received them.
+    pub actions: Vec<Action>,
+    /// The env's rewards, as reported.
+    pub rewards: Vec<f64>,
+    /// The episode reached a terminal state: nothing follows it.
+    pub terminated: Vec<bool>,
+    /// The episode was cut (time limit) in a non-terminal state.
+    pub truncated: Vec<bool>,
+    /// The successor state and its features; where the episode ended, its
+    /// last observation and the features after its last step (the envs
+    /// themselves have been reset for the next step).
+    pub next_obs: Vec<f32>,
+    pub next_feats: Vec<f32>,
+    /// The episode's final BD where it ended at this step.
+    pub final_bd: Vec<Option<Vec<f64>>>,
+}
+
+impl Step {
+    /// The episode ended here (terminated or truncated).
+    pub fn done(&self, k: usize) -> bool {
+        self.terminated[k] || self.truncated[k]
+    }
+}
+
+/// A finished training episode.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    pub ret: f64,
+    pub bd: Vec<f64>,
+}
+
+/// Seconds spent per phase (summed over agents), for `metrics.jsonl` and the benchmark.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct Timing {
+    pub env: f64,
+    pub inference: f64,
+    pub encoder: f64,
+    pub learn: f64,
+}
+
+impl Timing {
+    pub fn add(&mut self, o: &Timing) {
+        self.env += o.env;
+        self.inference += o.inference;
+        self.encoder += o.encoder;
+        self.learn += o.learn;
+    }
+}
+
+/// Why stepping stopped.
+#[derive(Debug)]
+pub enum ActorError {
+    Env(String),
+    /// A BD was not finite (or selected no step) on a training episode.
+    Bd(EvalError),
+}
+
+/// An agent's envs mid-episode, each with its encoder.
+pub struct Envs {
+    envs: Vec<Box<dyn Env>>,
+    encoders: Vec<Encoder>,
+    /// The current observations (as the envs gave them, for the step rows).
+    obs: Vec<Vec<f64>>,
+    returns: Vec<f64>,
+    /// The current observations and features as the networks read them.
+    obs_f32: Vec<f32>,
+    feats: Vec<f32>,
+    row: Vec<f64>,
+    feat: Vec<f32>,
+}
+
+impl Envs {
+    /// Resets env `k` with `seeds[k]` and every encoder.
+    pub fn new(
+        envs: Vec<Box<dyn Env>>,
+        encoder: &Encoder,
+        seeds: &[u64],
+    ) -> Result<Envs, ActorError> {
+        let mut envs = envs;
+        let obs = envs
+            .iter_mut()
+            .zip(seeds)
+            .map(|(e, &s)| e.reset(Some(s)).map_err(|e| ActorError::Env(e.to_string())))
+            .collect::<Result<Vec<_>, _>>()?;
+        let n = envs.len();
+        let mut encoders = vec![encoder.clone(); n];
+        for e in &mut encoders {
+            e.reset();
+        }
+        let mut out = Envs {
+            envs,
+            encoders,
+            obs,
+            returns: vec![0.0; n],
+            obs_f32: Vec::new(),
+            feats: Vec::new(),
+            row: vec![0.0; encoder.row_width()],
+            feat: vec![0.0; encoder.num_features()],
+        };
+        let (mut obs, mut feats) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            out.append_state(k, &mut obs, &mut feats);
+        }
+        (out.obs_f32, out.feats) = (obs, feats);
+        Ok(out)
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    /// The current observations, `len() × obs`, row-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs_f32
+    }
+
+    /// The current encoder features, `len() × feats`.
+    pub fn feats(&self) -> &[f32] {
+        &self.feats
+    }
+
+    /// Appends env `k`'s observation and encoder features to `obs`, `feats`.
+    fn append_state(&mut self, k: usize, obs: &mut Vec<f32>, feats: &mut Vec<f32>) {
+        self.encoders[k].features(&mut self.feat);
+        obs.extend(self.obs[k].iter().map(|&x| x as f32));
+        feats.extend_from_slice(&self.feat);
+    }
+
+    /// Writes env `k`'s state over its row of the current state.
+    fn overwrite_state(&mut self, k: usize) {
+        self.encoders[k].features(&mut self.feat);
+        let (ow, fw) = (self.obs[k].len(), self.feat.len());
+        for (d, &x) in self.obs_f32[k * ow..(k + 1) * ow]
+            .iter_mut()
+            .zip(&self.obs[k])
+        {
+            *d = x as f32;
+        }
+        self.feats[k * fw..(k + 1) * fw].copy_from_slice(&self.feat);
+    }
+
+    /// Steps every env with its action: fills the step rows, updates the
+    /// encoders, finalizes the BD of each episode that ends and resets its
+    /// env. Returns the step and the episodes that finished in it.
+    pub fn step(
+        &mut self,
+        actions: Vec<Action>,
+        layout: &RowLayout,
+        timing: &mut Timing,
+    ) -> Result<(Step, Vec<Episode>), ActorError> {
+        let n = self.envs.len();
+        let mut step = Step {
+            envs: n,
+            obs: std::mem::take(&mut self.obs_f32),
+            feats: std::mem::take(&mut self.feats),
+            rewards: Vec::with_capacity(n),
+            terminated: Vec::with_capacity(n),
+            truncated: Vec::with_capacity(n),
+            final_bd: Vec::with_capacity(n),
+            ..Step::default()
+        };
+        let mut episodes = Vec::new();
+        let (mut next_obs, mut next_feats) = (Vec::new(), Vec::new());
+        for (k, action) in actions.iter().enumerate() {
+            let s0 = Instant::now();
+            let out = self.envs[k]
+                .step(action)
+                .map_err(|x| ActorError::Env(x.to_string()))?;
+            let s1 = Instant::now();
+            timing.env += (s1 - s0).as_secs_f64();
+            layout
+                .fill(&mut self.row, action, &self.obs[k], &out)
+                .map_err(ActorError::Env)?;
+            self.encoders[k].update(&self.row);
+            self.returns[k] += out.reward;
+            self.obs[k] = out.obs;
+            self.append_state(k, &mut next_obs, &mut next_feats);
+            timing.encoder += s1.elapsed().as_secs_f64();
+            step.rewards.push(out.reward);
+            step.terminated.push(out.terminated);
+            step.truncated.push(out.truncated);
+            if out.terminated || out.truncated {
+                let bd = self.encoders[k].finalize().map_err(ActorError::Bd)?;
+                episodes.push(Episode {
+                    ret: self.returns[k],
+                    bd: bd.clone(),
+                });
+                step.final_bd.push(Some(bd));
+                self.returns[k] = 0.0;
+                self.encoders[k].reset();
+                self.obs[k] = self.envs[k]
+                    .reset(None)
+                    .map_err(|x| ActorError::Env(x.to_string()))?;
+            } else {
+                step.final_bd.push(None);
+            }
+        }
+        // The next step starts from the successors, except where an episode
+        // ended: there from the reset.
+        self.obs_f32.clone_from(&next_obs);
+        self.feats.clone_from(&next_feats);
+        for k in 0..n {
+            if step.final_bd[k].is_some() {
+                self.overwrite_state(k);
+            }
+        }
+        step.actions = actions;
+        step.next_obs = next_obs;
+        step.next_feats = next_feats;
+        Ok((step, episodes))
+    }
+}

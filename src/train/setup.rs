@@ -1,0 +1,228 @@
+//! Run setup shared by the trainer (`population`) and `policy`: the checked
+//! spec, the env probe and its schema, the horizon, the encoder, the exact
+//! evaluator, the step-row layout and the networks' shapes; and the run
+//! directory (fresh or resumed).
+
+use super::backbone::Dims;
+use super::config::Loaded;
+use super::experience::ActorError;
+use super::rows::RowLayout;
+use super::rundir::{self, Lock};
+use super::TrainError;
+use crate::compile::{Encoder, Evaluator};
+use crate::diag::{self, Style};
+use crate::env::{self, Env};
+use crate::ir::Program;
+use std::path::{Path, PathBuf};
+
+/// A `.bd` spec that checked without errors.
+pub struct Spec {
+    /// Its path as errors name it.
+    pub file: String,
+    pub bytes: Vec<u8>,
+    /// The text the diagnostics point into.
+    pub source: String,
+    pub program: Program,
+}
+
+impl Spec {
+    /// Checks `bytes`; errors come back rendered against `file`.
+    pub fn check(file: &str, bytes: Vec<u8>) -> Result<Spec, TrainError> {
+        let checked = crate::lang::check_bytes(&bytes);
+        match (&checked.program, checked.has_errors()) {
+            (Some(p), false) => Ok(Spec {
+                file: file.to_string(),
+                program: p.clone(),
+                source: checked.source.clone(),
+                bytes,
+            }),
+            _ => Err(TrainError::Spec(
+                checked
+                    .diagnostics
+                    .iter()
+                    .filter(|d| d.is_error())
+                    .map(|d| diag::render(d, file, &checked.source, Style::PLAIN))
+                    .collect(),
+            )),
+        }
+    }
+
+    /// The BD entries' names (L of them).
+    pub fn bd_names(&self) -> Vec<String> {
+        self.program.entry_names()
+    }
+}
+
+/// The encoder and the networks' shapes for a run of `loaded` on the env
+/// `probe`: what both training and an archived policy need.
+pub fn shapes(loaded: &Loaded, program: &Program, probe: &dyn Env) -> (Encoder, Dims) {
+    let cfg = &loaded.config;
+    let horizon = cfg.env.max_episode_steps.map_or(1000, |c| c.0);
+    let encoder = Encoder::new(program.clone(), horizon);
+    let dims = Dims::for_run(cfg, probe, &encoder, program.entry_names().len());
+    (encoder, dims)
+}
+
+/// What a training run needs before its first step.
+pub struct Setup<'a> {
+    pub loaded: &'a Loaded,
+    pub spec: Spec,
+    pub bd_names: Vec<String>,
+    pub measure: crate::diversity::Measure,
+    pub encoder: Encoder,
+    pub evaluator: Evaluator,
+    pub layout: RowLayout,
+    pub dims: Dims,
+    env_opts: env::EnvOptions,
+}
+
+impl<'a> Setup<'a> {
+    /// Reads and checks the spec, probes the env, checks that the two agree,
+    /// and builds the measure, the encoder and the shapes.
+    pub fn prepare(loaded: &'a Loaded) -> Result<Setup<'a>, TrainError> {
+        let bd_path = loaded.bd_path();
+        let bd_file = bd_path.display().to_string();
+        let bytes = std::fs::read(&bd_path).map_err(|e| {
+            TrainError::Io(format!("{bd_file}: cannot read the BD spec (`bd:`): {e}"))
+        })?;
+        let spec = Spec::check(&bd_file, bytes)?;
+        let env_opts = loaded.config.env.options();
+        let probe = make_env(loaded, &env_opts)?;
+        check_schema(loaded, &spec, probe.as_ref())?;
+        let bd_names = spec.bd_names();
+        let measure = loaded.measure(&bd_names).map_err(TrainError::Config)?;
+        loaded
+            .check_obs_width(probe.observation_space().size())
+            .map_err(TrainError::Config)?;
+        let (encoder, dims) = shapes(loaded, &spec.program, probe.as_ref());
+        let layout = RowLayout::new(&probe.schema());
+        if layout.width != encoder.row_width() {
+            return Err(TrainError::Internal(
+                "the encoder's step row does not match the schema".into(),
+            ));
+        }
+        Ok(Setup {
+            loaded,
+            evaluator: Evaluator::new(spec.program.clone()),
+            spec,
+            bd_names,
+            measure,
+            encoder,
+            layout,
+            dims,
+            env_opts,
+        })
+    }
+
+    /// A new env of the config's id and options; the one place training
+    /// creates envs.
+    pub fn make_env(&self) -> Result<Box<dyn Env>, TrainError> {
+        make_env(self.loaded, &self.env_opts)
+    }
+
+    /// A stepping error as the run reports it (BD errors rendered against the spec).
+    pub fn actor_error(&self, e: ActorError) -> TrainError {
+        match e {
+            ActorError::Env(m) => TrainError::Env(m),
+            ActorError::Bd(err) => TrainError::Bd(format!(
+                "a training episode's BD could not be computed; training stops (fix the spec or guard the expression)\n{}",
+                err.render(&self.spec.file, &self.spec.source, Style::PLAIN)
+            )),
+        }
+    }
+}
+
+fn make_env(loaded: &Loaded, opts: &env::EnvOptions) -> Result<Box<dyn Env>, TrainError> {
+    env::make(&loaded.config.env.id, opts)
+        .map_err(|e| TrainError::Config(loaded.error_at(&["env", "id"], e.to_string())))
+}
+
+/// The spec must be for the env the config trains on.
+fn check_schema(loaded: &Loaded, spec: &Spec, probe: &dyn Env) -> Result<(), TrainError> {
+    let (program, file) = (&spec.program, &spec.file);
+    let schema = probe.schema();
+    let cfg = &loaded.config;
+    if program.schema.name != schema.name && program.schema.name != "<inline>" {
+        return Err(TrainError::Config(loaded.error_at(
+            &["bd"],
+            format!(
+                "the spec {file} is for env `{}`, the config trains on `{}` (schema `{}`)",
+                program.schema.name, cfg.env.id, schema.name
+            ),
+        )));
+    }
+    if program.schema != schema && program.schema.name != "<inline>" {
+        return Err(TrainError::Spec(format!(
+            "{file}: its `{}` schema differs from the env's",
+            schema.name
+        )));
+    }
+    Ok(())
+}
+
+/// The run directory, locked for the life of the run.
+pub struct RunDir {
+    pub path: PathBuf,
+    /// Continuing from its resume state.
+    pub resumed: bool,
+    _lock: Lock,
+}
+
+impl RunDir {
+    /// `resume`'s directory, or `out_dir/name` for a fresh run (refused if it
+    /// already holds a run). A resumed run must have the same config as the
+    /// run's `config.yaml`; a fresh one writes the config and the spec there
+    /// and drops any old archive and metrics.
+    pub fn open(loaded: &Loaded, resume: Option<&Path>, spec: &[u8]) -> Result<RunDir, TrainError> {
+        let cfg = &loaded.config;
+        let path = match resume {
+            Some(d) => d.to_path_buf(),
+            None => {
+                let name = cfg.name.clone().unwrap_or_else(|| {
+                    Path::new(&loaded.file)
+                        .file_stem()
+                        .map_or("run".into(), |s| s.to_string_lossy().into_owned())
+                });
+                cfg.out_dir.join(name)
+            }
+        };
+        let io = |p: &Path, e: std::io::Error| TrainError::Io(format!("{}: {e}", p.display()));
+        if resume.is_none() && rundir::state_path(&path).exists() {
+            return Err(TrainError::Io(format!(
+                "{} already holds a run; continue it with `--resume {}` or set another `name:`",
+                path.display(),
+                path.display()
+            )));
+        }
+        std::fs::create_dir_all(path.join("ckpt")).map_err(|x| io(&path, x))?;
+        let lock = Lock::acquire(&path).map_err(TrainError::Locked)?;
+        let cfg_copy = path.join("config.yaml");
+        if resume.is_some() {
+            let old = std::fs::read_to_string(&cfg_copy).map_err(|x| io(&cfg_copy, x))?;
+            let old =
+                super::config::parse(&old, &cfg_copy.display().to_string(), loaded.dir.clone())
+                    .map_err(TrainError::Config)?;
+            if old.config != loaded.config {
+                return Err(TrainError::Io(format!(
+                    "{} differs from {}: resume with the run's own config",
+                    loaded.file,
+                    cfg_copy.display()
+                )));
+            }
+        } else {
+            let w = |p: &Path, b: &[u8]| {
+                crate::score::write_atomic(p, b).map_err(|x| TrainError::Io(x.to_string()))
+            };
+            w(&cfg_copy, loaded.src.as_bytes())?;
+            w(&path.join("spec.bd"), spec)?;
+            for f in ["archive.jsonl", "metrics.jsonl"] {
+                let _ = std::fs::remove_file(path.join(f));
+            }
+        }
+        Ok(RunDir {
+            path,
+            resumed: resume.is_some(),
+            _lock: lock,
+        })
+    }
+}
