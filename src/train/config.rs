@@ -32,8 +32,18 @@ pub struct TrainConfig {
     /// Worker threads for the agents (0: one per core).
     #[serde(default)]
     pub threads: usize,
+    /// The RL algorithm every agent runs.
+    #[serde(default)]
+    pub backbone: Backbone,
     #[serde(default)]
     pub ppo: PpoConfig,
+    /// `backbone: td3`'s section (not built yet: kept as written so that a
+    /// misplaced section is a located error, not an unknown key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub td3: Option<serde_yaml::Value>,
+    /// The BD estimator, whatever the backbone.
+    #[serde(default)]
+    pub bd_estimator: BdEstimatorConfig,
     #[serde(default)]
     pub network: NetworkConfig,
     #[serde(default)]
@@ -106,6 +116,60 @@ impl Method {
     }
 }
 
+/// Which RL algorithm each agent runs (`train::backbone`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Backbone {
+    /// PPO with the BD estimator V_B (the paper's Atari half, Table 10).
+    #[default]
+    Ppo,
+    /// TD3 with a state-action BD estimator Q_B (the paper's MuJoCo half).
+    Td3,
+}
+
+impl Backbone {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backbone::Ppo => "ppo",
+            Backbone::Td3 => "td3",
+        }
+    }
+}
+
+/// The BD estimator: V_B over [observation, encoder features] for PPO,
+/// trained toward the episode's final BD (eq. 4, γ = 1).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BdEstimatorConfig {
+    /// Weight of its MSE loss in the agent's loss.
+    pub coef: NonNeg,
+    /// GAE λ for the BD advantages Â_B (γ is always 1 there).
+    pub gae_lambda: Unit,
+    /// Its hidden widths (default: `network.hidden`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hidden: Option<Vec<Count>>,
+    /// Its activation (default: `network.activation`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub activation: Option<Activation>,
+}
+
+impl Default for BdEstimatorConfig {
+    fn default() -> Self {
+        BdEstimatorConfig {
+            coef: NonNeg(0.5),
+            gae_lambda: Unit(0.95),
+            hidden: None,
+            activation: None,
+        }
+    }
+}
+
+/// Keys that moved out of `ppo:`: (old path, new path).
+const MOVED_KEYS: [(&[&str], &str); 2] = [
+    (&["ppo", "bd_coef"], "bd_estimator.coef"),
+    (&["ppo", "bd_gae_lambda"], "bd_estimator.gae_lambda"),
+];
+
 /// PPO hyperparameters (Table 10 defaults where the paper gives them).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -115,13 +179,9 @@ pub struct PpoConfig {
     pub learning_rate: PosF,
     pub gamma: Unit,
     pub gae_lambda: Unit,
-    /// GAE λ for the BD advantages (γ is always 1 there).
-    pub bd_gae_lambda: Unit,
     pub clip: PosF,
     /// c1, the value loss coefficient.
     pub value_coef: NonNeg,
-    /// Coefficient of the BD estimators' MSE loss.
-    pub bd_coef: NonNeg,
     pub entropy_coef: NonNeg,
     pub update_epochs: Count,
     /// Mini-batch size in samples (per agent).
@@ -148,10 +208,8 @@ impl Default for PpoConfig {
             learning_rate: PosF(1e-4),
             gamma: Unit(0.99),
             gae_lambda: Unit(0.95),
-            bd_gae_lambda: Unit(0.95),
             clip: PosF(0.2),
             value_coef: NonNeg(0.5),
-            bd_coef: NonNeg(0.5),
             entropy_coef: NonNeg(0.01),
             update_epochs: Count(4),
             minibatch_size: Count(256),
@@ -463,6 +521,7 @@ pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
 
 /// [`load`] on a string; `file` labels errors, `dir` resolves the `bd` path.
 pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError> {
+    check_moved_keys(src, file)?;
     let config: TrainConfig =
         serde_yaml::from_str(src).map_err(|e| diversity::yaml_error(file, e))?;
     let diversity = diversity::parse_str(src, file)?;
@@ -489,15 +548,18 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
         (vec!["ppo", "learning_rate"], p.learning_rate.check()),
         (vec!["ppo", "gamma"], p.gamma.check()),
         (vec!["ppo", "gae_lambda"], p.gae_lambda.check()),
-        (vec!["ppo", "bd_gae_lambda"], p.bd_gae_lambda.check()),
         (vec!["ppo", "clip"], p.clip.check()),
         (vec!["ppo", "value_coef"], p.value_coef.check()),
-        (vec!["ppo", "bd_coef"], p.bd_coef.check()),
         (vec!["ppo", "entropy_coef"], p.entropy_coef.check()),
         (vec!["ppo", "update_epochs"], p.update_epochs.check()),
         (vec!["ppo", "minibatch_size"], p.minibatch_size.check()),
         (vec!["ppo", "max_grad_norm"], p.max_grad_norm.check()),
         (vec!["ppo", "adam_eps"], p.adam_eps.check()),
+        (vec!["bd_estimator", "coef"], c.bd_estimator.coef.check()),
+        (
+            vec!["bd_estimator", "gae_lambda"],
+            c.bd_estimator.gae_lambda.check(),
+        ),
         (vec!["lambda", "lambda0"], c.lambda.lambda0.check()),
         (vec!["lambda", "t0"], c.lambda.t0.check()),
         (vec!["pbt", "interval"], c.pbt.interval.check()),
@@ -522,6 +584,9 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
     }
     for h in &c.network.hidden {
         checks.push((vec!["network", "hidden"], h.check()));
+    }
+    for h in c.bd_estimator.hidden.iter().flatten() {
+        checks.push((vec!["bd_estimator", "hidden"], h.check()));
     }
     for f in &c.network.frame {
         checks.push((vec!["network", "frame"], f.check()));
@@ -549,6 +614,14 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
             ),
         ));
     }
+    check_backbone(l)?;
+    if c.bd_estimator.hidden.as_ref().is_some_and(Vec::is_empty) {
+        return Err(l.error_at(
+            &["bd_estimator", "hidden"],
+            "give at least one hidden layer width (or leave `hidden` out for `network.hidden`)"
+                .into(),
+        ));
+    }
     if c.network.hidden.is_empty() {
         return Err(l.error_at(
             &["network", "hidden"],
@@ -572,6 +645,60 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
     if let Some(name) = &c.name {
         if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
             return Err(l.error_at(&["name"], format!("`{name}` is not a plain directory name")));
+        }
+    }
+    Ok(())
+}
+
+/// A backbone's section belongs to that backbone: `td3:` with `backbone:
+/// ppo` (the default) or `ppo:` with `backbone: td3` is an error at the
+/// section. TD3 itself is not built yet.
+fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
+    let c = &l.config;
+    let (own, other) = match c.backbone {
+        Backbone::Ppo => ("ppo", "td3"),
+        Backbone::Td3 => ("td3", "ppo"),
+    };
+    if diversity::locate_key(&l.src, &[other]).is_some() {
+        return Err(l.error_at(
+            &[other],
+            format!(
+                "`{other}:` configures `backbone: {other}`, but this config trains with \
+                 `backbone: {own}`{}; remove the section or set `backbone: {other}`",
+                if diversity::locate_key(&l.src, &["backbone"]).is_none() {
+                    " (the default)"
+                } else {
+                    ""
+                }
+            ),
+        ));
+    }
+    if c.backbone == Backbone::Td3 {
+        return Err(l.error_at(
+            &["backbone"],
+            "`backbone: td3` is not built yet in this version of qsd (issue 11); use \
+             `backbone: ppo`"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
+/// A key that moved out of `ppo:` is an error at the key that says where it went.
+fn check_moved_keys(src: &str, file: &str) -> Result<(), ConfigError> {
+    for (old, new) in MOVED_KEYS {
+        if let Some(at) = diversity::locate_key(src, old) {
+            return Err(ConfigError::Invalid {
+                file: file.to_string(),
+                at: Some(at),
+                problem: Box::new(Problem::Other {
+                    message: format!(
+                        "`{}` moved to `{new}`: the BD estimator has its own section \
+                         `bd_estimator:` (coef, gae_lambda, hidden, activation)",
+                        old.join(".")
+                    ),
+                }),
+            });
         }
     }
     Ok(())
@@ -606,6 +733,9 @@ mod tests {
         assert_eq!(c.lambda.lambda0.0, 0.1);
         assert_eq!(c.pbt.truncation.0, 0.2);
         assert_eq!(c.pbt.interval.0, 20_000);
+        assert_eq!(c.bd_estimator, BdEstimatorConfig::default());
+        assert_eq!(c.bd_estimator.coef.0, 0.5);
+        assert_eq!(c.bd_estimator.gae_lambda.0, 0.95);
     }
 
     #[test]
@@ -636,6 +766,66 @@ mod tests {
         assert!(e.contains("c.yaml:5:1") && e.contains("at least 2"), "{e}");
         let e = err("env: { id: x }\n");
         assert!(e.contains("missing field"), "{e}");
+    }
+
+    #[test]
+    fn bd_estimator_keys_moved_out_of_ppo_are_located_errors() {
+        let e = err(&format!("{OK}ppo:\n  clip: 0.1\n  bd_coef: 0.3\n"));
+        assert!(
+            e.starts_with("c.yaml:7:3:")
+                && e.contains("`ppo.bd_coef` moved to `bd_estimator.coef`"),
+            "{e}"
+        );
+        let e = err(&format!("{OK}ppo: {{ bd_gae_lambda: 0.9 }}\n"));
+        assert!(
+            e.starts_with("c.yaml:5:")
+                && e.contains("`ppo.bd_gae_lambda` moved to `bd_estimator.gae_lambda`"),
+            "{e}"
+        );
+        // The new section, with its own network.
+        let src = format!(
+            "{OK}network: {{ hidden: [16] }}\nbd_estimator: {{ coef: 0.2, gae_lambda: 0.9, hidden: [32, 8], activation: relu }}\n"
+        );
+        let c = parse(&src, "c.yaml", PathBuf::from(".")).unwrap().config;
+        assert_eq!(c.bd_estimator.coef.0, 0.2);
+        assert_eq!(c.bd_estimator.gae_lambda.0, 0.9);
+        assert_eq!(c.bd_estimator.hidden, Some(vec![Count(32), Count(8)]));
+        assert_eq!(c.bd_estimator.activation, Some(Activation::Relu));
+        let e = err(&format!("{OK}bd_estimator: {{ hidden: [] }}\n"));
+        assert!(e.contains("c.yaml:5:") && e.contains("at least one"), "{e}");
+        let e = err(&format!("{OK}bd_estimator:\n  gae_lambda: 2\n"));
+        assert!(e.starts_with("c.yaml:6:") && e.contains("[0, 1]"), "{e}");
+    }
+
+    #[test]
+    fn a_backbone_section_belongs_to_its_backbone() {
+        let c = parse(OK, "c.yaml", PathBuf::from(".")).unwrap().config;
+        assert_eq!(c.backbone, Backbone::Ppo);
+        let ok = parse(
+            &format!("{OK}backbone: ppo\nppo: {{ clip: 0.1 }}\n"),
+            "c.yaml",
+            ".".into(),
+        );
+        assert!(ok.is_ok());
+        let e = err(&format!("{OK}td3:\n  tau: 0.005\n"));
+        assert!(
+            e.starts_with("c.yaml:5:1:")
+                && e.contains("`td3:` configures `backbone: td3`")
+                && e.contains("`backbone: ppo` (the default)"),
+            "{e}"
+        );
+        let e = err(&format!("{OK}backbone: td3\nppo: {{ clip: 0.1 }}\n"));
+        assert!(
+            e.starts_with("c.yaml:6:1:") && e.contains("`ppo:` configures `backbone: ppo`"),
+            "{e}"
+        );
+        let e = err(&format!("{OK}backbone: td3\n"));
+        assert!(
+            e.starts_with("c.yaml:5:") && e.contains("not built yet"),
+            "{e}"
+        );
+        let e = err(&format!("{OK}backbone: sac\n"));
+        assert!(e.contains("c.yaml:5:") && e.contains("`td3`"), "{e}");
     }
 
     #[test]

@@ -165,7 +165,17 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
             p.display()
         )
     })?;
-    let state: State = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+    let state: State = serde_json::from_str(&text).map_err(|e| {
+        // Before the backbone seam the optimizer state went by position.
+        let hint = if text.contains("\"adam_t\"") {
+            " (a resume state of an earlier qsd, whose optimizer moments went by position; \
+             it cannot be resumed: start the run again in another directory — this one's \
+             archive and checkpoints stay readable)"
+        } else {
+            ""
+        };
+        format!("{}: {e}{hint}", p.display())
+    })?;
     if state.agents.len() != agents.len() {
         return Err(format!(
             "{}: {} agents, the config has {}",
@@ -265,6 +275,28 @@ mod tests {
         // A lock left by a process that no longer exists (kill -9).
         std::fs::write(d.path().join("lock"), "4194000\n").unwrap();
         let _b = Lock::acquire(d.path()).unwrap();
+    }
+
+    /// A resume state from before the seam (positional Adam moments) is
+    /// refused with a message that says why and what still works.
+    #[test]
+    fn a_positional_resume_state_is_refused_with_a_reason() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(d.path().join("state")).unwrap();
+        std::fs::write(
+            state_path(d.path()),
+            r#"{"iteration":2,"steps":256,"next_archive":512,"next_exploit":256,
+               "tensors":"state-2.safetensors",
+               "agents":[{"lr":0.001,"entropy_coef":0.01,"adam_t":8,"window":[]}]}"#,
+        )
+        .unwrap();
+        let e = load_state(d.path(), &mut []).unwrap_err();
+        assert!(
+            e.contains("state.json")
+                && e.contains("earlier qsd")
+                && e.contains("checkpoints stay readable"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -50,8 +50,12 @@ pub struct Dims {
     /// BD entries (L).
     pub bds: usize,
     pub space: ActSpace,
+    /// Hidden widths and activation of the policy and critics.
     pub hidden: Vec<usize>,
     pub act: Activation,
+    /// Hidden widths and activation of the BD estimator (`bd_estimator:`).
+    pub bd_hidden: Vec<usize>,
+    pub bd_act: Activation,
     pub kind: NetKind,
 }
 
@@ -68,12 +72,19 @@ impl Dims {
             crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
             crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },
         };
+        let hidden: Vec<usize> = cfg.network.hidden.iter().map(|c| c.0).collect();
+        let bd = &cfg.bd_estimator;
         Dims {
             obs: env.observation_space().size(),
             feats: encoder.num_features(),
             bds,
             space,
-            hidden: cfg.network.hidden.iter().map(|c| c.0).collect(),
+            bd_hidden: bd
+                .hidden
+                .as_ref()
+                .map_or_else(|| hidden.clone(), |h| h.iter().map(|c| c.0).collect()),
+            bd_act: bd.activation.unwrap_or(cfg.network.activation),
+            hidden,
             act: cfg.network.activation,
             kind: cfg.network.net_kind(),
         }

@@ -9,7 +9,7 @@
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
 use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal};
-use crate::train::config::PpoConfig;
+use crate::train::config::{BdEstimatorConfig, PpoConfig};
 use crate::train::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
 use crate::train::schedule::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
@@ -30,6 +30,15 @@ pub struct Agent {
     /// Perturbed by PBT.
     pub entropy_coef: f64,
     pub dims: Dims,
+}
+
+/// What one PPO update reads besides the rollout.
+#[derive(Debug, Clone)]
+pub struct PpoParams {
+    pub ppo: PpoConfig,
+    pub bd: BdEstimatorConfig,
+    /// `lambda.normalize_diversity`: D / std(D) in the advantage.
+    pub normalize_diversity: bool,
 }
 
 /// One update's rollout, time-major: index `t * envs + e`.
@@ -144,7 +153,16 @@ impl Agent {
         };
         let policy = Net::new(k, o, 0, pv_hidden, width, dims.act, 0.01, rng)?;
         let value = Net::new(k, o, 0, pv_hidden, 1, dims.act, 1.0, rng)?;
-        let bd_est = Net::new(k, o, dims.feats, &dims.hidden, dims.bds, dims.act, 1.0, rng)?;
+        let bd_est = Net::new(
+            k,
+            o,
+            dims.feats,
+            &dims.bd_hidden,
+            dims.bds,
+            dims.bd_act,
+            1.0,
+            rng,
+        )?;
         let log_std = match dims.space {
             ActSpace::Continuous { .. } => Some(Var::from_tensor(
                 &(Tensor::ones(width, DType::F32, &cpu())? * ppo.init_log_std)?,
@@ -356,10 +374,10 @@ impl Agent {
     pub fn advantages(
         &self,
         ro: &Rollout,
-        ppo: &PpoConfig,
+        params: &PpoParams,
         push: Option<&DiversitySignal>,
-        normalize_div: bool,
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f32>)> {
+        let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
         let (values, bdv) = self.values_and_bd(&ro.obs, &ro.feats, n)?;
@@ -386,7 +404,7 @@ impl Agent {
                     .collect();
                 let vb: Vec<f64> = (0..t).map(|s| bdv[(s * e + k) * l + i]).collect();
                 let last = last_bdv[k * l + i];
-                let (ab, _) = gae(&rb, &vb, &ends[k], last, 1.0, ppo.bd_gae_lambda.0);
+                let (ab, _) = gae(&rb, &vb, &ends[k], last, 1.0, params.bd.gae_lambda.0);
                 // Targets: λ = 1, i.e. the episode's final BD where it ended in
                 // this rollout (eq. 4), V_B at the cut otherwise.
                 let (_, target) = gae(&rb, &vb, &ends[k], last, 1.0, 1.0);
@@ -399,7 +417,7 @@ impl Agent {
                 }
             }
         }
-        if normalize_div && push.is_some() {
+        if params.normalize_diversity && push.is_some() {
             let mean = div.iter().sum::<f64>() / n as f64;
             let var = div.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n as f64;
             let sd = var.sqrt();
@@ -419,14 +437,14 @@ impl Agent {
     pub fn update(
         &mut self,
         ro: &Rollout,
-        ppo: &PpoConfig,
+        params: &PpoParams,
         push: Option<&DiversitySignal>,
-        normalize_div: bool,
         guide: Option<&Guide>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
+        let ppo = &params.ppo;
         let pw = self.policy_width();
-        let (adv, ret, div, bd_target) = self.advantages(ro, ppo, push, normalize_div)?;
+        let (adv, ret, div, bd_target) = self.advantages(ro, params, push)?;
         let n = ro.envs * ro.steps;
         let (od, fd, l, w) = (self.dims.obs, self.dims.feats, self.dims.bds, {
             match self.dims.space {
@@ -493,7 +511,7 @@ impl Agent {
                     .sqr()?
                     .mean_all()?;
                 let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
-                    + (&bdloss * ppo.bd_coef.0)?)?
+                    + (&bdloss * params.bd.coef.0)?)?
                     - (&ent * self.entropy_coef)?)?;
                 if let Some(g) = guide {
                     let target = tensor(gather(&g.targets, pw), b, pw)?;

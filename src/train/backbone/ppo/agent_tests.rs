@@ -5,6 +5,15 @@ mod unit {
     use super::super::*;
     use crate::train::nets::{rng_for, Activation};
 
+    /// The update's settings: `ppo`, the default BD estimator, D normalized.
+    fn params(ppo: &PpoConfig) -> PpoParams {
+        PpoParams {
+            ppo: ppo.clone(),
+            bd: BdEstimatorConfig::default(),
+            normalize_diversity: true,
+        }
+    }
+
     fn dims() -> Dims {
         Dims {
             obs: 2,
@@ -13,6 +22,8 @@ mod unit {
             space: ActSpace::Discrete(2),
             hidden: vec![8],
             act: Activation::Tanh,
+            bd_hidden: vec![8],
+            bd_act: Activation::Tanh,
             kind: NetKind::Mlp,
         }
     }
@@ -75,7 +86,7 @@ mod unit {
         for _ in 0..15 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &ppo, Some(&push), true, None, &mut rng)
+                .update(&ro, &params(&ppo), Some(&push), None, &mut rng)
                 .unwrap();
         }
         p_one(&agent) - before
@@ -99,7 +110,9 @@ mod unit {
         let before = p_one(&agent);
         for _ in 0..5 {
             let ro = rollout(&agent, 128, &mut rng);
-            agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+            agent
+                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .unwrap();
         }
         assert!((p_one(&agent) - before).abs() < 0.1);
     }
@@ -123,6 +136,8 @@ mod unit {
                 space: ActSpace::Discrete(3),
                 hidden: vec![8],
                 act: Activation::Relu,
+                bd_hidden: vec![8],
+                bd_act: Activation::Relu,
                 kind: NetKind::NatureCnn {
                     frame: [4, 84, 84],
                     shared,
@@ -161,7 +176,9 @@ mod unit {
                     .unwrap()
             };
             let before = first(&agent);
-            let ls = agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+            let ls = agent
+                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .unwrap();
             assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
             assert_ne!(before, first(&agent), "the first conv kernel moved");
             let want = if shared {
@@ -190,7 +207,7 @@ mod unit {
                 targets: (0..128).flat_map(|_| [0.0f32, 5.0]).collect(),
             };
             let ls = agent
-                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .update(&ro, &params(&ppo), None, Some(&guide), &mut rng)
                 .unwrap();
             losses.push(ls.guidance);
         }
@@ -202,7 +219,8 @@ mod unit {
         let b0 = p_one(&free);
         for _ in 0..15 {
             let ro = rollout(&free, 128, &mut rng);
-            free.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+            free.update(&ro, &params(&ppo), None, None, &mut rng)
+                .unwrap();
         }
         assert!((p_one(&free) - b0).abs() < 0.1);
     }
@@ -249,7 +267,7 @@ mod unit {
             ro.last_obs = obs[..2].to_vec();
             ro.last_feats = vec![0.0];
             let ls = agent
-                .update(&ro, &ppo, None, true, Some(&guide), &mut rng)
+                .update(&ro, &params(&ppo), None, Some(&guide), &mut rng)
                 .unwrap();
             assert!(ls.guidance.is_finite() && ls.guidance > 0.0);
         }
@@ -281,7 +299,7 @@ mod unit {
         for _ in 0..3 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &ppo, Some(&push), true, None, &mut rng)
+                .update(&ro, &params(&ppo), Some(&push), None, &mut rng)
                 .unwrap();
         }
         assert_ne!(agent.policy_outputs(&obs, 1).unwrap(), frozen);
@@ -299,7 +317,9 @@ mod unit {
         let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
         for _ in 0..2 {
             let ro = rollout(&agent, 64, &mut rng);
-            agent.update(&ro, &ppo, None, true, None, &mut rng).unwrap();
+            agent
+                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .unwrap();
         }
         assert!(agent.opt.t > 0);
         for (k, (m, v)) in agent.opt.m.iter().zip(&agent.opt.v).enumerate() {
@@ -345,6 +365,8 @@ mod bench {
             space: ActSpace::Discrete(2),
             hidden: vec![64, 64],
             act: Activation::Tanh,
+            bd_hidden: vec![64, 64],
+            bd_act: Activation::Tanh,
             kind: NetKind::Mlp,
         };
         let mut agent = Agent::new(dims, &ppo, &mut rng).unwrap();

@@ -5,11 +5,11 @@ pub mod agent;
 
 use super::{Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::env::Action;
-use crate::train::config::{PpoConfig, RewardShaping, TrainConfig};
+use crate::train::config::{RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nets::Result;
 use crate::train::schedule::shape_log;
-use agent::{Agent, Guide, Rollout};
+use agent::{Agent, Guide, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
 use std::collections::HashMap;
@@ -17,9 +17,7 @@ use std::collections::HashMap;
 /// One agent's PPO: networks, optimizer, and the rollout being collected.
 pub struct Ppo {
     pub agent: Agent,
-    pub cfg: PpoConfig,
-    /// `lambda.normalize_diversity`: D / std(D) in the advantage.
-    pub normalize_diversity: bool,
+    pub params: PpoParams,
     rollout: Rollout,
     envs: usize,
 }
@@ -28,8 +26,11 @@ impl Ppo {
     pub fn new(cfg: &TrainConfig, dims: Dims, envs: usize, rng: &mut ChaCha8Rng) -> Result<Ppo> {
         Ok(Ppo {
             agent: Agent::new(dims, &cfg.ppo, rng)?,
-            cfg: cfg.ppo.clone(),
-            normalize_diversity: cfg.lambda.normalize_diversity,
+            params: PpoParams {
+                ppo: cfg.ppo.clone(),
+                bd: cfg.bd_estimator.clone(),
+                normalize_diversity: cfg.lambda.normalize_diversity,
+            },
             rollout: Rollout::new(envs),
             envs,
         })
@@ -49,13 +50,13 @@ impl Ppo {
         ro.feats.extend_from_slice(&step.feats);
         let width = step.next_obs.len() / step.envs.max(1);
         for k in 0..step.envs {
-            let mut r = match self.cfg.reward_shaping {
+            let mut r = match self.params.ppo.reward_shaping {
                 RewardShaping::Log => shape_log(step.rewards[k]),
                 RewardShaping::None => step.rewards[k],
             };
-            if self.cfg.bootstrap_truncated && step.truncated[k] && !step.terminated[k] {
+            if self.params.ppo.bootstrap_truncated && step.truncated[k] && !step.terminated[k] {
                 let cut = &step.next_obs[k * width..(k + 1) * width];
-                r += self.cfg.gamma.0 * self.agent.values(cut, 1)?[0];
+                r += self.params.ppo.gamma.0 * self.agent.values(cut, 1)?[0];
             }
             ro.rewards.push(r);
             ro.ends.push(step.done(k));
@@ -74,7 +75,7 @@ impl Ppo {
 
 impl Backbone for Ppo {
     fn round_steps(&self) -> usize {
-        self.cfg.rollout_steps.0
+        self.params.ppo.rollout_steps.0
     }
 
     fn act(
@@ -97,7 +98,7 @@ impl Backbone for Ppo {
         rng: &mut ChaCha8Rng,
     ) -> Result<Option<Losses>> {
         self.record(step)?;
-        if self.rollout.steps < self.cfg.rollout_steps.0 {
+        if self.rollout.steps < self.params.ppo.rollout_steps.0 {
             return Ok(None);
         }
         let mut ro = std::mem::replace(&mut self.rollout, Rollout::new(self.envs));
@@ -112,14 +113,9 @@ impl Backbone for Ppo {
             }),
             None => None,
         };
-        let losses = self.agent.update(
-            &ro,
-            &self.cfg,
-            round.signal,
-            self.normalize_diversity,
-            guide.as_ref(),
-            rng,
-        )?;
+        let losses = self
+            .agent
+            .update(&ro, &self.params, round.signal, guide.as_ref(), rng)?;
         Ok(Some(losses.named()))
     }
 
@@ -128,7 +124,7 @@ impl Backbone for Ppo {
     }
 
     fn snapshot(&self) -> Result<Box<dyn Actor>> {
-        Ok(Box::new(self.agent.snapshot(&self.cfg)?))
+        Ok(Box::new(self.agent.snapshot(&self.params.ppo)?))
     }
 
     fn parameters(&self) -> Vec<(String, Tensor)> {

@@ -119,7 +119,7 @@ fn a_terminal_step_keeps_its_reward() {
 #[test]
 fn a_full_rollout_updates_and_starts_over() {
     let (mut ppo, mut envs, layout) = setup("testbed/tunnel", "bd_specs/tunnel.bd", 20, true);
-    ppo.cfg.rollout_steps = crate::train::config::Count(8);
+    ppo.params.ppo.rollout_steps = crate::train::config::Count(8);
     let mut rng = rng_for(6, &[]);
     let mut timing = Timing::default();
     // Copies: `parameters` shares the variables' storage, which updates in place.
@@ -160,7 +160,7 @@ fn flat(t: &Tensor) -> Vec<f32> {
 fn a_copy_by_name_is_complete() {
     let (mut a, mut envs_a, layout) = setup("testbed/tunnel", "bd_specs/tunnel.bd", 20, true);
     let (_, mut envs_b, _) = setup("testbed/tunnel", "bd_specs/tunnel.bd", 20, true);
-    a.cfg.rollout_steps = crate::train::config::Count(8);
+    a.params.ppo.rollout_steps = crate::train::config::Count(8);
     // Train `a` a little so its moments are not zero.
     let mut rng = rng_for(7, &[]);
     let mut timing = Timing::default();
@@ -172,7 +172,7 @@ fn a_copy_by_name_is_complete() {
     a.set_hyper("learning_rate", 0.002).unwrap();
     a.set_hyper("entropy_coef", 0.03).unwrap();
     let (mut b, _, _) = setup("testbed/tunnel", "bd_specs/tunnel.bd", 20, true);
-    b.cfg.rollout_steps = crate::train::config::Count(8);
+    b.params.ppo.rollout_steps = crate::train::config::Count(8);
     let params: HashMap<_, _> = a.parameters().into_iter().collect();
     b.load(&params, Some(&a.optimizer_state())).unwrap();
     for (k, v) in a.hyper() {
