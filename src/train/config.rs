@@ -3,9 +3,13 @@
 //! a line, a column and a did-you-mean. The messages are made by the
 //! diversity config's helpers (`diversity::config`), shared, not duplicated.
 
+mod backbone;
+
 pub use super::nets::Activation;
 use super::nets::{NatureCnn, NetKind};
 use crate::diversity::{self, ConfigError, DiversityConfig, LoadedConfig, Location, Problem};
+use backbone::{check_backbone, check_moved_keys};
+pub use backbone::{Backbone, BdEstimatorConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -115,60 +119,6 @@ impl Method {
         }
     }
 }
-
-/// Which RL algorithm each agent runs (`train::backbone`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Backbone {
-    /// PPO with the BD estimator V_B (the paper's Atari half, Table 10).
-    #[default]
-    Ppo,
-    /// TD3 with a state-action BD estimator Q_B (the paper's MuJoCo half).
-    Td3,
-}
-
-impl Backbone {
-    pub fn name(self) -> &'static str {
-        match self {
-            Backbone::Ppo => "ppo",
-            Backbone::Td3 => "td3",
-        }
-    }
-}
-
-/// The BD estimator: V_B over [observation, encoder features] for PPO,
-/// trained toward the episode's final BD (eq. 4, γ = 1).
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct BdEstimatorConfig {
-    /// Weight of its MSE loss in the agent's loss.
-    pub coef: NonNeg,
-    /// GAE λ for the BD advantages Â_B (γ is always 1 there).
-    pub gae_lambda: Unit,
-    /// Its hidden widths (default: `network.hidden`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub hidden: Option<Vec<Count>>,
-    /// Its activation (default: `network.activation`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub activation: Option<Activation>,
-}
-
-impl Default for BdEstimatorConfig {
-    fn default() -> Self {
-        BdEstimatorConfig {
-            coef: NonNeg(0.5),
-            gae_lambda: Unit(0.95),
-            hidden: None,
-            activation: None,
-        }
-    }
-}
-
-/// Keys that moved out of `ppo:`: (old path, new path).
-const MOVED_KEYS: [(&[&str], &str); 2] = [
-    (&["ppo", "bd_coef"], "bd_estimator.coef"),
-    (&["ppo", "bd_gae_lambda"], "bd_estimator.gae_lambda"),
-];
 
 /// PPO hyperparameters (Table 10 defaults where the paper gives them).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -650,60 +600,6 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// A backbone's section belongs to that backbone: `td3:` with `backbone:
-/// ppo` (the default) or `ppo:` with `backbone: td3` is an error at the
-/// section. TD3 itself is not built yet.
-fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
-    let c = &l.config;
-    let (own, other) = match c.backbone {
-        Backbone::Ppo => ("ppo", "td3"),
-        Backbone::Td3 => ("td3", "ppo"),
-    };
-    if diversity::locate_key(&l.src, &[other]).is_some() {
-        return Err(l.error_at(
-            &[other],
-            format!(
-                "`{other}:` configures `backbone: {other}`, but this config trains with \
-                 `backbone: {own}`{}; remove the section or set `backbone: {other}`",
-                if diversity::locate_key(&l.src, &["backbone"]).is_none() {
-                    " (the default)"
-                } else {
-                    ""
-                }
-            ),
-        ));
-    }
-    if c.backbone == Backbone::Td3 {
-        return Err(l.error_at(
-            &["backbone"],
-            "`backbone: td3` is not built yet in this version of qsd (issue 11); use \
-             `backbone: ppo`"
-                .into(),
-        ));
-    }
-    Ok(())
-}
-
-/// A key that moved out of `ppo:` is an error at the key that says where it went.
-fn check_moved_keys(src: &str, file: &str) -> Result<(), ConfigError> {
-    for (old, new) in MOVED_KEYS {
-        if let Some(at) = diversity::locate_key(src, old) {
-            return Err(ConfigError::Invalid {
-                file: file.to_string(),
-                at: Some(at),
-                problem: Box::new(Problem::Other {
-                    message: format!(
-                        "`{}` moved to `{new}`: the BD estimator has its own section \
-                         `bd_estimator:` (coef, gae_lambda, hidden, activation)",
-                        old.join(".")
-                    ),
-                }),
-            });
-        }
-    }
-    Ok(())
-}
-
 /// The location of a key path in YAML text, if found (for errors after parsing).
 pub fn key_location(src: &str, key: &[&str]) -> Option<Location> {
     diversity::locate_key(src, key)
@@ -766,66 +662,6 @@ mod tests {
         assert!(e.contains("c.yaml:5:1") && e.contains("at least 2"), "{e}");
         let e = err("env: { id: x }\n");
         assert!(e.contains("missing field"), "{e}");
-    }
-
-    #[test]
-    fn bd_estimator_keys_moved_out_of_ppo_are_located_errors() {
-        let e = err(&format!("{OK}ppo:\n  clip: 0.1\n  bd_coef: 0.3\n"));
-        assert!(
-            e.starts_with("c.yaml:7:3:")
-                && e.contains("`ppo.bd_coef` moved to `bd_estimator.coef`"),
-            "{e}"
-        );
-        let e = err(&format!("{OK}ppo: {{ bd_gae_lambda: 0.9 }}\n"));
-        assert!(
-            e.starts_with("c.yaml:5:")
-                && e.contains("`ppo.bd_gae_lambda` moved to `bd_estimator.gae_lambda`"),
-            "{e}"
-        );
-        // The new section, with its own network.
-        let src = format!(
-            "{OK}network: {{ hidden: [16] }}\nbd_estimator: {{ coef: 0.2, gae_lambda: 0.9, hidden: [32, 8], activation: relu }}\n"
-        );
-        let c = parse(&src, "c.yaml", PathBuf::from(".")).unwrap().config;
-        assert_eq!(c.bd_estimator.coef.0, 0.2);
-        assert_eq!(c.bd_estimator.gae_lambda.0, 0.9);
-        assert_eq!(c.bd_estimator.hidden, Some(vec![Count(32), Count(8)]));
-        assert_eq!(c.bd_estimator.activation, Some(Activation::Relu));
-        let e = err(&format!("{OK}bd_estimator: {{ hidden: [] }}\n"));
-        assert!(e.contains("c.yaml:5:") && e.contains("at least one"), "{e}");
-        let e = err(&format!("{OK}bd_estimator:\n  gae_lambda: 2\n"));
-        assert!(e.starts_with("c.yaml:6:") && e.contains("[0, 1]"), "{e}");
-    }
-
-    #[test]
-    fn a_backbone_section_belongs_to_its_backbone() {
-        let c = parse(OK, "c.yaml", PathBuf::from(".")).unwrap().config;
-        assert_eq!(c.backbone, Backbone::Ppo);
-        let ok = parse(
-            &format!("{OK}backbone: ppo\nppo: {{ clip: 0.1 }}\n"),
-            "c.yaml",
-            ".".into(),
-        );
-        assert!(ok.is_ok());
-        let e = err(&format!("{OK}td3:\n  tau: 0.005\n"));
-        assert!(
-            e.starts_with("c.yaml:5:1:")
-                && e.contains("`td3:` configures `backbone: td3`")
-                && e.contains("`backbone: ppo` (the default)"),
-            "{e}"
-        );
-        let e = err(&format!("{OK}backbone: td3\nppo: {{ clip: 0.1 }}\n"));
-        assert!(
-            e.starts_with("c.yaml:6:1:") && e.contains("`ppo:` configures `backbone: ppo`"),
-            "{e}"
-        );
-        let e = err(&format!("{OK}backbone: td3\n"));
-        assert!(
-            e.starts_with("c.yaml:5:") && e.contains("not built yet"),
-            "{e}"
-        );
-        let e = err(&format!("{OK}backbone: sac\n"));
-        assert!(e.contains("c.yaml:5:") && e.contains("`td3`"), "{e}");
     }
 
     #[test]

@@ -170,7 +170,10 @@ pub trait Backbone: Send {
     ) -> Result<Vec<Action>>;
 
     /// One vector step of experience. The backbone learns here when it is
-    /// time (PPO: when its rollout is full) and then returns the losses.
+    /// time (PPO: when its rollout is full) and then returns the losses;
+    /// `metrics.jsonl` logs the last losses a round returned (a backbone
+    /// that learns every step should return its round's means at the
+    /// round's last step).
     fn observe(
         &mut self,
         step: &Step,
