@@ -3,11 +3,15 @@
 //! (0 ok, 1 invalid input, 2 unreadable file or usage).
 
 pub mod check;
+pub mod cross_eval;
 pub mod envs;
 pub mod eval;
 pub mod explain;
+pub mod fmt;
+mod play;
 pub mod rollout;
 pub mod score;
+mod score_runs;
 pub mod train;
 
 use clap::{Parser, Subcommand};
@@ -27,10 +31,14 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Explain a diagnostic code (or list them all).
     Explain(explain::ExplainArgs),
+    /// Rewrite `.bd` specs in the canonical layout (`--check`: only report, with a diff).
+    Fmt(fmt::FmtArgs),
     /// Evaluate a spec's BDs exactly on every episode of a trajectory file.
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
     Score(score::ScoreArgs),
+    /// Re-evaluate a run's archived checkpoints under another spec by playing them again (B.2 "CE").
+    CrossEval(cross_eval::Args),
     /// List environment ids, their stream schemas, and whether this build includes them.
     Envs(envs::Args),
     /// Play fixed or random actions in an environment and write the trajectory (.npz).
@@ -44,8 +52,10 @@ impl Cli {
         match self.command {
             Command::Check(a) => check::run(a),
             Command::Explain(a) => explain::run(a),
+            Command::Fmt(a) => fmt::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
+            Command::CrossEval(a) => cross_eval::run(a),
             Command::Envs(a) => envs::run(a),
             Command::Rollout(a) => rollout::run(a),
             Command::Train(a) => train::run(a),

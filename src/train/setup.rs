@@ -1,19 +1,19 @@
 //! Run setup shared by the trainer (`population`) and `policy`: the checked
 //! spec, the env probe and its schema, the horizon, the encoder, the exact
 //! evaluator, the step-row layout and the networks' shapes; and the run
-//! directory (fresh or resumed).
+//! directory (fresh or resumed, through `rundir::prepare_*`).
 
 use super::backbone::Dims;
 use super::config::Loaded;
 use super::experience::ActorError;
 use super::rows::RowLayout;
-use super::rundir::{self, Lock};
+use super::rundir::{self, Prepared};
 use super::TrainError;
 use crate::compile::{Encoder, Evaluator};
 use crate::diag::{self, Style};
 use crate::env::{self, Env};
 use crate::ir::Program;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// A `.bd` spec that checked without errors.
 pub struct Spec {
@@ -36,14 +36,15 @@ impl Spec {
                 source: checked.source.clone(),
                 bytes,
             }),
-            _ => Err(TrainError::Spec(
-                checked
-                    .diagnostics
-                    .iter()
-                    .filter(|d| d.is_error())
-                    .map(|d| diag::render(d, file, &checked.source, Style::PLAIN))
-                    .collect(),
-            )),
+            _ => {
+                let errors = checked.diagnostics.iter().filter(|d| d.is_error());
+                Err(TrainError::Spec(diag::render_all(
+                    errors,
+                    file,
+                    &checked.source,
+                    Style::PLAIN,
+                )))
+            }
         }
     }
 
@@ -82,7 +83,7 @@ impl<'a> Setup<'a> {
     pub fn prepare(loaded: &'a Loaded) -> Result<Setup<'a>, TrainError> {
         let bd_path = loaded.bd_path();
         let bd_file = bd_path.display().to_string();
-        let bytes = std::fs::read(&bd_path).map_err(|e| {
+        let bytes = crate::lang::read_spec(&bd_path).map_err(|e| {
             TrainError::Io(format!("{bd_file}: cannot read the BD spec (`bd:`): {e}"))
         })?;
         let spec = Spec::check(&bd_file, bytes)?;
@@ -160,69 +161,20 @@ fn check_schema(loaded: &Loaded, spec: &Spec, probe: &dyn Env) -> Result<(), Tra
     Ok(())
 }
 
-/// The run directory, locked for the life of the run.
-pub struct RunDir {
-    pub path: PathBuf,
-    /// Continuing from its resume state.
-    pub resumed: bool,
-    _lock: Lock,
-}
-
-impl RunDir {
-    /// `resume`'s directory, or `out_dir/name` for a fresh run (refused if it
-    /// already holds a run). A resumed run must have the same config as the
-    /// run's `config.yaml`; a fresh one writes the config and the spec there
-    /// and drops any old archive and metrics.
-    pub fn open(loaded: &Loaded, resume: Option<&Path>, spec: &[u8]) -> Result<RunDir, TrainError> {
-        let cfg = &loaded.config;
-        let path = match resume {
-            Some(d) => d.to_path_buf(),
-            None => {
-                let name = cfg.name.clone().unwrap_or_else(|| {
-                    Path::new(&loaded.file)
-                        .file_stem()
-                        .map_or("run".into(), |s| s.to_string_lossy().into_owned())
-                });
-                cfg.out_dir.join(name)
-            }
-        };
-        let io = |p: &Path, e: std::io::Error| TrainError::Io(format!("{}: {e}", p.display()));
-        if resume.is_none() && rundir::state_path(&path).exists() {
-            return Err(TrainError::Io(format!(
-                "{} already holds a run; continue it with `--resume {}` or set another `name:`",
-                path.display(),
-                path.display()
-            )));
+/// The run directory, locked for the life of the run: `resume`'s (the same
+/// config and canonical spec), or `out_dir/name` for a fresh run (refused
+/// when it holds a run, unless `overwrite` moves that run aside).
+pub fn open_run_dir(
+    loaded: &Loaded,
+    spec: &Spec,
+    resume: Option<&Path>,
+    overwrite: bool,
+) -> Result<Prepared, TrainError> {
+    match resume {
+        Some(d) => rundir::prepare_resume(d, loaded, &spec.bytes, &spec.program),
+        None => {
+            let dir = rundir::fresh_path(loaded)?;
+            rundir::prepare_fresh(&dir, overwrite, loaded, &spec.bytes, &spec.program)
         }
-        std::fs::create_dir_all(path.join("ckpt")).map_err(|x| io(&path, x))?;
-        let lock = Lock::acquire(&path).map_err(TrainError::Locked)?;
-        let cfg_copy = path.join("config.yaml");
-        if resume.is_some() {
-            let old = std::fs::read_to_string(&cfg_copy).map_err(|x| io(&cfg_copy, x))?;
-            let old =
-                super::config::parse(&old, &cfg_copy.display().to_string(), loaded.dir.clone())
-                    .map_err(TrainError::Config)?;
-            if old.config != loaded.config {
-                return Err(TrainError::Io(format!(
-                    "{} differs from {}: resume with the run's own config",
-                    loaded.file,
-                    cfg_copy.display()
-                )));
-            }
-        } else {
-            let w = |p: &Path, b: &[u8]| {
-                crate::score::write_atomic(p, b).map_err(|x| TrainError::Io(x.to_string()))
-            };
-            w(&cfg_copy, loaded.src.as_bytes())?;
-            w(&path.join("spec.bd"), spec)?;
-            for f in ["archive.jsonl", "metrics.jsonl"] {
-                let _ = std::fs::remove_file(path.join(f));
-            }
-        }
-        Ok(RunDir {
-            path,
-            resumed: resume.is_some(),
-            _lock: lock,
-        })
     }
 }

@@ -9,6 +9,7 @@
 //! `ppo` is today's PPO; a TD3 backbone (issue 11) goes beside it.
 
 pub mod ppo;
+pub mod td3;
 
 pub use super::nets::OptimizerState;
 

@@ -16,9 +16,10 @@ pub use monitor::Monitor;
 use super::backbone::{self, Actor, Backbone, DiversitySignal, Guide, Losses, Round};
 use super::config::{Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Timing};
+use super::rundir::Prepared;
 use super::rundir::{self, AgentState, State};
 use super::schedule::lambdas;
-use super::setup::{RunDir, Setup};
+use super::setup::{open_run_dir, Setup};
 use super::TrainError;
 use crate::diversity::Matrix;
 use crate::score::{ArchiveWriter, Record};
@@ -33,6 +34,9 @@ use std::time::Instant;
 pub struct Options {
     /// Continue the run in this directory from its last checkpoint.
     pub resume: Option<PathBuf>,
+    /// A fresh run into a directory holding a run moves that run aside
+    /// (`NAME.old-N`) instead of refusing.
+    pub overwrite: bool,
     /// Stop (as if killed) after this many updates of this process; for tests.
     pub stop_after: Option<u64>,
     /// Draw the progress bar (on a terminal).
@@ -61,7 +65,8 @@ fn internal(e: impl std::fmt::Display) -> TrainError {
 /// Runs (or resumes) a training run; see the module docs.
 pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     let setup = Setup::prepare(loaded)?;
-    let dir = RunDir::open(loaded, opts.resume.as_deref(), &setup.spec.bytes)?;
+    // Held (with its lock) until the run ends.
+    let dir = open_run_dir(loaded, &setup.spec, opts.resume.as_deref(), opts.overwrite)?;
     let mut pop = Population::new(loaded, &setup, &dir)?;
     pop.run(opts)
 }
@@ -102,7 +107,7 @@ impl<'a> Population<'a> {
     fn new(
         loaded: &'a Loaded,
         setup: &'a Setup<'a>,
-        dir: &RunDir,
+        dir: &Prepared,
     ) -> Result<Population<'a>, TrainError> {
         let cfg = &loaded.config;
         let n = cfg.population.0;
@@ -128,10 +133,10 @@ impl<'a> Population<'a> {
         };
         let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
-        let archive_path = dir.path.join("archive.jsonl");
-        let metrics_path = dir.path.join("metrics.jsonl");
-        if dir.resumed {
-            pop_state = rundir::load_state(&dir.path, &mut agents).map_err(TrainError::Io)?;
+        let archive_path = dir.dir.join("archive.jsonl");
+        let metrics_path = dir.dir.join("metrics.jsonl");
+        if dir.resume_point {
+            pop_state = rundir::load_state(&dir.dir, &mut agents).map_err(TrainError::Io)?;
             for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
                 *w = s.window.clone();
             }
@@ -154,7 +159,7 @@ impl<'a> Population<'a> {
         Ok(Population {
             cfg,
             setup,
-            run_dir: dir.path.clone(),
+            run_dir: dir.dir.clone(),
             agents,
             envs,
             eval_envs,
