@@ -9,6 +9,7 @@ pub mod nets;
 pub mod optim;
 pub mod replay;
 pub mod replay_io;
+pub mod state;
 pub mod update;
 #[cfg(test)]
 mod update_tests;
