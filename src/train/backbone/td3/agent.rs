@@ -17,6 +17,16 @@ use candle_core::{DType, Device, Tensor};
 const ACT_STREAM: u64 = 0x7d3_0001;
 const UPDATE_STREAM: u64 = 0x7d3_0002;
 
+/// A teacher's actions for `n` states (row-major observations → `n × A`).
+pub type TeacherFn = dyn Fn(&[f32], usize) -> Result<Vec<f32>>;
+
+/// Guidance for a round: the teacher's actions for `n` states (row-major
+/// observations → `n × A`), and the weight of the pull toward them.
+pub struct Teacher<'a> {
+    pub coef: f64,
+    pub actions: &'a TeacherFn,
+}
+
 pub struct Td3Agent {
     pub learner: Learner,
     pub buffer: ReplayBuffer,
@@ -94,7 +104,7 @@ impl Td3Agent {
         &mut self,
         step: &[Transition],
         signal: Signal,
-        guide: Option<&Guide>,
+        guide: Option<&Teacher>,
     ) -> Result<Option<Losses>> {
         for t in step {
             self.buffer.push(t).map_err(candle_core::Error::Msg)?;
@@ -113,13 +123,27 @@ impl Td3Agent {
     }
 
     /// One update on a mini-batch drawn for this update's index.
-    fn learn(&mut self, signal: Signal, guide: Option<&Guide>) -> Result<Losses> {
+    fn learn(&mut self, signal: Signal, teacher: Option<&Teacher>) -> Result<Losses> {
         let mut rng = rng_for(
             self.seed,
             &[UPDATE_STREAM, self.index, self.learner.updates],
         );
         let batch = self.buffer.sample(self.cfg.batch_size, &mut rng)?;
-        self.learner.update(&batch, &mut rng, signal, guide)
+        let guide = match teacher {
+            Some(t) => {
+                let n = batch.obs.dim(0)?;
+                let obs = batch.obs.flatten_all()?.to_vec1::<f32>()?;
+                let actions = (t.actions)(&obs, n)?;
+                let targets = Tensor::from_vec(actions, batch.action.shape(), &Device::Cpu)?;
+                Some(Guide {
+                    targets,
+                    coef: t.coef,
+                })
+            }
+            None => None,
+        };
+        self.learner
+            .update(&batch, &mut rng, signal, guide.as_ref())
     }
 
     /// The counters a resume restores (with the parameters, the optimizer

@@ -182,3 +182,50 @@ fn pbt_copies_a_td3_agent_completely_and_keeps_the_buffer() {
     assert_eq!(low.buffer, own_buffer);
     assert_eq!(low.steps, 30);
 }
+
+#[test]
+fn guidance_pulls_the_actor_toward_the_teacher() {
+    use super::agent::Teacher;
+    const TARGET: [f32; 2] = [0.8, 1.6];
+    let teach = |_: &[f32], n: usize| Ok(TARGET.repeat(n));
+    let teacher = Teacher {
+        coef: 50.0,
+        actions: &teach,
+    };
+    let run = |guided: bool| {
+        let fast = Td3Config {
+            learning_rate: 1e-2,
+            ..cfg()
+        };
+        let mut a = Td3Agent::new(&shape(), &fast, 9, 0).unwrap();
+        for k in 0..120 {
+            let x = (k as f32 * 0.37).sin();
+            let obs = [x, -x, 0.5];
+            let act: Vec<f32> = a
+                .act(&obs, 1, false)
+                .unwrap()
+                .iter()
+                .map(|&v| v as f32)
+                .collect();
+            let t = Transition {
+                obs: &obs,
+                feats: &[x, 0.1],
+                action: &act,
+                reward: 0.0,
+                terminated: false,
+                ended: false,
+                next_obs: &obs,
+                next_feats: &[x, 0.1],
+                final_bd: None,
+            };
+            a.observe(&[t], SIG, guided.then_some(&teacher)).unwrap();
+        }
+        let g = a.act(&[0.3, -0.3, 0.5], 1, true).unwrap();
+        ((g[0] - 0.8).powi(2) + (g[1] - 1.6).powi(2)).sqrt()
+    };
+    let (free, guided) = (run(false), run(true));
+    assert!(
+        guided < 0.5 * free && guided < 0.2,
+        "distance to the teacher: free {free}, guided {guided}"
+    );
+}

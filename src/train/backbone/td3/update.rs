@@ -65,9 +65,10 @@ impl Signal<'_> {
     }
 }
 
-/// Guidance: an MSE pull of the actor's actions toward a teacher's.
-pub struct Guide<'a> {
-    pub teacher: &'a Td3Nets,
+/// Guidance: an MSE pull of the actor's actions toward a teacher's
+/// actions on the same batch of states (`[B, A]`).
+pub struct Guide {
+    pub targets: Tensor,
     pub coef: f64,
 }
 
@@ -190,7 +191,7 @@ impl Learner {
         }
         let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
         if let Some(g) = guide {
-            let pull = mse(&a, &g.teacher.act(obs)?.detach())?;
+            let pull = mse(&a, &g.targets.to_dtype(n.dtype)?.detach())?;
             value += g.coef * scalar(&pull)?;
             loss = (loss + (pull * g.coef)?)?;
         }

@@ -216,7 +216,7 @@ fn actor_loss_gradient_matches_central_finite_differences() {
             lambda: 0.4,
         };
         let guide = Guide {
-            teacher: &teacher,
+            targets: teacher.act(&obs).unwrap(),
             coef: 0.3,
         };
         let al = l.actor_loss(&obs, &feats, sig, Some(&guide)).unwrap();
