@@ -165,15 +165,16 @@ impl Td3Agent {
         ]
     }
 
-    pub fn set_hyper(&mut self, name: &str, v: f64) {
+    pub fn set_hyper(&mut self, name: &str, v: f64) -> std::result::Result<(), String> {
         match name {
             "learning_rate" => {
                 self.learner.actor_opt.adam.lr = v;
                 self.learner.critic_opt.adam.lr = v;
             }
             "exploration_noise" => self.exploration_noise = v,
-            other => panic!("TD3 has no hyperparameter `{other}`"),
+            other => return Err(format!("TD3 has no hyperparameter `{other}`")),
         }
+        Ok(())
     }
 
     /// PBT's exploit: `src`'s actor, critics, Q_B, their targets and both
@@ -190,7 +191,7 @@ impl Td3Agent {
             .load_state(&src.learner.critic_opt.state()?)?;
         self.learner.updates = src.learner.updates;
         for (name, v) in src.hyper() {
-            self.set_hyper(name, v);
+            self.set_hyper(name, v).map_err(candle_core::Error::Msg)?;
         }
         Ok(())
     }

@@ -124,8 +124,12 @@ fn pbt_copies_a_td3_agent_completely_and_keeps_the_buffer() {
     let mut low = Td3Agent::new(&shape(), &cfg(), 7, 1).unwrap();
     feed(&mut top, 60);
     feed(&mut low, 30);
-    top.set_hyper("exploration_noise", 0.3);
-    top.set_hyper("learning_rate", 1e-3);
+    top.set_hyper("exploration_noise", 0.3).unwrap();
+    top.set_hyper("learning_rate", 1e-3).unwrap();
+    assert!(top
+        .set_hyper("entropy_coef", 0.1)
+        .unwrap_err()
+        .contains("no hyperparameter"));
     let own_buffer = low.buffer.clone();
     low.copy_from(&top).unwrap();
     // Every parameter, online and target: actor, critics, Q_B.

@@ -167,7 +167,7 @@ mod tests {
         for k in 0..30 {
             step(&mut a, k);
         }
-        a.set_hyper("exploration_noise", 0.25);
+        a.set_hyper("exploration_noise", 0.25).unwrap();
         let state = dir.path().join("agent0.state.safetensors");
         let buf = dir.path().join("agent0.replay.safetensors");
         save_tensors(&state, &resume_state(&a).unwrap()).unwrap();
