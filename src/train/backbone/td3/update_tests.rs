@@ -347,4 +347,3 @@ fn without_a_push_q_bd_does_not_touch_the_actor() {
     };
     assert!(rel_diff(&actor_grads(&l, &obs, &feats, push, None), &base) > 0.1);
 }
-
