@@ -107,7 +107,10 @@ impl Td3Agent {
         guide: Option<&Teacher>,
     ) -> Result<Option<Losses>> {
         for t in step {
-            self.buffer.push(t).map_err(candle_core::Error::Msg)?;
+            let mut t = *t;
+            // A cut treated as terminal stops Q_R's bootstrap there.
+            t.terminated |= t.ended && !self.cfg.bootstrap_truncated;
+            self.buffer.push(&t).map_err(candle_core::Error::Msg)?;
         }
         self.steps += step.len() as u64;
         if self.steps < self.cfg.learning_starts as u64 {

@@ -233,3 +233,36 @@ fn guidance_pulls_the_actor_toward_the_teacher() {
         "distance to the teacher: free {free}, guided {guided}"
     );
 }
+
+#[test]
+fn a_cut_is_terminal_only_when_bootstrap_truncated_is_off() {
+    for bootstrap in [true, false] {
+        let c = Td3Config {
+            bootstrap_truncated: bootstrap,
+            ..cfg()
+        };
+        let mut a = Td3Agent::new(&shape(), &c, 1, 0).unwrap();
+        let bd = [0.5, 0.5];
+        let t = Transition {
+            obs: &[0.0; 3],
+            feats: &[0.0; 2],
+            action: &[0.0, 1.0],
+            reward: 1.0,
+            terminated: false,
+            ended: true,
+            next_obs: &[0.0; 3],
+            next_feats: &[0.0; 2],
+            final_bd: Some(&bd),
+        };
+        a.observe(&[t], SIG, None).unwrap();
+        let b = a.buffer.gather(&[0]).unwrap();
+        let term = b
+            .terminated
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert_eq!(term, [if bootstrap { 0.0 } else { 1.0 }]);
+        assert_eq!(b.final_bd.to_vec2::<f32>().unwrap(), [[0.5, 0.5]]);
+    }
+}

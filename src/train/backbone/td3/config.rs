@@ -28,6 +28,11 @@ pub struct Td3Config {
     pub learning_starts: usize,
     /// Gradient steps per env step (per agent; 1 in the paper).
     pub gradient_steps: f64,
+    /// Bootstrap Q_R from the state a time limit cut the episode in
+    /// (Gymnasium's `truncated`, the and CleanRL's rule); `false`
+    /// treats the cut as terminal, for tasks that observe time (as
+    /// `ppo.bootstrap_truncated`). Q_B's target is the final BD either way.
+    pub bootstrap_truncated: bool,
     /// Divide each term of the actor's loss by the RMS of its action
     /// gradient (docs/training.md, "TD3"); off: eq. 8 as written.
     pub normalize_terms: bool,
@@ -52,6 +57,7 @@ impl Default for Td3Config {
             buffer_size: 1_000_000,
             learning_starts: 10_000,
             gradient_steps: 1.0,
+            bootstrap_truncated: true,
             normalize_terms: true,
             round_steps: 1000,
             adam_eps: 1e-8,
