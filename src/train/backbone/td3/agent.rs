@@ -17,6 +17,16 @@ use candle_core::{DType, Device, Tensor};
 const ACT_STREAM: u64 = 0x7d3_0001;
 const UPDATE_STREAM: u64 = 0x7d3_0002;
 
+/// A teacher's actions for `n` states (row-major observations → `n × A`).
+pub type TeacherFn = dyn Fn(&[f32], usize) -> Result<Vec<f32>>;
+
+/// Guidance for a round: the teacher's actions for `n` states (row-major
+/// observations → `n × A`), and the weight of the pull toward them.
+pub struct Teacher<'a> {
+    pub coef: f64,
+    pub actions: &'a TeacherFn,
+}
+
 pub struct Td3Agent {
     pub learner: Learner,
     pub buffer: ReplayBuffer,
@@ -94,10 +104,13 @@ impl Td3Agent {
         &mut self,
         step: &[Transition],
         signal: Signal,
-        guide: Option<&Guide>,
+        guide: Option<&Teacher>,
     ) -> Result<Option<Losses>> {
         for t in step {
-            self.buffer.push(t).map_err(candle_core::Error::Msg)?;
+            let mut t = *t;
+            // A cut treated as terminal stops Q_R's bootstrap there.
+            t.terminated |= t.ended && !self.cfg.bootstrap_truncated;
+            self.buffer.push(&t).map_err(candle_core::Error::Msg)?;
         }
         self.steps += step.len() as u64;
         if self.steps < self.cfg.learning_starts as u64 {
@@ -113,13 +126,27 @@ impl Td3Agent {
     }
 
     /// One update on a mini-batch drawn for this update's index.
-    fn learn(&mut self, signal: Signal, guide: Option<&Guide>) -> Result<Losses> {
+    fn learn(&mut self, signal: Signal, teacher: Option<&Teacher>) -> Result<Losses> {
         let mut rng = rng_for(
             self.seed,
             &[UPDATE_STREAM, self.index, self.learner.updates],
         );
         let batch = self.buffer.sample(self.cfg.batch_size, &mut rng)?;
-        self.learner.update(&batch, &mut rng, signal, guide)
+        let guide = match teacher {
+            Some(t) => {
+                let n = batch.obs.dim(0)?;
+                let obs = batch.obs.flatten_all()?.to_vec1::<f32>()?;
+                let actions = (t.actions)(&obs, n)?;
+                let targets = Tensor::from_vec(actions, batch.action.shape(), &Device::Cpu)?;
+                Some(Guide {
+                    targets,
+                    coef: t.coef,
+                })
+            }
+            None => None,
+        };
+        self.learner
+            .update(&batch, &mut rng, signal, guide.as_ref())
     }
 
     /// The counters a resume restores (with the parameters, the optimizer
@@ -141,15 +168,16 @@ impl Td3Agent {
         ]
     }
 
-    pub fn set_hyper(&mut self, name: &str, v: f64) {
+    pub fn set_hyper(&mut self, name: &str, v: f64) -> std::result::Result<(), String> {
         match name {
             "learning_rate" => {
                 self.learner.actor_opt.adam.lr = v;
                 self.learner.critic_opt.adam.lr = v;
             }
             "exploration_noise" => self.exploration_noise = v,
-            other => panic!("TD3 has no hyperparameter `{other}`"),
+            other => return Err(format!("TD3 has no hyperparameter `{other}`")),
         }
+        Ok(())
     }
 
     /// PBT's exploit: `src`'s actor, critics, Q_B, their targets and both
@@ -166,7 +194,7 @@ impl Td3Agent {
             .load_state(&src.learner.critic_opt.state()?)?;
         self.learner.updates = src.learner.updates;
         for (name, v) in src.hyper() {
-            self.set_hyper(name, v);
+            self.set_hyper(name, v).map_err(candle_core::Error::Msg)?;
         }
         Ok(())
     }
