@@ -331,3 +331,38 @@ fn archives_are_named_by_their_run_directory_in_the_legend() {
     assert!(label("q0") && label("p0"), "{svg}");
     assert!(!label("archive"));
 }
+
+#[test]
+fn group_by_name_splits_variants_of_one_method() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let mut dirs = Vec::new();
+    for (name, seed) in [("qsd-pbt-s0", 0), ("qsd-pbt-s1", 1), ("qsd-pbt-lam-s0", 0)] {
+        let mut r = runs().remove(0);
+        r.name = name;
+        r.seed = seed;
+        dirs.push(
+            write_run(tmp.path(), &r, "testbed/tunnel", SPEC)
+                .display()
+                .to_string(),
+        );
+    }
+    let rows = |extra: &[&str]| {
+        let v = score_json(&dirs, extra);
+        v["tables"][0]["tasks"][0]["methods"]
+            .as_array()
+            .expect("methods")
+            .iter()
+            .map(|m| {
+                (
+                    m["method"].as_str().unwrap().to_string(),
+                    m["runs"].as_u64().unwrap(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(rows(&[]), [("qsd-pbt".to_string(), 3)]);
+    assert_eq!(
+        rows(&["--group-by", "name"]),
+        [("qsd-pbt".to_string(), 2), ("qsd-pbt-lam".to_string(), 1)]
+    );
+}

@@ -14,6 +14,13 @@ pub enum Format {
     Json,
 }
 
+/// How run directories are grouped into the rows of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GroupBy {
+    Method,
+    Name,
+}
+
 /// Score archives of evaluated checkpoints by the QSD score (paper eq. 1).
 #[derive(Args, Debug)]
 pub struct ScoreArgs {
@@ -39,6 +46,10 @@ pub struct ScoreArgs {
     /// Score on each BD alone, one table per BD (appendix B.3, Figure 9).
     #[arg(long)]
     pub per_bd: bool,
+    /// Group run directories by their config's `method`, or by their name
+    /// without a trailing `-sN` seed suffix (for variants of one method).
+    #[arg(long, value_enum, default_value_t = GroupBy::Method)]
+    pub group_by: GroupBy,
     /// M, the number of equal quality intervals.
     #[arg(long, default_value_t = 10)]
     pub intervals: usize,

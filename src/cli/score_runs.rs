@@ -3,7 +3,7 @@
 //! seeds with one R_max per task, "#step" from `metrics.jsonl`, the per-BD
 //! decomposition (B.3), and the Div-per-interval plot with ± std bands.
 
-use super::score::{Error, ScoreArgs};
+use super::score::{Error, GroupBy, ScoreArgs};
 use crate::diversity::{self, LoadedConfig};
 use crate::score::{self, MethodRow, Run, RunScore, ScoreParams, Stat};
 use std::fmt::Write as _;
@@ -25,11 +25,16 @@ struct Table {
 }
 
 pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
-    let runs: Vec<Run> = args
+    let mut runs: Vec<Run> = args
         .archives
         .iter()
         .map(|p| score::read_run(p))
         .collect::<Result<_, _>>()?;
+    if args.group_by == GroupBy::Name {
+        for r in &mut runs {
+            r.method = group_name(&r.dir);
+        }
+    }
     let mut tasks = group_tasks(&runs, args.tasks)?;
     for t in &mut tasks {
         t.rmax = task_rmax(args, t, &runs)?;
@@ -38,9 +43,8 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         Some(p) => diversity::load_file(p)?,
         None => diversity::load_file(&runs[0].dir.join("config.yaml"))?,
     };
-    for (k, run) in runs.iter().enumerate() {
+    for run in &runs {
         if let Err(m) = &run.quality {
-            let _ = k;
             eprintln!(
                 "note: {m}: no #step for {}; its scores are still given",
                 run.dir.display()
@@ -64,6 +68,20 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         super::score::Format::Json => json(args, &tasks, &tables),
         super::score::Format::Table => text(args, &tasks, &tables),
     })
+}
+
+/// A run directory's name without its trailing `-sN` (seed) suffix.
+fn group_name(dir: &Path) -> String {
+    let name = dir.file_name().map_or_else(
+        || dir.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    match name.rsplit_once("-s") {
+        Some((head, seed)) if !seed.is_empty() && seed.bytes().all(|b| b.is_ascii_digit()) => {
+            head.to_string()
+        }
+        _ => name,
+    }
 }
 
 /// The key that tells tasks apart: the env, and the spec's text (or the BD
