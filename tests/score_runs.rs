@@ -366,3 +366,24 @@ fn group_by_name_splits_variants_of_one_method() {
         [("qsd-pbt".to_string(), 2), ("qsd-pbt-lam".to_string(), 1)]
     );
 }
+
+#[test]
+fn per_bd_plots_of_archives_and_runs_get_one_file_per_bd() {
+    let (tmp, dirs) = setup();
+    let p = tmp.path().join("d.svg").display().to_string();
+    let mut args: Vec<&str> = dirs.iter().map(String::as_str).collect();
+    args.extend(["--rmax", "10", "--per-bd", "--plot", &p]);
+    assert!(qsd(&args).status.success());
+    let a0 = format!("{}/archive.jsonl", dirs[0]);
+    let cfg = format!("{}/config.yaml", dirs[0]);
+    let q = tmp.path().join("a.svg").display().to_string();
+    let out = qsd(&[&a0, "--diversity", &cfg, "--per-bd", "--plot", &q]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["d-x.svg", "d-y.svg", "a-x.svg", "a-y.svg"] {
+        assert!(tmp.path().join(f).exists(), "{f}");
+    }
+}

@@ -114,7 +114,18 @@ fn cross_eval(args: &Args) -> Result<String, Fail> {
                 ),
             ));
         };
-        let ck_path = args.run.join(ck);
+        // Absolute, so the new archive's references do not depend on where
+        // it is read from (its run directory is not the checkpoints').
+        let ck_path = std::fs::canonicalize(args.run.join(ck)).map_err(|e| {
+            (
+                2,
+                format!(
+                    "{}: {e} (record {} of its archive)",
+                    args.run.join(ck).display(),
+                    k + 1
+                ),
+            )
+        })?;
         let (quality, bd) = evaluate_checkpoint(&ck_path, &evaluator, &spec_src, episodes, args)?;
         let record = Record {
             agent: r.agent,

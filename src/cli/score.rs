@@ -169,9 +169,17 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
                 .collect::<Result<_, _>>()?,
             None => archives.clone(),
         };
+        // One plot per BD table: `out-BD.svg`.
+        let plot = match (&args.plot, sel, selections.len() > 1) {
+            (Some(p), Some(names), true) => Some(super::score_runs::with_suffix(
+                p,
+                &format!("-{}", super::score_runs::sanitize(&names.join("+"))),
+            )),
+            (p, ..) => p.clone(),
+        };
         parts.push((
             sel,
-            score_archives(args, &config, &chosen, selections.len() > 1)?,
+            score_archives(args, &config, &chosen, plot.as_deref())?,
         ));
     }
     Ok(match (args.format, parts.as_slice()) {
@@ -210,7 +218,7 @@ fn score_archives(
     args: &ScoreArgs,
     config: &diversity::LoadedConfig,
     archives: &[Archive],
-    per_bd: bool,
+    plot: Option<&Path>,
 ) -> Result<String, Error> {
     // One rmax for all, so the archives share their intervals and can be compared.
     let rmax = match args.rmax {
@@ -253,8 +261,7 @@ fn score_archives(
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         results.push((path.clone(), population, s));
     }
-    // A per-BD plot would overwrite itself: plots of run directories per BD.
-    if let (Some(plot), false) = (&args.plot, per_bd) {
+    if let Some(plot) = plot {
         let series: Vec<(String, QsdScore)> = results
             .iter()
             .map(|(p, _, s)| (legend_name(p), s.clone()))

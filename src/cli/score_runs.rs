@@ -431,7 +431,7 @@ fn write_plots(plot: &Path, tasks: &[Task], tables: &[Table]) -> Result<(), Erro
     Ok(())
 }
 
-fn sanitize(s: &str) -> String {
+pub(super) fn sanitize(s: &str) -> String {
     s.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '_' || c == '.' {
@@ -443,7 +443,7 @@ fn sanitize(s: &str) -> String {
         .collect()
 }
 
-fn with_suffix(p: &Path, suffix: &str) -> PathBuf {
+pub(super) fn with_suffix(p: &Path, suffix: &str) -> PathBuf {
     if suffix.is_empty() {
         return p.to_path_buf();
     }
