@@ -7,6 +7,7 @@ pub mod cross_eval;
 pub mod envs;
 pub mod eval;
 pub mod explain;
+pub mod fmt;
 mod play;
 pub mod rollout;
 pub mod score;
@@ -30,6 +31,8 @@ pub enum Command {
     Check(check::CheckArgs),
     /// Explain a diagnostic code (or list them all).
     Explain(explain::ExplainArgs),
+    /// Rewrite `.bd` specs in the canonical layout (`--check`: only report, with a diff).
+    Fmt(fmt::FmtArgs),
     /// Evaluate a spec's BDs exactly on every episode of a trajectory file.
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
@@ -49,6 +52,7 @@ impl Cli {
         match self.command {
             Command::Check(a) => check::run(a),
             Command::Explain(a) => explain::run(a),
+            Command::Fmt(a) => fmt::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
             Command::CrossEval(a) => cross_eval::run(a),

@@ -113,6 +113,18 @@ codes! {
         "A run-time error: `mean`, `min`, `max`, `first`, `last`, `var` and `std` have no value \
          over zero steps, and on some episode the `where` filter selected none. Widen the filter, \
          or use `sum`/`count`, which are 0 over no steps.";
+    Limit = "bd::limit", Error, "the spec exceeds a size limit",
+        "The front end bounds what a spec may ask for, so that no small file can make qsd \
+         allocate without bound: a spec file of at most 1 MiB, vector streams of at most \
+         10,000 entries, at most 10,000 BDs (index families expanded), and at most 65,536 \
+         values per step across the spec's expressions (the sum of their widths: the \
+         evaluator keeps a chunk of steps of each). Real specs stay far below each; the \
+         report names the one exceeded. See docs/language.md, \"Limits\".";
+    NoEpisodes = "bd::no-episodes", Error, "the trajectory holds no episode",
+        "A run-time error of `qsd eval`: the trajectory file holds no episode (an empty JSON \
+         Lines file, or an NPZ whose `episode_lengths` is empty), so there is no BD value to \
+         report, and no mean over episodes: it is refused rather than printed as 0. Check that \
+         the file was written completely, e.g. `qsd rollout ENV --episodes N --out FILE`.";
     NoBd = "bd::no-bd", Error, "the spec defines no BD",
         "A spec must define at least one `bd NAME = expr`.";
     MaybeUndefined = "bd::maybe-undefined", Warning, "an operation may be undefined on the inferred range",
@@ -131,7 +143,7 @@ codes! {
 impl Code {
     /// Codes raised when a spec is evaluated on a trajectory, not by `qsd check`.
     pub fn is_runtime(self) -> bool {
-        matches!(self, Code::NonFinite | Code::NoSteps)
+        matches!(self, Code::NonFinite | Code::NoSteps | Code::NoEpisodes)
     }
 
     /// Looks a code up by its id, with or without the `bd::` prefix.

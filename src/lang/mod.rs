@@ -9,6 +9,8 @@
 
 pub mod ast;
 pub mod check;
+pub mod fmt;
+pub mod limits;
 pub mod parse;
 
 use crate::diag::Diagnostic;
@@ -38,8 +40,22 @@ impl Checked {
 /// threads get 2 MiB by default).
 const FRONT_END_STACK: usize = 64 << 20;
 
+/// Reads a spec file, at most one byte past [`limits::MAX_SPEC_BYTES`]:
+/// enough for [`check_bytes`] to refuse a larger one without reading it all.
+pub fn read_spec(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(limits::MAX_SPEC_BYTES as u64 + 1)
+        .read_to_end(&mut bytes)?;
+    Ok(bytes)
+}
+
 /// Checks a spec given as raw bytes (a file's contents).
 pub fn check_bytes(bytes: &[u8]) -> Checked {
+    if bytes.len() > limits::MAX_SPEC_BYTES {
+        return too_large(String::from_utf8_lossy(&bytes[..limits::MAX_SPEC_BYTES]).into_owned());
+    }
     match std::str::from_utf8(bytes) {
         Ok(s) => check_source(s),
         Err(e) => {
@@ -62,8 +78,35 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
     }
 }
 
+/// A spec past the size limit: one `bd::limit` error at its start, and
+/// (a prefix of) its text for rendering.
+fn too_large(source: String) -> Checked {
+    let d = Diagnostic::new(
+        crate::diag::codes::Code::Limit,
+        ast::Span::new(0, 0),
+        format!(
+            "the spec is larger than the limit of {} bytes",
+            limits::MAX_SPEC_BYTES
+        ),
+    )
+    .label("the file is larger than 1 MiB")
+    .help("a spec this large is machine-written: split it, or use index families");
+    Checked {
+        source,
+        program: None,
+        diagnostics: vec![d],
+    }
+}
+
 /// Checks a spec's source text.
 pub fn check_source(source: &str) -> Checked {
+    if source.len() > limits::MAX_SPEC_BYTES {
+        let mut end = limits::MAX_SPEC_BYTES;
+        while !source.is_char_boundary(end) {
+            end -= 1;
+        }
+        return too_large(source[..end].to_string());
+    }
     let run = || match parse::parse(source) {
         Err(d) => (None, vec![d]),
         Ok(spec) => check::check(&spec),

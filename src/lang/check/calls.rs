@@ -137,12 +137,12 @@ impl Checker {
         self.join(&parts)?;
         let op1 = |op| self_unary(op);
         match f {
-            "min" => Some(self.binary(Op2::Min, ids[0], ids[1], span)),
-            "max" => Some(self.binary(Op2::Max, ids[0], ids[1], span)),
-            "dot" => Some(self.binary(Op2::Dot, ids[0], ids[1], span)),
+            "min" => self.binary(Op2::Min, ids[0], ids[1], span),
+            "max" => self.binary(Op2::Max, ids[0], ids[1], span),
+            "dot" => self.binary(Op2::Dot, ids[0], ids[1], span),
             "clamp" => {
-                let lower = self.binary(Op2::Max, ids[0], ids[1], span);
-                Some(self.binary(Op2::Min, lower, ids[2], span))
+                let lower = self.binary(Op2::Max, ids[0], ids[1], span)?;
+                self.binary(Op2::Min, lower, ids[2], span)
             }
             _ => self.unary(op1(f), ids[0], span),
         }
