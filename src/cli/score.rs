@@ -14,6 +14,13 @@ pub enum Format {
     Json,
 }
 
+/// How run directories are grouped into the rows of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GroupBy {
+    Method,
+    Name,
+}
+
 /// Score archives of evaluated checkpoints by the QSD score (paper eq. 1).
 #[derive(Args, Debug)]
 pub struct ScoreArgs {
@@ -39,6 +46,10 @@ pub struct ScoreArgs {
     /// Score on each BD alone, one table per BD (appendix B.3, Figure 9).
     #[arg(long)]
     pub per_bd: bool,
+    /// Group run directories by their config's `method`, or by their name
+    /// without a trailing `-sN` seed suffix (for variants of one method).
+    #[arg(long, value_enum, default_value_t = GroupBy::Method)]
+    pub group_by: GroupBy,
     /// M, the number of equal quality intervals.
     #[arg(long, default_value_t = 10)]
     pub intervals: usize,
@@ -158,9 +169,17 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
                 .collect::<Result<_, _>>()?,
             None => archives.clone(),
         };
+        // One plot per BD table: `out-BD.svg`.
+        let plot = match (&args.plot, sel, selections.len() > 1) {
+            (Some(p), Some(names), true) => Some(super::score_runs::with_suffix(
+                p,
+                &format!("-{}", super::score_runs::sanitize(&names.join("+"))),
+            )),
+            (p, ..) => p.clone(),
+        };
         parts.push((
             sel,
-            score_archives(args, &config, &chosen, selections.len() > 1)?,
+            score_archives(args, &config, &chosen, plot.as_deref())?,
         ));
     }
     Ok(match (args.format, parts.as_slice()) {
@@ -199,7 +218,7 @@ fn score_archives(
     args: &ScoreArgs,
     config: &diversity::LoadedConfig,
     archives: &[Archive],
-    per_bd: bool,
+    plot: Option<&Path>,
 ) -> Result<String, Error> {
     // One rmax for all, so the archives share their intervals and can be compared.
     let rmax = match args.rmax {
@@ -242,8 +261,7 @@ fn score_archives(
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         results.push((path.clone(), population, s));
     }
-    // A per-BD plot would overwrite itself: plots of run directories per BD.
-    if let (Some(plot), false) = (&args.plot, per_bd) {
+    if let Some(plot) = plot {
         let series: Vec<(String, QsdScore)> = results
             .iter()
             .map(|(p, _, s)| (legend_name(p), s.clone()))
