@@ -10,7 +10,10 @@
 #   .deps/atari/ale-src/ale/  ALE 0.12.1's C++ sources from the ale-py 0.12.1 sdist,
 #                           compiled by build.rs with the `atari` feature (no CMake)
 #   .deps/atari/roms/       the five games' ROMs from the ale-py wheel (ale_py/roms/*.bin)
-# Then: cargo test --features mujoco; cargo test --features atari
+#   system packages         OpenMPI (mpirun, libmpi, mpicc) and libclang for the `mpi`
+#                           feature (rsmpi's build runs bindgen on mpi.h), from Debian
+#                           through apt-get, only when one is missing
+# Then: cargo test --features mujoco; cargo test --features atari; cargo test --features mpi
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -63,5 +66,31 @@ romsrc=$(.venv/bin/python -c "import ale_py, os; print(os.path.join(os.path.dirn
 for game in ms_pacman boxing fishing_derby ice_hockey riverraid; do
   cp "$romsrc/$game.bin" "$roms/"
 done
+
+# OpenMPI and what rsmpi's build needs (feature `mpi`): mpicc for the
+# compile flags, libclang + clang's headers for bindgen. Debian's packages,
+# installed only when missing so that a re-run does not touch apt.
+# (Elsewhere than Debian/Ubuntu: install OpenMPI and libclang by hand.)
+mpi_pkgs=(openmpi-bin libopenmpi-dev libclang-dev clang)
+missing=()
+if command -v dpkg-query >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
+  for p in "${mpi_pkgs[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+fi
+if [ ${#missing[@]} -gt 0 ]; then
+  if [ "$(id -u)" -eq 0 ]; then
+    apt=(apt-get)
+  elif command -v sudo >/dev/null 2>&1; then
+    apt=(sudo apt-get)
+  else
+    echo "setup: the \`mpi\` feature needs ${missing[*]}; install them as root (apt-get install ${missing[*]})" >&2
+    apt=()
+  fi
+  if [ ${#apt[@]} -gt 0 ]; then
+    "${apt[@]}" update -q
+    DEBIAN_FRONTEND=noninteractive "${apt[@]}" install -y -q --no-install-recommends "${missing[@]}"
+  fi
+fi
 
 echo "setup done: libmujoco in $root/$lib, assets in $root/$assets, ALE sources in $root/$ale, ROMs in $root/$roms"

@@ -13,3 +13,7 @@ cargo test --features mujoco --test mujoco --lib "$@"
 # Atari parity against ale-py 0.12.1 (feature `atari`: build.rs compiles ALE
 # 0.12.1 from the sources setup.sh extracted; the first build takes minutes).
 cargo test --features atari --test atari --lib "$@"
+# A population across MPI ranks (feature `mpi`, OpenMPI from setup.sh): the
+# tests start `mpirun --oversubscribe -n 2` and `-n 4` themselves (as root
+# through OpenMPI's OMPI_ALLOW_RUN_AS_ROOT switches).
+cargo test --features mpi --test mpi "$@"

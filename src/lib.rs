@@ -1,6 +1,7 @@
 #![doc = include_str!("../ARCHITECTURE.md")]
 
 pub mod cli;
+pub mod comm;
 pub mod compile;
 pub mod diag;
 pub mod diversity;

@@ -281,3 +281,24 @@ fn help_on_every_subcommand() {
     let check = stdout(&qsd(&["check", "--help"]));
     assert!(check.contains("--deny-warnings") && check.contains("--format"));
 }
+
+/// `mpirun -n 2 qsd train` with a binary built without the `mpi` feature: the
+/// launcher's variables are seen before anything runs, and the error says how
+/// to build with it, before the config is read (this one does not exist).
+#[cfg(not(feature = "mpi"))]
+#[test]
+fn train_under_mpirun_without_the_feature_says_how_to_build_it() {
+    let o = Command::new(env!("CARGO_BIN_EXE_qsd"))
+        .args(["train", "no/such/config.yaml", "--quiet"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("OMPI_COMM_WORLD_SIZE", "2")
+        .env("OMPI_COMM_WORLD_RANK", "0")
+        .output()
+        .expect("qsd runs");
+    assert_eq!(code(&o), 2, "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("one of 2 MPI ranks") && e.contains("--features mpi"),
+        "{e}"
+    );
+}

@@ -25,6 +25,23 @@ pub fn run(args: Args) -> ExitCode {
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {
         std::env::set_var("RAYON_NUM_THREADS", "1");
     }
+    // Under `mpirun`: one rank of several (or a clear error in a binary
+    // built without the `mpi` feature); a plain start is one process.
+    let comm = match crate::comm::Comm::from_env() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if comm.size() > 1 {
+        eprintln!(
+            "error: training on {} MPI ranks is not wired into the trainer yet (issue 13); \
+             run `qsd train` without mpirun",
+            comm.size()
+        );
+        return ExitCode::from(2);
+    }
     let loaded = match train::load(&args.config) {
         Ok(l) => l,
         Err(e) => {
