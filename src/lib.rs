@@ -8,6 +8,8 @@ pub mod env;
 pub mod fsio;
 pub mod ir;
 pub mod lang;
+#[cfg(feature = "python")]
+pub mod python;
 pub mod schema;
 pub mod score;
 pub mod suggest;

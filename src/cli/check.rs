@@ -97,7 +97,9 @@ fn counts(c: &Checked) -> String {
     format!("{}, {}", plural(e, "error"), plural(w, "warning"))
 }
 
-fn hull(p: &Program, id: crate::ir::Id) -> Interval {
+/// The range of a BD's value: the hull of its entries' inferred intervals
+/// (what `qsd check` lists, and the Python binding's `Spec.bds`).
+pub fn hull(p: &Program, id: crate::ir::Id) -> Interval {
     let r = &p.node(id).range;
     r.iter().fold(r[0], |a, x| a.hull(*x))
 }

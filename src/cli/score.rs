@@ -51,7 +51,7 @@ pub struct ScoreArgs {
 
 /// Everything that stops the command; each knows its exit code.
 #[derive(Debug, thiserror::Error)]
-enum Error {
+pub enum Error {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
@@ -63,7 +63,8 @@ enum Error {
 }
 
 impl Error {
-    fn exit_code(&self) -> u8 {
+    /// 2 for unreadable files and bad usage, 1 for invalid content.
+    pub fn exit_code(&self) -> u8 {
         match self {
             Error::Config(e) => e.exit_code(),
             Error::Archive(e) => e.exit_code(),
@@ -86,7 +87,9 @@ pub fn run(args: ScoreArgs) -> ExitCode {
     }
 }
 
-fn execute(args: &ScoreArgs) -> Result<String, Error> {
+/// Scores the archives and renders the report in `args.format`: what the
+/// command prints (the Python binding's `qsd.score` parses the JSON one).
+pub fn execute(args: &ScoreArgs) -> Result<String, Error> {
     if args.intervals == 0 || args.samples == 0 || args.population == Some(0) {
         return Err(Error::Usage(
             "--intervals, --samples and --population must be at least 1".into(),

@@ -215,9 +215,25 @@ pub fn read(path: &Path, schema: &Schema, streams: &[&str]) -> Result<TrajSet, T
     }
 }
 
-/// Checks values the storage format cannot rule out: finiteness of numbers
-/// and the range of discrete ids, naming the episode and step of the first
-/// offender. `line_of` maps an episode to its JSON Lines line, if any.
+/// One stream's values borrowed, row-major: what [`validate_stream`] reads
+/// (a file's [`ColumnData`], or arrays handed over by the Python binding).
+#[derive(Debug, Clone, Copy)]
+pub enum Values<'a> {
+    F64(&'a [f64]),
+    I64(&'a [i64]),
+    Bool(&'a [bool]),
+}
+
+impl<'a> From<&'a ColumnData> for Values<'a> {
+    fn from(d: &'a ColumnData) -> Values<'a> {
+        match d {
+            ColumnData::F64(v) => Values::F64(v),
+            ColumnData::I64(v) => Values::I64(v),
+            ColumnData::Bool(v) => Values::Bool(v),
+        }
+    }
+}
+
 fn validate_values(
     path: &Path,
     name: &str,
@@ -226,12 +242,28 @@ fn validate_values(
     lengths: &[usize],
     line_of: &dyn Fn(usize) -> Option<usize>,
 ) -> Result<(), TrajError> {
-    let w = col.width.max(1);
+    let values = Values::from(&col.data);
+    validate_stream(path, name, ty, values, col.width, lengths, line_of)
+}
+
+/// Checks values the storage format cannot rule out: finiteness of numbers
+/// and the range of discrete ids, naming the episode and step of the first
+/// offender. `line_of` maps an episode to its JSON Lines line, if any.
+pub fn validate_stream(
+    path: &Path,
+    name: &str,
+    ty: &StreamType,
+    values: Values,
+    width: usize,
+    lengths: &[usize],
+    line_of: &dyn Fn(usize) -> Option<usize>,
+) -> Result<(), TrajError> {
+    let w = width.max(1);
     // Episode/step of a flat value index, found by walking the offsets once
     // (only on the error path, so the happy path stays a plain scan).
     let locate = |flat: usize| locate(lengths, flat / w);
-    match (&col.data, ty) {
-        (ColumnData::F64(v), StreamType::Number(_) | StreamType::Vector { .. }) => {
+    match (values, ty) {
+        (Values::F64(v), StreamType::Number(_) | StreamType::Vector { .. }) => {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 let (episode, step) = locate(i);
                 return Err(TrajError::NonFinite {
@@ -245,7 +277,7 @@ fn validate_values(
                 });
             }
         }
-        (ColumnData::I64(v), StreamType::Discrete(d)) => {
+        (Values::I64(v), StreamType::Discrete(d)) => {
             let n = d.names.len();
             if let Some(i) = v.iter().position(|&x| x < 0 || x as u64 >= n as u64) {
                 let (episode, step) = locate(i);
@@ -266,7 +298,7 @@ fn validate_values(
 }
 
 /// Checks the episode lengths themselves: none may be empty.
-fn check_lengths(
+pub fn check_lengths(
     path: &Path,
     lengths: &[usize],
     line_of: &dyn Fn(usize) -> Option<usize>,
