@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs what the optional features need into ignored folders; idempotent.
-#   .venv/                  Python with numpy, gymnasium 1.4.0, mujoco 3.17.0
+#   .venv/                  Python with numpy, gymnasium 1.4.0, mujoco 3.17.0,
+#                           maturin, pytest and pyribs (the python/ package)
 #                           (reference traces for the parity tests, NumPy fixtures)
 #   .deps/mujoco/lib/       libmujoco.so.3.17.0 from PyPI's mujoco wheel, plus the
 #                           `libmujoco.so` link mujoco-rs's build script wants
@@ -21,6 +22,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/pip install -q numpy "gymnasium==1.4.0" "mujoco==3.17.0" "ale-py==0.12.1" \
   "opencv-python-headless==5.1.0.95" imageio packaging
+# The Python package (python/, issue 14): maturin builds it, pytest tests it,
+# pyribs (+ matplotlib for its heatmap) runs examples/python/pyribs_cma_me.py.
+.venv/bin/pip install -q "maturin==1.16.0" "pytest==9.2.0" "ribs[visualize]==0.12.2"
 
 lib=.deps/mujoco/lib
 if [ ! -f "$lib/libmujoco.so.3.17.0" ]; then

@@ -8,6 +8,10 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo test --all-targets "$@"
 cargo test --doc
+# The Python package (python/): build it into .venv with maturin (dev
+# profile, sharing target/ with the builds above) and run its pytest suite
+# against the CLI those builds made.
+scripts/test-python.sh
 # MuJoCo parity against Gymnasium (feature `mujoco`, linked to the libmujoco setup.sh fetched).
 cargo test --features mujoco --test mujoco --lib "$@"
 # Atari parity against ale-py 0.12.1 (feature `atari`: build.rs compiles ALE

@@ -1,0 +1,214 @@
+"""qsd.check / Spec against the CLI: the same diagnostics, BDs and values, bit for bit."""
+
+import math
+import subprocess
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import qsd
+from conftest import ROOT, qsd_binary, run_qsd
+
+SPECS = sorted((ROOT / "bd_specs").glob("*.bd"))
+DIAG_FIXTURES = sorted((ROOT / "tests" / "fixtures" / "diagnostics").glob("*.bd"))
+
+
+def _range(r):
+    return [(-math.inf if r[0] is None else r[0]), (math.inf if r[1] is None else r[1])]
+
+
+@pytest.mark.parametrize("path", SPECS, ids=lambda p: p.name)
+def test_check_lists_what_qsd_check_lists(path):
+    cli = run_qsd("check", "--format", "json", str(path))
+    spec = qsd.check(path)
+    assert [(b["name"], b["dim"], list(b["range"])) for b in spec.bds] == [
+        (b["name"], b["dim"], _range(b["range"])) for b in cli["bds"]
+    ]
+    assert spec.accumulators == cli["accumulators"]
+    assert spec.warnings == cli["diagnostics"]
+    assert set(spec.used_streams) <= set(spec.streams)
+
+
+@pytest.mark.parametrize("path", DIAG_FIXTURES, ids=lambda p: p.name)
+def test_spec_error_carries_the_diagnostics_of_qsd_check(path, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    rel = str(path.relative_to(ROOT))
+    out = subprocess.run(
+        [str(qsd_binary()), "check", "--format", "json", rel], capture_output=True, text=True
+    )
+    cli = __import__("json").loads(out.stdout)
+    if cli["ok"]:
+        assert qsd.check(rel).warnings == cli["diagnostics"]
+        return
+    with pytest.raises(qsd.SpecError) as e:
+        qsd.check(rel)
+    assert e.value.diagnostics == cli["diagnostics"]
+    assert e.value.file == rel
+    human = subprocess.run([str(qsd_binary()), "check", rel], capture_output=True, text=True)
+    assert str(e.value) == human.stderr.rstrip("\n")
+
+
+def test_source_text_and_schema_argument():
+    spec = qsd.check("env cartpole\nbd drift = mean(x)\n", schema="cartpole")
+    assert spec.file == "<string>" and spec.schema == "cartpole"
+    assert spec.columns == ["drift"]
+    with pytest.raises(ValueError, match="not `atari`"):
+        qsd.check("env cartpole\nbd drift = mean(x)\n", schema="atari")
+    inline = "streams { x: number in [-4.8, 4.8] }\nbd drift = mean(x)\n"
+    assert qsd.check(inline, schema="cartpole").schema == "<inline>"
+    with pytest.raises(ValueError, match="declared"):
+        qsd.check("streams { x: bool }\nbd f = count(x) / len\n", schema="cartpole")
+    with pytest.raises(qsd.SpecError) as e:
+        qsd.check("env cartpole\nbd drift = mean(xx)\n")
+    assert e.value.diagnostics[0]["line"] == 2
+    with pytest.raises(OSError):
+        qsd.check(Path("no/such/spec.bd"))
+
+
+def _npz_arrays(path):
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_evaluate_equals_qsd_eval_on_the_atari_fixture():
+    spec_path = ROOT / "bd_specs" / "atari.bd"
+    traj = ROOT / "tests" / "data" / "atari_eval.npz"
+    cli = run_qsd("eval", str(spec_path), str(traj), "--format", "json")
+    spec = qsd.check(spec_path)
+    arrays = _npz_arrays(traj)
+    lengths = arrays.pop("episode_lengths")
+    got = spec.evaluate(arrays, lengths)
+    assert got.dtype == np.float64 and got.shape == (len(lengths), len(cli["bds"]))
+    assert spec.columns == cli["bds"]
+    assert got.tolist() == cli["episodes"]  # exact: JSON floats round-trip
+    assert spec.evaluate_file(traj).tolist() == cli["episodes"]
+
+
+def random_trajectory(spec, rng, episodes=5, dtypes=False, lengths=None):
+    """Random streams inside the schema's bounds (and ids), episodes of 1..60 steps."""
+    if lengths is None:
+        lengths = rng.integers(1, 60, size=episodes)
+    lengths = np.asarray(lengths)
+    total = int(lengths.sum())
+    arrays = {}
+    for name, s in spec.streams.items():
+        if "names" in s:
+            ids = rng.integers(0, len(s["names"]), size=total)
+            arrays[name] = ids.astype(np.int32 if dtypes else np.int64)
+        elif s["type"] == "bool":
+            arrays[name] = rng.random(total) < 0.3
+        else:
+            lo, hi = s["bounds"] if s["bounds"] else (-3.0, 3.0)
+            shape = (total, s["width"]) if s["type"].startswith("vector") else (total,)
+            x = rng.uniform(lo, hi, size=shape)
+            arrays[name] = x.astype(np.float32) if dtypes else x
+    return arrays, lengths
+
+
+@pytest.mark.parametrize(
+    "name", ["cartpole.bd", "tunnel.bd", "torque.bd", "hopper.bd", "random_actions.bd", "tunnel_style.bd"]
+)
+@pytest.mark.parametrize("dtypes", [False, True], ids=["native", "converted"])
+def test_evaluate_equals_qsd_eval_on_random_trajectories(name, dtypes, tmp_path):
+    spec = qsd.check(ROOT / "bd_specs" / name)
+    arrays, lengths = random_trajectory(spec, np.random.default_rng(7), dtypes=dtypes)
+    traj = tmp_path / "traj.npz"
+    np.savez(traj, episode_lengths=lengths, **arrays)
+    cli = run_qsd("eval", str(ROOT / "bd_specs" / name), str(traj), "--format", "json")
+    assert spec.evaluate(arrays, lengths).tolist() == cli["episodes"]
+    # Fortran order and strided views are read (copied once) just the same.
+    odd = {k: np.asfortranarray(v) if v.ndim == 2 else v[::-1][::-1] for k, v in arrays.items()}
+    assert spec.evaluate(odd, list(lengths)).tolist() == cli["episodes"]
+
+
+@pytest.mark.parametrize("name", ["cartpole.bd", "tunnel.bd", "torque.bd", "atari.bd", "hopper.bd"])
+def test_encoder_finalize_equals_evaluate(name):
+    spec = qsd.check(ROOT / "bd_specs" / name)
+    # Episodes long enough that atari.bd's logs see every direction.
+    lengths = np.random.default_rng(3).integers(150, 300, size=6)
+    arrays, lengths = random_trajectory(spec, np.random.default_rng(3), lengths=lengths)
+    expected = spec.evaluate(arrays, lengths)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    enc = spec.encoder(len(lengths), horizon=300)
+    for t in range(int(lengths.max())):
+        live = t < lengths
+        rows = np.where(live, starts + t, starts)  # ended episodes: any row, masked out
+        enc.update({k: arrays[k][rows] for k in spec.used_streams}, mask=live)
+        f = enc.features()
+        assert f.shape == (len(lengths), enc.num_features) and f.dtype == np.float32
+        assert np.isfinite(f).all()
+    assert enc.steps == list(lengths)
+    assert enc.finalize().tolist() == expected.tolist()  # bit for bit
+    assert enc.finalize(2).tolist() == expected[2].tolist()
+    enc.reset([True] + [False] * (len(lengths) - 1))
+    assert enc.steps[0] == 0
+    with pytest.raises(qsd.TrajError, match="env 0"):
+        enc.bd_so_far()
+
+
+def test_bad_input_names_stream_and_episode():
+    spec = qsd.check(ROOT / "bd_specs" / "cartpole.bd")
+    arrays, lengths = random_trajectory(spec, np.random.default_rng(1), lengths=[10, 12, 8])
+
+    def expect(match, arrays=arrays, lengths=lengths, **attrs):
+        with pytest.raises(qsd.TrajError, match=match) as e:
+            spec.evaluate(arrays, lengths)
+        for k, v in attrs.items():
+            assert getattr(e.value, k) == v, (k, e.value)
+        assert isinstance(e.value, ValueError)
+
+    expect("missing stream `x`", {k: v for k, v in arrays.items() if k != "x"}, stream="x")
+    expect("`action` has dtype float64", {**arrays, "action": arrays["action"].astype(float)}, stream="action")
+    expect("`x` has shape", {**arrays, "x": np.stack([arrays["x"]] * 2, axis=1)}, stream="x")
+    expect("sum to", lengths=list(lengths[:-1]), stream="action")
+    expect("episode 1 is empty", lengths=[lengths[0], 0, lengths[1] + lengths[2]], episode=1)
+    expect("at least 1", lengths=[lengths[0], -1, lengths[1] + lengths[2] + 1])
+    bad = arrays["x"].copy()
+    bad[lengths[0] + 3] = np.nan
+    expect("episode 1, step 3: `x` is NaN", {**arrays, "x": bad}, stream="x", episode=1, step=3)
+    ids = arrays["action"].copy()
+    ids[lengths[0] + lengths[1]] = 7
+    expect("episode 2, step 0: `action` id 7", {**arrays, "action": ids}, stream="action", episode=2)
+    with pytest.raises(qsd.TrajError, match="not an array|dtype"):
+        spec.evaluate({**arrays, "x": ["a"] * len(bad)}, lengths)
+
+
+def test_a_bd_that_cannot_be_computed_raises_eval_error():
+    spec = qsd.check("streams { x: number }\nbd m = mean(x where x > 100)\n")
+    with pytest.raises(qsd.EvalError) as e:
+        spec.evaluate({"x": np.array([1.0, 200.0, 2.0])}, [1, 1, 1])
+    assert e.value.episode == 0 and e.value.code == "bd::no-steps"
+    assert "selected no step" in str(e.value)
+
+
+def test_a_rust_panic_arrives_as_internal_error():
+    with pytest.raises(qsd.InternalError, match="deliberate panic"):
+        qsd._qsd._panic_inside_guard()
+    assert qsd.check("streams { x: number }\nbd m = mean(x)\n")  # the interpreter lives on
+
+
+def test_evaluate_releases_the_gil():
+    spec = qsd.check(ROOT / "bd_specs" / "cartpole.bd")
+    arrays, lengths = random_trajectory(spec, np.random.default_rng(0), episodes=40)
+    reps = max(1, 400_000 // int(lengths.sum()))
+    arrays = {k: np.concatenate([v] * reps) for k, v in arrays.items()}
+    lengths = np.tile(lengths, reps)
+    counter, stop = [0], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            counter[0] += 1
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        before = counter[0]
+        spec.evaluate(arrays, lengths)
+        during = counter[0] - before
+    finally:
+        stop.set()
+        th.join()
+    # With the GIL held the spinning thread could not run during the call at all.
+    assert during > 1000, during
