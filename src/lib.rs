@@ -9,6 +9,7 @@ pub mod env;
 pub mod fsio;
 pub mod ir;
 pub mod lang;
+pub mod lsp;
 #[cfg(feature = "python")]
 pub mod python;
 pub mod schema;

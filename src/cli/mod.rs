@@ -9,6 +9,7 @@ pub mod eval;
 pub mod explain;
 pub mod fmt;
 mod play;
+pub mod lsp;
 pub mod rollout;
 pub mod score;
 mod score_runs;
@@ -33,6 +34,8 @@ pub enum Command {
     Explain(explain::ExplainArgs),
     /// Rewrite `.bd` specs in the canonical layout (`--check`: only report, with a diff).
     Fmt(fmt::FmtArgs),
+    /// Serve the Language Server Protocol over stdio for `.bd` files (docs/editors.md).
+    Lsp(lsp::LspArgs),
     /// Evaluate a spec's BDs exactly on every episode of a trajectory file.
     Eval(eval::EvalArgs),
     /// QSD score of archives of evaluated checkpoints (paper eq. 1, appendix C.3).
@@ -53,6 +56,7 @@ impl Cli {
             Command::Check(a) => check::run(a),
             Command::Explain(a) => explain::run(a),
             Command::Fmt(a) => fmt::run(a),
+            Command::Lsp(a) => lsp::run(a),
             Command::Eval(a) => eval::run(a),
             Command::Score(args) => score::run(args),
             Command::CrossEval(a) => cross_eval::run(a),

@@ -24,6 +24,11 @@ pub struct Checked {
     pub source: String,
     pub program: Option<Program>,
     pub diagnostics: Vec<Diagnostic>,
+    /// The syntax tree, when the source parsed.
+    pub spec: Option<ast::Spec>,
+    /// What the checker resolved and inferred where (empty when the source
+    /// did not parse or its schema did not resolve): for editors.
+    pub index: check::Index,
 }
 
 impl Checked {
@@ -73,6 +78,8 @@ pub fn check_bytes(bytes: &[u8]) -> Checked {
                 source,
                 program: None,
                 diagnostics: vec![d],
+                spec: None,
+                index: check::Index::default(),
             }
         }
     }
@@ -108,10 +115,13 @@ pub fn check_source(source: &str) -> Checked {
         return too_large(source[..end].to_string());
     }
     let run = || match parse::parse(source) {
-        Err(d) => (None, vec![d]),
-        Ok(spec) => check::check(&spec),
+        Err(d) => (None, vec![d], None, check::Index::default()),
+        Ok(spec) => {
+            let (program, diagnostics, index) = check::check_indexed(&spec);
+            (program, diagnostics, Some(spec), index)
+        }
     };
-    let (program, diagnostics) = std::thread::scope(|s| {
+    let (program, diagnostics, spec, index) = std::thread::scope(|s| {
         std::thread::Builder::new()
             .name("bd-front-end".into())
             .stack_size(FRONT_END_STACK)
@@ -124,5 +134,7 @@ pub fn check_source(source: &str) -> Checked {
         source: source.to_string(),
         program,
         diagnostics,
+        spec,
+        index,
     }
 }
