@@ -6,7 +6,7 @@
 //! RUN/archive.jsonl        `qsd score`'s format, one record per agent per archive point
 //! RUN/ckpt/aJ_sSTEP.safetensors   the checkpoints the archive references
 //! RUN/state/state.json     the resume point (written last, atomically)
-//! RUN/state/state-K.safetensors   every agent's parameters and Adam moments at it
+//! RUN/state/state-K.safetensors   every agent's parameters and optimizer moments at it, by name
 //! RUN/spec.ir              the spec's canonical form, for `--resume` to compare
 //! RUN/lock                 the writer's pid; an OS lock while a run is active
 //! ```
@@ -14,11 +14,11 @@
 //! Taking the directory (fresh or resumed, without touching what qsd did
 //! not write) is [`prepare_fresh`] / [`prepare_resume`].
 
-use super::agent::Agent;
+use super::backbone::{Backbone, OptimizerState};
 use super::nets::{load_tensors, save_tensors};
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
 mod lock;
@@ -31,14 +31,30 @@ pub use prepare::{
 };
 pub use spec_id::{canonical as canonical_spec, differences as spec_differences};
 
-/// Per-agent state besides the tensors.
+/// Per-agent state besides the tensors, by name.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct AgentState {
-    pub lr: f64,
-    pub entropy_coef: f64,
-    pub adam_t: u64,
+    /// The hyperparameters PBT perturbs (`Backbone::hyper`).
+    pub hyper: BTreeMap<String, f64>,
+    /// Steps taken per optimizer.
+    pub optimizer_steps: BTreeMap<String, u64>,
     /// The monitor's window: (return, final BD) of recent episodes.
     pub window: VecDeque<(f64, Vec<f64>)>,
+}
+
+impl AgentState {
+    /// `agent`'s scalars and the monitor's `window` for it.
+    pub fn of(agent: &dyn Backbone, window: VecDeque<(f64, Vec<f64>)>) -> AgentState {
+        AgentState {
+            hyper: agent
+                .hyper()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+            optimizer_steps: agent.optimizer_state().steps.into_iter().collect(),
+            window,
+        }
+    }
 }
 
 /// `state/state.json`.
@@ -59,18 +75,21 @@ pub fn state_path(dir: &Path) -> PathBuf {
 
 /// Saves every agent's tensors and then `state.json` (both atomically), and
 /// removes the previous tensors file.
-pub fn save_state(dir: &Path, agents: &[Agent], mut state: State) -> Result<(), String> {
+pub fn save_state(
+    dir: &Path,
+    agents: &[Box<dyn Backbone>],
+    mut state: State,
+) -> Result<(), String> {
     let sdir = dir.join("state");
     std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
     let name = format!("state-{}.safetensors", state.iteration);
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (j, a) in agents.iter().enumerate() {
-        for (n, v) in a.named_vars() {
-            tensors.push((format!("a{j}.{n}"), v.as_tensor().clone()));
+        for (n, t) in a.parameters() {
+            tensors.push((format!("a{j}.{n}"), t));
         }
-        for (k, (m, v)) in a.opt.m.iter().zip(&a.opt.v).enumerate() {
-            tensors.push((format!("a{j}.adam.m.{k}"), m.clone()));
-            tensors.push((format!("a{j}.adam.v.{k}"), v.clone()));
+        for (n, t) in a.optimizer_state().moments {
+            tensors.push((format!("a{j}.opt.{n}"), t));
         }
     }
     let path = sdir.join(&name);
@@ -89,7 +108,7 @@ pub fn save_state(dir: &Path, agents: &[Agent], mut state: State) -> Result<(), 
 }
 
 /// Reads the resume point and restores every agent's tensors from it.
-pub fn load_state(dir: &Path, agents: &mut [Agent]) -> Result<State, String> {
+pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State, String> {
     let p = state_path(dir);
     let text = std::fs::read_to_string(&p).map_err(|e| {
         format!(
@@ -97,7 +116,17 @@ pub fn load_state(dir: &Path, agents: &mut [Agent]) -> Result<State, String> {
             p.display()
         )
     })?;
-    let state: State = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+    let state: State = serde_json::from_str(&text).map_err(|e| {
+        // Before the backbone seam the optimizer state went by position.
+        let hint = if text.contains("\"adam_t\"") {
+            " (a resume state of an earlier qsd, whose optimizer moments went by position; \
+             it cannot be resumed: start the run again in another directory — this one's \
+             archive and checkpoints stay readable)"
+        } else {
+            ""
+        };
+        format!("{}: {e}{hint}", p.display())
+    })?;
     if state.agents.len() != agents.len() {
         return Err(format!(
             "{}: {} agents, the config has {}",
@@ -108,26 +137,47 @@ pub fn load_state(dir: &Path, agents: &mut [Agent]) -> Result<State, String> {
     }
     let tp = dir.join("state").join(&state.tensors);
     let map = load_tensors(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
-    let get = |k: &str| {
-        map.get(k)
-            .cloned()
-            .ok_or_else(|| format!("{}: tensor `{k}` is missing", tp.display()))
-    };
     for (j, (a, s)) in agents.iter_mut().zip(&state.agents).enumerate() {
-        for (n, v) in a.named_vars() {
-            let t = get(&format!("a{j}.{n}"))?;
-            v.set(&t)
-                .map_err(|e| format!("{}: `a{j}.{n}`: {e}", tp.display()))?;
+        let (params, opt) = agent_tensors(&map, j, s);
+        a.load(&params, Some(&opt))
+            .map_err(|e| format!("{}: agent {j}: {e}", tp.display()))?;
+        for (name, v) in &s.hyper {
+            a.set_hyper(name, *v)
+                .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
         }
-        for k in 0..a.opt.m.len() {
-            a.opt.m[k] = get(&format!("a{j}.adam.m.{k}"))?;
-            a.opt.v[k] = get(&format!("a{j}.adam.v.{k}"))?;
-        }
-        a.opt.t = s.adam_t;
-        a.opt.lr = s.lr;
-        a.entropy_coef = s.entropy_coef;
     }
     Ok(state)
+}
+
+/// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,
+/// step counts from `s`) out of a resume state's tensors.
+fn agent_tensors(
+    map: &HashMap<String, Tensor>,
+    j: usize,
+    s: &AgentState,
+) -> (HashMap<String, Tensor>, OptimizerState) {
+    let prefix = format!("a{j}.");
+    let mut params = HashMap::new();
+    let mut opt = OptimizerState {
+        steps: s
+            .optimizer_steps
+            .iter()
+            .map(|(k, v)| (k.clone(), *v))
+            .collect(),
+        moments: Vec::new(),
+    };
+    for (k, t) in map {
+        let Some(name) = k.strip_prefix(&prefix) else {
+            continue;
+        };
+        match name.strip_prefix("opt.") {
+            Some(m) => opt.moments.push((m.to_string(), t.clone())),
+            None => {
+                params.insert(name.to_string(), t.clone());
+            }
+        }
+    }
+    (params, opt)
 }
 
 /// Keeps only the lines of a JSONL file whose `step` is at most `max_step`
@@ -156,19 +206,36 @@ pub fn truncate_jsonl(path: &Path, max_step: u64) -> Result<(), String> {
     crate::score::write_atomic(path, out.as_bytes()).map_err(|e| e.to_string())
 }
 
-/// Writes one agent's checkpoint (all its networks) for the archive.
-pub fn save_checkpoint(path: &Path, agent: &Agent) -> Result<(), String> {
-    let tensors: Vec<(String, Tensor)> = agent
-        .named_vars()
-        .into_iter()
-        .map(|(n, v)| (n, v.as_tensor().clone()))
-        .collect();
-    save_tensors(path, &tensors).map_err(|e| format!("{}: {e}", path.display()))
+/// Writes one agent's checkpoint (its parameters by name) for the archive.
+pub fn save_checkpoint(path: &Path, parameters: &[(String, Tensor)]) -> Result<(), String> {
+    save_tensors(path, parameters).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A resume state from before the seam (positional Adam moments) is
+    /// refused with a message that says why and what still works.
+    #[test]
+    fn a_positional_resume_state_is_refused_with_a_reason() {
+        let d = tempfile::tempdir().unwrap();
+        std::fs::create_dir_all(d.path().join("state")).unwrap();
+        std::fs::write(
+            state_path(d.path()),
+            r#"{"iteration":2,"steps":256,"next_archive":512,"next_exploit":256,
+               "tensors":"state-2.safetensors",
+               "agents":[{"lr":0.001,"entropy_coef":0.01,"adam_t":8,"window":[]}]}"#,
+        )
+        .unwrap();
+        let e = load_state(d.path(), &mut []).unwrap_err();
+        assert!(
+            e.contains("state.json")
+                && e.contains("earlier qsd")
+                && e.contains("checkpoints stay readable"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn truncation_keeps_headers_and_drops_torn_lines() {

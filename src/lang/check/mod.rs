@@ -50,10 +50,10 @@ pub(crate) struct Checker {
     seen: HashSet<(Code, Span, String)>,
     /// The aggregates whose argument is being lowered (innermost last).
     aggregate_ctx: Vec<(String, Span)>,
-    /// Definitions, uses and facts by position, for editors.
-    index: index::Recorder,
     /// Sum of the widths of the non-constant nodes so far (`limits::MAX_CELLS`).
     cells: usize,
+    /// Definitions, uses and facts by position, for editors.
+    index: index::Recorder,
 }
 
 /// Checks a parsed spec. Returns the program when there is no error, and
@@ -76,8 +76,8 @@ pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
         diags,
         seen: HashSet::new(),
         aggregate_ctx: Vec::new(),
-        index: index::Recorder::default(),
         cells: 0,
+        index: index::Recorder::default(),
     };
     for s in &c.schema.streams {
         let span = declared_stream(spec, &s.name);

@@ -124,8 +124,12 @@ fn pbt_copies_a_td3_agent_completely_and_keeps_the_buffer() {
     let mut low = Td3Agent::new(&shape(), &cfg(), 7, 1).unwrap();
     feed(&mut top, 60);
     feed(&mut low, 30);
-    top.set_hyper("exploration_noise", 0.3);
-    top.set_hyper("learning_rate", 1e-3);
+    top.set_hyper("exploration_noise", 0.3).unwrap();
+    top.set_hyper("learning_rate", 1e-3).unwrap();
+    assert!(top
+        .set_hyper("entropy_coef", 0.1)
+        .unwrap_err()
+        .contains("no hyperparameter"));
     let own_buffer = low.buffer.clone();
     low.copy_from(&top).unwrap();
     // Every parameter, online and target: actor, critics, Q_B.
@@ -181,4 +185,84 @@ fn pbt_copies_a_td3_agent_completely_and_keeps_the_buffer() {
     // The replay buffer and the env-step count stay with the agent.
     assert_eq!(low.buffer, own_buffer);
     assert_eq!(low.steps, 30);
+}
+
+#[test]
+fn guidance_pulls_the_actor_toward_the_teacher() {
+    use super::agent::Teacher;
+    const TARGET: [f32; 2] = [0.8, 1.6];
+    let teach = |_: &[f32], n: usize| Ok(TARGET.repeat(n));
+    let teacher = Teacher {
+        coef: 50.0,
+        actions: &teach,
+    };
+    let run = |guided: bool| {
+        let fast = Td3Config {
+            learning_rate: 1e-2,
+            ..cfg()
+        };
+        let mut a = Td3Agent::new(&shape(), &fast, 9, 0).unwrap();
+        for k in 0..120 {
+            let x = (k as f32 * 0.37).sin();
+            let obs = [x, -x, 0.5];
+            let act: Vec<f32> = a
+                .act(&obs, 1, false)
+                .unwrap()
+                .iter()
+                .map(|&v| v as f32)
+                .collect();
+            let t = Transition {
+                obs: &obs,
+                feats: &[x, 0.1],
+                action: &act,
+                reward: 0.0,
+                terminated: false,
+                ended: false,
+                next_obs: &obs,
+                next_feats: &[x, 0.1],
+                final_bd: None,
+            };
+            a.observe(&[t], SIG, guided.then_some(&teacher)).unwrap();
+        }
+        let g = a.act(&[0.3, -0.3, 0.5], 1, true).unwrap();
+        ((g[0] - 0.8).powi(2) + (g[1] - 1.6).powi(2)).sqrt()
+    };
+    let (free, guided) = (run(false), run(true));
+    assert!(
+        guided < 0.5 * free && guided < 0.2,
+        "distance to the teacher: free {free}, guided {guided}"
+    );
+}
+
+#[test]
+fn a_cut_is_terminal_only_when_bootstrap_truncated_is_off() {
+    for bootstrap in [true, false] {
+        let c = Td3Config {
+            bootstrap_truncated: bootstrap,
+            ..cfg()
+        };
+        let mut a = Td3Agent::new(&shape(), &c, 1, 0).unwrap();
+        let bd = [0.5, 0.5];
+        let t = Transition {
+            obs: &[0.0; 3],
+            feats: &[0.0; 2],
+            action: &[0.0, 1.0],
+            reward: 1.0,
+            terminated: false,
+            ended: true,
+            next_obs: &[0.0; 3],
+            next_feats: &[0.0; 2],
+            final_bd: Some(&bd),
+        };
+        a.observe(&[t], SIG, None).unwrap();
+        let b = a.buffer.gather(&[0]).unwrap();
+        let term = b
+            .terminated
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+        assert_eq!(term, [if bootstrap { 0.0 } else { 1.0 }]);
+        assert_eq!(b.final_bd.to_vec2::<f32>().unwrap(), [[0.5, 0.5]]);
+    }
 }

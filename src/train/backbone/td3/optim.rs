@@ -24,10 +24,10 @@ pub struct AdamState {
 
 impl NamedAdam {
     pub fn new(params: Vec<(String, Var)>, lr: f64, eps: f64) -> Result<NamedAdam> {
-        let (names, vars): (Vec<String>, Vec<Var>) = params.into_iter().unzip();
+        let names = params.iter().map(|(n, _)| n.clone()).collect();
         Ok(NamedAdam {
             names,
-            adam: Adam::new(vars, lr, eps)?,
+            adam: Adam::new(params, lr, eps)?,
         })
     }
 

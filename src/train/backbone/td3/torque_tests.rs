@@ -10,7 +10,7 @@ use super::replay::Transition;
 use super::update::Signal;
 use crate::compile::Encoder;
 use crate::env::{make, Action, Env, EnvOptions, Space};
-use crate::train::actor::RowLayout;
+use crate::train::rows::RowLayout;
 
 struct Episode {
     env: Box<dyn Env>,

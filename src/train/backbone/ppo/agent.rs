@@ -8,71 +8,13 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
-use super::config::{Activation, PpoConfig};
-use super::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
-use super::schedule::gae;
+use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal};
+use crate::train::config::{BdEstimatorConfig, PpoConfig};
+use crate::train::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
+use crate::train::schedule::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
-
-/// The action space as the policy sees it.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ActSpace {
-    Discrete(usize),
-    /// Gaussian policy; actions are clipped to `[low, high]` for the env only.
-    Continuous {
-        low: Vec<f64>,
-        high: Vec<f64>,
-    },
-}
-
-impl ActSpace {
-    pub fn width(&self) -> usize {
-        match self {
-            ActSpace::Discrete(n) => *n,
-            ActSpace::Continuous { low, .. } => low.len(),
-        }
-    }
-}
-
-/// Network sizes shared by the population.
-#[derive(Debug, Clone)]
-pub struct Dims {
-    pub obs: usize,
-    /// Encoder features.
-    pub feats: usize,
-    /// BD entries (L).
-    pub bds: usize,
-    pub space: ActSpace,
-    pub hidden: Vec<usize>,
-    pub act: Activation,
-    pub kind: NetKind,
-}
-
-impl Dims {
-    /// The networks' shapes for a run of `cfg` on `env`: its observation and
-    /// action spaces, the encoder's features and `bds` BD entries.
-    pub fn for_run(
-        cfg: &super::config::TrainConfig,
-        env: &dyn crate::env::Env,
-        encoder: &crate::compile::Encoder,
-        bds: usize,
-    ) -> Dims {
-        let space = match env.action_space() {
-            crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
-            crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },
-        };
-        Dims {
-            obs: env.observation_space().size(),
-            feats: encoder.num_features(),
-            bds,
-            space,
-            hidden: cfg.network.hidden.iter().map(|c| c.0).collect(),
-            act: cfg.network.activation,
-            kind: cfg.network.net_kind(),
-        }
-    }
-}
 
 pub struct Agent {
     /// The CNN under every head when the agent shares one
@@ -88,6 +30,15 @@ pub struct Agent {
     /// Perturbed by PBT.
     pub entropy_coef: f64,
     pub dims: Dims,
+}
+
+/// What one PPO update reads besides the rollout.
+#[derive(Debug, Clone)]
+pub struct PpoParams {
+    pub ppo: PpoConfig,
+    pub bd: BdEstimatorConfig,
+    /// `lambda.normalize_diversity`: D / std(D) in the advantage.
+    pub normalize_diversity: bool,
 }
 
 /// One update's rollout, time-major: index `t * envs + e`.
@@ -126,15 +77,8 @@ impl Rollout {
     }
 }
 
-/// The diversity term's inputs for one agent: λ_j and ∂f/∂B_j (L values).
-#[derive(Debug, Clone)]
-pub struct DiversityPush {
-    pub lambda: f64,
-    pub grad: Vec<f64>,
-}
-
-/// Mean losses of one update.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+/// Mean losses of one PPO update.
+#[derive(Debug, Clone, Default)]
 pub struct Losses {
     pub policy: f64,
     pub value: f64,
@@ -143,6 +87,20 @@ pub struct Losses {
     pub approx_kl: f64,
     /// The imitation loss toward the best agent (0 when not guided).
     pub guidance: f64,
+}
+
+impl Losses {
+    /// By name, in `metrics.jsonl`'s order.
+    pub fn named(&self) -> crate::train::backbone::Losses {
+        crate::train::backbone::Losses(vec![
+            ("policy", self.policy),
+            ("value", self.value),
+            ("bd", self.bd),
+            ("entropy", self.entropy),
+            ("approx_kl", self.approx_kl),
+            ("guidance", self.guidance),
+        ])
+    }
 }
 
 /// Guidance toward another agent for one update (`guidance:` in the config):
@@ -195,35 +153,45 @@ impl Agent {
         };
         let policy = Net::new(k, o, 0, pv_hidden, width, dims.act, 0.01, rng)?;
         let value = Net::new(k, o, 0, pv_hidden, 1, dims.act, 1.0, rng)?;
-        let bd_est = Net::new(k, o, dims.feats, &dims.hidden, dims.bds, dims.act, 1.0, rng)?;
+        let bd_est = Net::new(
+            k,
+            o,
+            dims.feats,
+            &dims.bd_hidden,
+            dims.bds,
+            dims.bd_act,
+            1.0,
+            rng,
+        )?;
         let log_std = match dims.space {
             ActSpace::Continuous { .. } => Some(Var::from_tensor(
                 &(Tensor::ones(width, DType::F32, &cpu())? * ppo.init_log_std)?,
             )?),
             ActSpace::Discrete(_) => None,
         };
-        let mut vars: Vec<Var> = trunk.iter().flat_map(NatureCnn::vars).collect();
-        vars.extend(policy.vars());
-        vars.extend(log_std.iter().cloned());
-        vars.extend(value.vars());
-        vars.extend(bd_est.vars());
-        let opt = Adam::new(vars, ppo.learning_rate.0, ppo.adam_eps.0)?;
-        Ok(Agent {
+        let mut agent = Agent {
             trunk,
             policy,
             log_std,
             value,
             bd_est,
-            opt,
+            opt: Adam::new(Vec::new(), ppo.learning_rate.0, ppo.adam_eps.0)?,
             entropy_coef: ppo.entropy_coef.0,
             dims,
-        })
+        };
+        // One optimizer over every parameter, in checkpoint order.
+        agent.opt = Adam::new(agent.named_vars(), ppo.learning_rate.0, ppo.adam_eps.0)?;
+        Ok(agent)
     }
 
     /// A copy with its own parameters (and fresh optimizer state), frozen
     /// against this agent's later updates: guidance's view of the best agent.
     pub fn snapshot(&self, ppo: &PpoConfig) -> Result<Agent> {
-        let copy = Agent::new(self.dims.clone(), ppo, &mut super::nets::rng_for(0, &[]))?;
+        let copy = Agent::new(
+            self.dims.clone(),
+            ppo,
+            &mut crate::train::nets::rng_for(0, &[]),
+        )?;
         for ((_, to), (_, from)) in copy.named_vars().iter().zip(self.named_vars()) {
             to.set(&from.as_tensor().copy()?)?;
         }
@@ -270,7 +238,7 @@ impl Agent {
                             .max_by(|&i, &j| w[i].total_cmp(&w[j]).then(j.cmp(&i)))
                             .unwrap_or(0)
                     } else {
-                        let u = (rng.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64) * z;
+                        let u = crate::seeded::unit_f64(rng) * z;
                         let mut acc = 0.0;
                         let mut pick = w.len() - 1;
                         for (i, x) in w.iter().enumerate() {
@@ -406,10 +374,10 @@ impl Agent {
     pub fn advantages(
         &self,
         ro: &Rollout,
-        ppo: &PpoConfig,
-        push: Option<&DiversityPush>,
-        normalize_div: bool,
+        params: &PpoParams,
+        push: Option<&DiversitySignal>,
     ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f32>)> {
+        let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
         let (values, bdv) = self.values_and_bd(&ro.obs, &ro.feats, n)?;
@@ -436,7 +404,7 @@ impl Agent {
                     .collect();
                 let vb: Vec<f64> = (0..t).map(|s| bdv[(s * e + k) * l + i]).collect();
                 let last = last_bdv[k * l + i];
-                let (ab, _) = gae(&rb, &vb, &ends[k], last, 1.0, ppo.bd_gae_lambda.0);
+                let (ab, _) = gae(&rb, &vb, &ends[k], last, 1.0, params.bd.gae_lambda.0);
                 // Targets: λ = 1, i.e. the episode's final BD where it ended in
                 // this rollout (eq. 4), V_B at the cut otherwise.
                 let (_, target) = gae(&rb, &vb, &ends[k], last, 1.0, 1.0);
@@ -449,7 +417,7 @@ impl Agent {
                 }
             }
         }
-        if normalize_div && push.is_some() {
+        if params.normalize_diversity && push.is_some() {
             let mean = div.iter().sum::<f64>() / n as f64;
             let var = div.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n as f64;
             let sd = var.sqrt();
@@ -469,14 +437,14 @@ impl Agent {
     pub fn update(
         &mut self,
         ro: &Rollout,
-        ppo: &PpoConfig,
-        push: Option<&DiversityPush>,
-        normalize_div: bool,
+        params: &PpoParams,
+        push: Option<&DiversitySignal>,
         guide: Option<&Guide>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
+        let ppo = &params.ppo;
         let pw = self.policy_width();
-        let (adv, ret, div, bd_target) = self.advantages(ro, ppo, push, normalize_div)?;
+        let (adv, ret, div, bd_target) = self.advantages(ro, params, push)?;
         let n = ro.envs * ro.steps;
         let (od, fd, l, w) = (self.dims.obs, self.dims.feats, self.dims.bds, {
             match self.dims.space {
@@ -543,7 +511,7 @@ impl Agent {
                     .sqr()?
                     .mean_all()?;
                 let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
-                    + (&bdloss * ppo.bd_coef.0)?)?
+                    + (&bdloss * params.bd.coef.0)?)?
                     - (&ent * self.entropy_coef)?)?;
                 if let Some(g) = guide {
                     let target = tensor(gather(&g.targets, pw), b, pw)?;
@@ -591,6 +559,22 @@ impl Agent {
         let v = loss.to_scalar::<f32>()? as f64;
         self.opt.step(&loss, 0.0)?;
         Ok(v)
+    }
+}
+
+impl Actor for Agent {
+    fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        rng: &mut ChaCha8Rng,
+        greedy: bool,
+    ) -> Result<Vec<crate::env::Action>> {
+        Ok(Agent::act(self, obs, n, rng, greedy)?.0)
+    }
+
+    fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.policy_outputs(obs, n)
     }
 }
 
