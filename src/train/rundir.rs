@@ -67,6 +67,17 @@ pub struct State {
     pub next_exploit: u64,
     pub tensors: String,
     pub agents: Vec<AgentState>,
+    /// The files under `state/` that the backbones wrote with
+    /// `Backbone::save_experience` for this resume point (TD3: replay
+    /// buffers); none for PPO.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub experience: Vec<String>,
+}
+
+/// Where agent `j` writes its experience for the resume point at
+/// `iteration`: a file-name prefix under `RUN/state/`.
+pub fn experience_prefix(dir: &Path, iteration: u64, j: usize) -> PathBuf {
+    dir.join("state").join(format!("exp-{iteration}-a{j}"))
 }
 
 pub fn state_path(dir: &Path) -> PathBuf {
@@ -94,15 +105,34 @@ pub fn save_state(
     }
     let path = sdir.join(&name);
     save_tensors(&path, &tensors).map_err(|e| format!("{}: {e}", path.display()))?;
+    // Experience files first, state.json last: a kill in between leaves the
+    // previous resume point whole.
+    let mut experience = Vec::new();
+    for (j, a) in agents.iter().enumerate() {
+        let files = a.save_experience(&experience_prefix(dir, state.iteration, j))?;
+        experience.extend(
+            files
+                .iter()
+                .filter_map(|f| f.file_name())
+                .map(|f| f.to_string_lossy().into_owned()),
+        );
+    }
     let old = std::fs::read_to_string(state_path(dir))
         .ok()
-        .and_then(|s| serde_json::from_str::<State>(&s).ok())
-        .map(|s| s.tensors);
+        .and_then(|s| serde_json::from_str::<State>(&s).ok());
     state.tensors = name.clone();
+    state.experience = experience;
     let json = serde_json::to_vec_pretty(&state).map_err(|e| e.to_string())?;
     crate::score::write_atomic(&state_path(dir), &json).map_err(|e| e.to_string())?;
-    if let Some(old) = old.filter(|o| *o != name) {
-        let _ = std::fs::remove_file(sdir.join(old));
+    if let Some(old) = old {
+        let stale = std::iter::once(old.tensors).filter(|o| *o != name).chain(
+            old.experience
+                .into_iter()
+                .filter(|f| !state.experience.contains(f)),
+        );
+        for f in stale {
+            let _ = std::fs::remove_file(sdir.join(f));
+        }
     }
     Ok(())
 }
@@ -145,6 +175,7 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
             a.set_hyper(name, *v)
                 .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
         }
+        a.load_experience(&experience_prefix(dir, state.iteration, j))?;
     }
     Ok(state)
 }
@@ -251,5 +282,163 @@ mod tests {
             std::fs::read_to_string(&p).unwrap(),
             "{\"bd_names\":[\"x\"]}\n{\"step\":1}\n"
         );
+    }
+}
+
+#[cfg(test)]
+mod experience_tests {
+    use super::*;
+    use crate::env::Action;
+    use crate::train::backbone::ppo::Ppo;
+    use crate::train::backbone::{ActSpace, Actor, Dims, Losses, Round};
+    use crate::train::experience::Step;
+    use crate::train::nets::{rng_for, Activation, NetKind};
+    type Result<T> = crate::train::nets::Result<T>;
+    type Fallible<T> = std::result::Result<T, String>;
+    use rand::rngs::ChaCha8Rng;
+
+    /// PPO with a stand-in for a replay buffer: `buffer` is written and read
+    /// through the experience hooks.
+    struct Buffered {
+        ppo: Ppo,
+        buffer: Vec<u8>,
+    }
+
+    impl Backbone for Buffered {
+        fn round_steps(&self) -> usize {
+            self.ppo.round_steps()
+        }
+        fn act(
+            &mut self,
+            o: &[f32],
+            f: &[f32],
+            n: usize,
+            r: &mut ChaCha8Rng,
+        ) -> Result<Vec<Action>> {
+            self.ppo.act(o, f, n, r)
+        }
+        fn observe(
+            &mut self,
+            s: &Step,
+            r: &Round<'_>,
+            g: &mut ChaCha8Rng,
+        ) -> Result<Option<Losses>> {
+            self.ppo.observe(s, r, g)
+        }
+        fn actor(&self) -> &dyn Actor {
+            self.ppo.actor()
+        }
+        fn snapshot(&self) -> Result<Box<dyn Actor>> {
+            self.ppo.snapshot()
+        }
+        fn parameters(&self) -> Vec<(String, Tensor)> {
+            self.ppo.parameters()
+        }
+        fn optimizer_state(&self) -> OptimizerState {
+            self.ppo.optimizer_state()
+        }
+        fn load(
+            &mut self,
+            p: &HashMap<String, Tensor>,
+            o: Option<&OptimizerState>,
+        ) -> Fallible<()> {
+            self.ppo.load(p, o)
+        }
+        fn hyper(&self) -> Vec<(&'static str, f64)> {
+            self.ppo.hyper()
+        }
+        fn set_hyper(&mut self, n: &str, v: f64) -> Fallible<()> {
+            self.ppo.set_hyper(n, v)
+        }
+        fn divergence_hint(&self) -> &'static str {
+            ""
+        }
+        fn save_experience(&self, prefix: &Path) -> Fallible<Vec<PathBuf>> {
+            let p = prefix.with_extension("buf");
+            crate::fsio::write_atomic(&p, &self.buffer).map_err(|e| e.to_string())?;
+            Ok(vec![p])
+        }
+        fn load_experience(&mut self, prefix: &Path) -> Fallible<()> {
+            let p = prefix.with_extension("buf");
+            self.buffer = std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+            Ok(())
+        }
+    }
+
+    fn agent(byte: u8) -> Box<dyn Backbone> {
+        let yaml = "env: { id: testbed/tunnel }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 100\n";
+        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        let dims = Dims {
+            obs: 2,
+            feats: 0,
+            bds: 1,
+            space: ActSpace::Discrete(2),
+            hidden: vec![4],
+            act: Activation::Tanh,
+            bd_hidden: vec![4],
+            bd_act: Activation::Tanh,
+            kind: NetKind::Mlp,
+        };
+        let ppo = Ppo::new(&cfg, dims, 1, &mut rng_for(1, &[])).unwrap();
+        Box::new(Buffered {
+            ppo,
+            buffer: vec![byte; 3],
+        })
+    }
+
+    fn state(iteration: u64, agents: &[Box<dyn Backbone>]) -> State {
+        State {
+            iteration,
+            steps: iteration * 10,
+            next_archive: 0,
+            next_exploit: 0,
+            tensors: String::new(),
+            agents: agents
+                .iter()
+                .map(|a| AgentState::of(a.as_ref(), VecDeque::new()))
+                .collect(),
+            experience: vec![],
+        }
+    }
+
+    /// The experience files are listed in state.json, the previous resume
+    /// point's are removed once the new one is written, a resume reads them
+    /// back, and a missing one is an error that names it.
+    #[test]
+    fn experience_is_saved_listed_replaced_and_restored() {
+        let d = tempfile::tempdir().unwrap();
+        let agents = vec![agent(1), agent(2)];
+        save_state(d.path(), &agents, state(1, &agents)).unwrap();
+        let agents = vec![agent(3), agent(4)];
+        save_state(d.path(), &agents, state(2, &agents)).unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(d.path().join("state"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            [
+                "exp-2-a0.buf",
+                "exp-2-a1.buf",
+                "state-2.safetensors",
+                "state.json"
+            ]
+        );
+        let mut fresh = vec![agent(0), agent(0)];
+        let s = load_state(d.path(), &mut fresh).unwrap();
+        assert_eq!(s.experience, ["exp-2-a0.buf", "exp-2-a1.buf"]);
+        let bytes = |a: &dyn Backbone| {
+            let p = d.path().join("probe");
+            a.save_experience(&p).unwrap();
+            std::fs::read(p.with_extension("buf")).unwrap()
+        };
+        assert_eq!(bytes(fresh[0].as_ref()), [3, 3, 3]);
+        assert_eq!(bytes(fresh[1].as_ref()), [4, 4, 4]);
+        std::fs::remove_file(d.path().join("state/exp-2-a1.buf")).unwrap();
+        let e = load_state(d.path(), &mut fresh).err().unwrap();
+        assert!(e.contains("exp-2-a1.buf"), "{e}");
     }
 }

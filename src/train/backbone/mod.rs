@@ -20,6 +20,7 @@ use crate::env::Action;
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
 use std::collections::HashMap;
+use std::path::{Path, PathBuf};
 
 /// The action space as the networks see it.
 #[derive(Debug, Clone, PartialEq)]
@@ -213,6 +214,25 @@ pub trait Backbone: Send {
 
     /// What to change when a loss is not finite (the config keys).
     fn divergence_hint(&self) -> &'static str;
+
+    /// Writes the experience the backbone keeps across rounds (TD3: its
+    /// replay buffer) for the resume point, each file atomically
+    /// (`crate::fsio`), at paths that start with `prefix` (under
+    /// `RUN/state/`, unique to this agent and resume point); returns the
+    /// files written. The resume state lists them and removes the previous
+    /// point's after it is written. Default: nothing (PPO's rollout is
+    /// empty between rounds).
+    fn save_experience(&self, prefix: &Path) -> std::result::Result<Vec<PathBuf>, String> {
+        let _ = prefix;
+        Ok(Vec::new())
+    }
+
+    /// Reads back what [`Backbone::save_experience`] wrote under `prefix`;
+    /// a missing or torn file is an error that names it.
+    fn load_experience(&mut self, prefix: &Path) -> std::result::Result<(), String> {
+        let _ = prefix;
+        Ok(())
+    }
 }
 
 /// The backbone `cfg.backbone` names, for an agent with `dims`.

@@ -130,6 +130,7 @@ impl<'a> Population<'a> {
             next_exploit: cfg.pbt.interval.0 as u64,
             tensors: String::new(),
             agents: vec![],
+            experience: vec![],
         };
         let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
