@@ -112,7 +112,7 @@ impl<'a> Population<'a> {
         let cfg = &loaded.config;
         let n = cfg.population.0;
         let e = cfg.env.num_envs.0;
-        let agents = (0..n)
+        let mut agents = (0..n)
             .map(|j| {
                 backbone::build(
                     cfg,
@@ -123,27 +123,22 @@ impl<'a> Population<'a> {
             })
             .collect::<Result<Vec<_>, _>>()
             .map_err(internal)?;
-        let mut pop_state = State {
-            iteration: 0,
-            steps: 0,
-            next_archive: cfg.archive.every.0 as u64,
-            next_exploit: cfg.pbt.interval.0 as u64,
-            tensors: String::new(),
-            agents: vec![],
-            experience: vec![],
-        };
-        let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
         let archive_path = dir.dir.join("archive.jsonl");
         let metrics_path = dir.dir.join("metrics.jsonl");
-        if dir.resume_point {
-            pop_state = rundir::load_state(&dir.dir, &mut agents).map_err(TrainError::Io)?;
-            for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
-                *w = s.window.clone();
+        let pop_state = if dir.resume_point {
+            Self::resume(&dir.dir, &mut agents, &mut monitor)?
+        } else {
+            State {
+                iteration: 0,
+                steps: 0,
+                next_archive: cfg.archive.every.0 as u64,
+                next_exploit: cfg.pbt.interval.0 as u64,
+                tensors: String::new(),
+                agents: vec![],
+                experience: vec![],
             }
-            rundir::truncate_jsonl(&archive_path, pop_state.steps).map_err(TrainError::Io)?;
-            rundir::truncate_jsonl(&metrics_path, pop_state.steps).map_err(TrainError::Io)?;
-        }
+        };
         let archive = ArchiveWriter::open(&archive_path, &setup.bd_names)
             .map_err(|x| TrainError::Io(x.to_string()))?;
         let metrics = std::fs::OpenOptions::new()
@@ -172,6 +167,23 @@ impl<'a> Population<'a> {
             pool,
             per_round,
         })
+    }
+
+    /// Restores the agents and the monitor from the resume point and drops
+    /// the archive and metrics lines written after it.
+    fn resume(
+        run_dir: &Path,
+        agents: &mut [Box<dyn Backbone>],
+        monitor: &mut Monitor,
+    ) -> Result<State, TrainError> {
+        let state = rundir::load_state(run_dir, agents).map_err(TrainError::Io)?;
+        for (w, s) in monitor.windows.iter_mut().zip(&state.agents) {
+            *w = s.window.clone();
+        }
+        for f in ["archive.jsonl", "metrics.jsonl"] {
+            rundir::truncate_jsonl(&run_dir.join(f), state.steps).map_err(TrainError::Io)?;
+        }
+        Ok(state)
     }
 
     /// Every agent's training envs and its evaluation env. Envs start fresh
