@@ -1,6 +1,7 @@
 #![doc = include_str!("../ARCHITECTURE.md")]
 
 pub mod cli;
+pub mod comm;
 pub mod compile;
 pub mod diag;
 pub mod diversity;
@@ -8,6 +9,9 @@ pub mod env;
 pub mod fsio;
 pub mod ir;
 pub mod lang;
+pub mod lsp;
+#[cfg(feature = "python")]
+pub mod python;
 pub mod schema;
 pub mod score;
 pub mod seeded;

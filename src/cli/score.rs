@@ -14,6 +14,13 @@ pub enum Format {
     Json,
 }
 
+/// How run directories are grouped into the rows of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum GroupBy {
+    Method,
+    Name,
+}
+
 /// Score archives of evaluated checkpoints by the QSD score (paper eq. 1).
 #[derive(Args, Debug)]
 pub struct ScoreArgs {
@@ -39,6 +46,10 @@ pub struct ScoreArgs {
     /// Score on each BD alone, one table per BD (appendix B.3, Figure 9).
     #[arg(long)]
     pub per_bd: bool,
+    /// Group run directories by their config's `method`, or by their name
+    /// without a trailing `-sN` seed suffix (for variants of one method).
+    #[arg(long, value_enum, default_value_t = GroupBy::Method)]
+    pub group_by: GroupBy,
     /// M, the number of equal quality intervals.
     #[arg(long, default_value_t = 10)]
     pub intervals: usize,
@@ -68,7 +79,7 @@ pub struct ScoreArgs {
 
 /// Everything that stops the command; each knows its exit code.
 #[derive(Debug, thiserror::Error)]
-pub(super) enum Error {
+pub enum Error {
     #[error(transparent)]
     Config(#[from] ConfigError),
     #[error(transparent)]
@@ -82,7 +93,8 @@ pub(super) enum Error {
 }
 
 impl Error {
-    fn exit_code(&self) -> u8 {
+    /// 2 for unreadable files and bad usage, 1 for invalid content.
+    pub fn exit_code(&self) -> u8 {
         match self {
             Error::Config(e) => e.exit_code(),
             Error::Archive(e) => e.exit_code(),
@@ -106,7 +118,9 @@ pub fn run(args: ScoreArgs) -> ExitCode {
     }
 }
 
-fn execute(args: &ScoreArgs) -> Result<String, Error> {
+/// Scores the archives and renders the report in `args.format`: what the
+/// command prints (the Python binding's `qsd.score` parses the JSON one).
+pub fn execute(args: &ScoreArgs) -> Result<String, Error> {
     if args.intervals == 0 || args.samples == 0 || args.population == Some(0) {
         return Err(Error::Usage(
             "--intervals, --samples and --population must be at least 1".into(),
@@ -158,9 +172,17 @@ fn execute(args: &ScoreArgs) -> Result<String, Error> {
                 .collect::<Result<_, _>>()?,
             None => archives.clone(),
         };
+        // One plot per BD table: `out-BD.svg`.
+        let plot = match (&args.plot, sel, selections.len() > 1) {
+            (Some(p), Some(names), true) => Some(super::score_runs::with_suffix(
+                p,
+                &format!("-{}", super::score_runs::sanitize(&names.join("+"))),
+            )),
+            (p, ..) => p.clone(),
+        };
         parts.push((
             sel,
-            score_archives(args, &config, &chosen, selections.len() > 1)?,
+            score_archives(args, &config, &chosen, plot.as_deref())?,
         ));
     }
     Ok(match (args.format, parts.as_slice()) {
@@ -199,7 +221,7 @@ fn score_archives(
     args: &ScoreArgs,
     config: &diversity::LoadedConfig,
     archives: &[Archive],
-    per_bd: bool,
+    plot: Option<&Path>,
 ) -> Result<String, Error> {
     // One rmax for all, so the archives share their intervals and can be compared.
     let rmax = match args.rmax {
@@ -242,8 +264,7 @@ fn score_archives(
             .map_err(|e| Error::Invalid(format!("{}: {e}", path.display())))?;
         results.push((path.clone(), population, s));
     }
-    // A per-BD plot would overwrite itself: plots of run directories per BD.
-    if let (Some(plot), false) = (&args.plot, per_bd) {
+    if let Some(plot) = plot {
         let series: Vec<(String, QsdScore)> = results
             .iter()
             .map(|(p, _, s)| (legend_name(p), s.clone()))
