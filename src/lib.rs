@@ -13,3 +13,4 @@ pub mod score;
 pub mod suggest;
 pub mod train;
 pub mod traj;
+pub mod yaml;

@@ -86,12 +86,49 @@ pub fn run(args: ScoreArgs) -> ExitCode {
     }
 }
 
-fn execute(args: &ScoreArgs) -> Result<String, Error> {
+/// Upper limits of the counts that size the computation: the paper scores
+/// M = 10 intervals with 100 samples of N ≤ 10 policies; each limit is that
+/// times 100 or more, so a typo is a usage error, not hours of work.
+pub mod limits {
+    /// `--intervals` (M).
+    pub const INTERVALS: usize = 10_000;
+    /// `--samples` per interval.
+    pub const SAMPLES: usize = 1_000_000;
+    /// `--intervals` × `--samples`: populations scored in all.
+    pub const SCORED: usize = 10_000_000;
+    /// `--population` (N): a DPP takes an N × N determinant per sample.
+    pub const POPULATION: usize = 1_024;
+}
+
+/// The flags' bounds: at least 1, at most their [`limits`].
+fn check_counts(args: &ScoreArgs) -> Result<(), Error> {
     if args.intervals == 0 || args.samples == 0 || args.population == Some(0) {
         return Err(Error::Usage(
             "--intervals, --samples and --population must be at least 1".into(),
         ));
     }
+    let scored = args.intervals.saturating_mul(args.samples);
+    for (flag, value, limit) in [
+        ("--intervals", args.intervals, limits::INTERVALS),
+        ("--samples", args.samples, limits::SAMPLES),
+        ("--intervals × --samples", scored, limits::SCORED),
+        (
+            "--population",
+            args.population.unwrap_or(0),
+            limits::POPULATION,
+        ),
+    ] {
+        if value > limit {
+            return Err(Error::Usage(format!(
+                "{flag} is {value}, past the limit of {limit} (docs/diversity.md, \"The QSD score\")"
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn execute(args: &ScoreArgs) -> Result<String, Error> {
+    check_counts(args)?;
     let config = diversity::load_file(&args.diversity)?;
     let archives: Vec<Archive> = args
         .archives

@@ -15,6 +15,11 @@ pub struct Args {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Validate the config, its `.bd` spec, the env and the diversity measure,
+    /// and exit (0 valid, 1 invalid, 2 unreadable) without training or
+    /// touching the run directory.
+    #[arg(long, conflicts_with = "resume")]
+    pub check: bool,
 }
 
 pub fn run(args: Args) -> ExitCode {
@@ -36,8 +41,22 @@ pub fn run(args: Args) -> ExitCode {
         resume: args.resume.clone(),
         stop_after: None,
         progress: !args.quiet && std::io::stderr().is_terminal(),
+        check_only: args.check,
     };
     match train::train(&loaded, &opts) {
+        Ok(s) if args.check => {
+            let c = &loaded.config;
+            println!(
+                "{}: ok — {} × {} envs of `{}`, spec `{}`, {}; nothing trained",
+                loaded.file,
+                s.returns.len(),
+                c.env.num_envs.0,
+                c.env.id,
+                loaded.bd_path().display(),
+                s.method.name()
+            );
+            ExitCode::SUCCESS
+        }
         Ok(s) => {
             use std::io::Write;
             let mut out = std::io::stdout().lock();

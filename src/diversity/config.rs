@@ -1,15 +1,17 @@
 //! The `diversity:` YAML section (docs/diversity.md) and its errors.
 //!
 //! serde does the parsing with `deny_unknown_fields`, so serde_yaml reports
-//! every unknown key and bad value with a line and column. Its messages are
-//! turned into plain data ([`Problem`]) with a "did you mean" added, and
-//! rendered in one place: `impl Display for ConfigError`.
+//! every unknown key and bad value with a line and column. Reading the file,
+//! its limits and turning serde_yaml's messages into located plain data
+//! ([`Problem`], with a "did you mean") are [`crate::yaml`]'s, shared with the
+//! training config.
 //!
 //! Checks that need the BD names (weights) run in [`DiversityConfig::build`],
 //! after serde; their location is found by looking the key up in the source
 //! text ([`LoadedConfig::build`]).
 
 use super::measure::{Kernel, Measure, MeasureKind, Norm};
+use crate::yaml::{self, did_you_mean, find_key, find_key_from, locate, ConfigError, Problem};
 use serde::{Deserialize, Deserializer, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
@@ -220,116 +222,6 @@ impl DiversityConfig {
     }
 }
 
-/// A line and column, both from 1.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Location {
-    pub line: usize,
-    pub column: usize,
-}
-
-/// What is wrong, as data; see `Display` for the wording.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Problem {
-    UnknownKey {
-        found: String,
-        expected: Vec<String>,
-        suggestion: Option<String>,
-    },
-    UnknownValue {
-        found: String,
-        expected: Vec<String>,
-        suggestion: Option<String>,
-    },
-    UnknownBd {
-        name: String,
-        suggestion: Option<String>,
-        known: Vec<String>,
-    },
-    Other {
-        message: String,
-    },
-}
-
-impl fmt::Display for Problem {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let list = |v: &[String]| {
-            v.iter()
-                .map(|s| format!("`{s}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let (what, found, expected, suggestion) = match self {
-            Problem::Other { message } => return f.write_str(message),
-            Problem::UnknownKey {
-                found,
-                expected,
-                suggestion,
-            } => ("field", found, expected, suggestion),
-            Problem::UnknownValue {
-                found,
-                expected,
-                suggestion,
-            } => ("value", found, expected, suggestion),
-            Problem::UnknownBd {
-                name,
-                suggestion,
-                known,
-            } => ("BD", name, known, suggestion),
-        };
-        write!(f, "unknown {what} `{found}`")?;
-        if let Problem::UnknownBd { .. } = self {
-            f.write_str(" in `weights`")?;
-        }
-        match suggestion {
-            Some(s) => write!(f, ", did you mean `{s}`?")?,
-            None if expected.is_empty() => {}
-            None => write!(f, "; expected one of {}", list(expected))?,
-        }
-        Ok(())
-    }
-}
-
-/// A diversity config that could not be read or is invalid.
-#[derive(Debug, thiserror::Error)]
-pub enum ConfigError {
-    #[error("{file}: cannot read the file: {source}")]
-    Io {
-        file: String,
-        source: std::io::Error,
-    },
-    #[error("{}: {problem}", render_at(.file, .at))]
-    Invalid {
-        file: String,
-        at: Option<Location>,
-        problem: Box<Problem>,
-    },
-}
-
-fn render_at(file: &str, at: &Option<Location>) -> String {
-    match at {
-        Some(l) => format!("{file}:{}:{}", l.line, l.column),
-        None => file.to_string(),
-    }
-}
-
-impl ConfigError {
-    /// The problem, when the file was readable.
-    pub fn problem(&self) -> Option<&Problem> {
-        match self {
-            ConfigError::Invalid { problem, .. } => Some(&**problem),
-            ConfigError::Io { .. } => None,
-        }
-    }
-
-    /// 2 for an unreadable file, 1 for invalid content (the CLI convention).
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            ConfigError::Io { .. } => 2,
-            ConfigError::Invalid { .. } => 1,
-        }
-    }
-}
-
 /// A parsed config with its source, so later errors can point into it.
 #[derive(Debug, Clone)]
 pub struct LoadedConfig {
@@ -387,12 +279,8 @@ impl LoadedConfig {
 /// Reads a diversity config file: a bare measure mapping, or a training
 /// config with a top-level `diversity:` key (its other keys are ignored).
 pub fn load_file(path: &std::path::Path) -> Result<LoadedConfig, ConfigError> {
-    let file = path.display().to_string();
-    let src = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        file: file.clone(),
-        source,
-    })?;
-    parse_str(&src, &file)
+    let src = yaml::read(path)?;
+    parse_str(&src, &path.display().to_string())
 }
 
 /// [`load_file`] on a string; `file` labels the errors.
@@ -401,15 +289,14 @@ pub fn parse_str(src: &str, file: &str) -> Result<LoadedConfig, ConfigError> {
     struct Wrapped {
         diversity: DiversityConfig,
     }
-    let err = |e: serde_yaml::Error| yaml_error(file, e);
-    let value: serde_yaml::Value = serde_yaml::from_str(src).map_err(err)?;
+    let value: serde_yaml::Value = yaml::from_str(src, file)?;
     let wrapped = value
         .as_mapping()
         .is_some_and(|m| m.contains_key("diversity"));
     let config = if wrapped {
-        serde_yaml::from_str::<Wrapped>(src).map_err(err)?.diversity
+        yaml::from_str::<Wrapped>(src, file)?.diversity
     } else {
-        serde_yaml::from_str::<DiversityConfig>(src).map_err(err)?
+        yaml::from_str::<DiversityConfig>(src, file)?
     };
     Ok(LoadedConfig {
         config,
@@ -419,140 +306,12 @@ pub fn parse_str(src: &str, file: &str) -> Result<LoadedConfig, ConfigError> {
     })
 }
 
-/// Turns serde_yaml's message into a [`Problem`]. serde's wording for unknown
-/// fields and variants is fixed by `serde::de::Error::unknown_field` /
-/// `unknown_variant`; anything else is passed through. Shared with the
-/// training config (`train::config`).
-pub fn yaml_error(file: &str, e: serde_yaml::Error) -> ConfigError {
-    let at = e.location().map(|l| Location {
-        line: l.line(),
-        column: l.column(),
-    });
-    let mut msg = e.to_string();
-    if let Some(l) = at {
-        // serde_yaml writes the location into the message (at the end, or
-        // before a context clause); it is shown in front instead.
-        let at_text = format!(" at line {} column {}", l.line, l.column);
-        msg = msg.replacen(&at_text, "", 1);
-    }
-    let known = |rest: &str| -> Vec<String> {
-        rest.split('`')
-            .skip(1)
-            .step_by(2)
-            .map(str::to_string)
-            .collect()
-    };
-    let mut problem = Problem::Other {
-        message: msg.clone(),
-    };
-    // serde_yaml puts the key path in front (`kernel.norm: unknown variant ...`);
-    // the location already says where.
-    for (prefix, is_key) in [("unknown field `", true), ("unknown variant `", false)] {
-        if let Some(rest) = msg.find(prefix).map(|i| &msg[i + prefix.len()..]) {
-            if let Some((found, rest)) = rest.split_once('`') {
-                let expected = known(rest);
-                let suggestion = did_you_mean(found, &expected);
-                let found = found.to_string();
-                problem = if is_key {
-                    Problem::UnknownKey {
-                        found,
-                        expected,
-                        suggestion,
-                    }
-                } else {
-                    Problem::UnknownValue {
-                        found,
-                        expected,
-                        suggestion,
-                    }
-                };
-            }
-        }
-    }
-    ConfigError::Invalid {
-        file: file.to_string(),
-        at,
-        problem: Box::new(problem),
-    }
-}
-
-/// The closest candidate, if it is close enough to be a typo (see [`crate::suggest::closest`]).
-pub fn did_you_mean(found: &str, candidates: &[String]) -> Option<String> {
-    crate::suggest::closest(found, candidates.iter().map(|c| c.as_str()))
-}
-
-/// Byte offset of the key path `path` (each key searched after the previous
-/// one). A textual search, not a YAML parse: good enough to point at a key in
-/// a small config, and only used for errors found after parsing.
-fn find_key(src: &str, path: &[&str]) -> Option<usize> {
-    path.iter()
-        .try_fold(0, |from, key| find_key_from(src, from, key))
-}
-
-fn find_key_from(src: &str, from: usize, key: &str) -> Option<usize> {
-    let ident = |c: char| c.is_alphanumeric() || c == '_' || c == ']';
-    let mut start = from;
-    while let Some(i) = src.get(start..)?.find(key) {
-        let at = start + i;
-        let before = src[..at].chars().next_back();
-        let after = src[at + key.len()..]
-            .trim_start_matches(['"', '\''])
-            .trim_start();
-        if !before.is_some_and(ident) && after.starts_with(':') {
-            // Point at an opening quote when the key is quoted.
-            return Some(if matches!(before, Some('"' | '\'')) {
-                at - 1
-            } else {
-                at
-            });
-        }
-        start = at + key.len();
-    }
-    None
-}
-
-/// The line and column of the key path `path` in YAML text, when found (a
-/// textual search, see `find_key`); for errors found after parsing.
-pub fn locate_key(src: &str, path: &[&str]) -> Option<Location> {
-    find_key(src, path).map(|o| locate(src, o))
-}
-
-fn locate(src: &str, offset: usize) -> Location {
-    let before = &src[..offset];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rfind('\n').map_or(offset, |i| offset - i - 1) + 1;
-    Location { line, column }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn names(v: &[&str]) -> Vec<String> {
         v.iter().map(|s| s.to_string()).collect()
-    }
-
-    #[test]
-    fn key_lookup_finds_nested_keys() {
-        let src = "diversity:\n  measure: dpp\n  weights: { \"torque[0]\": 2, fire: 1 }\n";
-        let w = find_key(src, &["diversity", "weights"]).unwrap();
-        assert_eq!(locate(src, w), Location { line: 3, column: 3 });
-        let f = find_key_from(src, w, "fire").unwrap();
-        assert_eq!(
-            locate(src, f),
-            Location {
-                line: 3,
-                column: 30
-            }
-        );
-        let t = find_key_from(src, w, "torque[0]").unwrap();
-        assert_eq!(
-            locate(src, t),
-            Location {
-                line: 3,
-                column: 14
-            }
-        );
     }
 
     #[test]

@@ -20,10 +20,11 @@ mod linalg;
 mod matrix;
 mod measure;
 
+/// The diversity config's errors are the shared YAML errors ([`crate::yaml`]).
+pub use crate::yaml::{ConfigError, Location, Problem};
 pub use config::{
-    did_you_mean, load_file, locate_key, parse_str, yaml_error, BuildError, ConfigError,
-    DiversityConfig, KernelConfig, KernelKind, LoadedConfig, Location, MeasureName, Positive,
-    Problem, Weight,
+    load_file, parse_str, BuildError, DiversityConfig, KernelConfig, KernelKind, LoadedConfig,
+    MeasureName, Positive, Weight,
 };
 pub use linalg::{det, det_and_cofactors};
 pub use matrix::{Matrix, ShapeError};

@@ -31,6 +31,9 @@ pub struct Options {
     pub stop_after: Option<u64>,
     /// Draw the progress bar (on a terminal).
     pub progress: bool,
+    /// Validate the config, the spec, the env and the measure, then return
+    /// without touching the run directory or training (`qsd train --check`).
+    pub check_only: bool,
 }
 
 /// What a finished (or stopped) run reports.
@@ -46,6 +49,24 @@ pub struct Summary {
     pub div: Option<f64>,
     pub archive_records: usize,
     pub finished: bool,
+}
+
+impl Summary {
+    /// What `check_only` returns: nothing ran.
+    fn checked(method: Method, agents: usize) -> Summary {
+        Summary {
+            run_dir: PathBuf::new(),
+            method,
+            steps: 0,
+            updates: 0,
+            seconds: 0.0,
+            env_steps_per_s: 0.0,
+            returns: vec![0.0; agents],
+            div: None,
+            archive_records: 0,
+            finished: false,
+        }
+    }
 }
 
 /// The monitor: running averages of each agent's return and final BDs.
@@ -100,7 +121,8 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     let bd_path = loaded.bd_path();
     let bd_file = bd_path.display().to_string();
     let bytes = crate::lang::read_spec(&bd_path).map_err(|e| {
-        TrainError::Io(format!("{}: cannot read the BD spec (`bd:`): {e}", bd_file))
+        let at = loaded.place(&["bd"]);
+        TrainError::Io(format!("{at}: cannot read the BD spec `{bd_file}`: {e}"))
     })?;
     let checked = crate::lang::check_bytes(&bytes);
     let program = match (&checked.program, checked.has_errors()) {
@@ -152,6 +174,10 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     let t_roll = cfg.ppo.rollout_steps.0;
     let per_update = (e * t_roll) as u64;
     let total = cfg.total_steps.0 as u64;
+
+    if opts.check_only {
+        return Ok(Summary::checked(cfg.method, n));
+    }
 
     // --- the run directory ---------------------------------------------------
     let run_dir = match &opts.resume {
