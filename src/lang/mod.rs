@@ -5,7 +5,7 @@
 //! | parse | [`parse`] (pest, `grammar/bd.pest`) | [`ast::Spec`] with byte spans |
 //! | resolve schema | `check::schema` | the [`crate::schema::Schema`] of `env` / `streams` |
 //! | check + lower | `check` | [`crate::ir::Program`]: names resolved, types, levels, streamability, folded constants, ranges |
-//! | diagnostics | [`diag`], [`codes`] | plain-data [`diag::Diagnostic`]s, rendered in one place |
+//! | diagnostics | [`crate::diag`], [`crate::diag::codes`] | plain-data [`crate::diag::Diagnostic`]s, rendered in one place |
 
 pub mod ast;
 pub mod check;

@@ -5,7 +5,7 @@
 //! Before serde_yaml sees a file it is bounded and checked here: at most
 //! [`MAX_BYTES`] (read no further), UTF-8 (else the byte offset and line of
 //! the first bad byte), one document, nesting at most [`MAX_DEPTH`] deep
-//! (a linear pre-scan, [`scan`]; libyaml's own limit costs quadratic time
+//! (a linear pre-scan, `scan`; libyaml's own limit costs quadratic time
 //! first). Every error names the file and, where the text has one, the line
 //! and column. Messages are data ([`Problem`]), worded in `Display`.
 
@@ -228,8 +228,22 @@ pub fn from_str<T: DeserializeOwned>(src: &str, file: &str) -> Result<T, ConfigE
 /// [`yaml_error`], with a location found in `src` for the errors serde_yaml
 /// reports without one (an alias expansion past its repetition limit).
 pub fn error_in(src: &str, file: &str, e: serde_yaml::Error) -> ConfigError {
-    let limit = e.to_string().contains("limit exceeded");
+    let text = e.to_string();
+    let limit = text.contains("limit exceeded");
     let mut err = yaml_error(file, e);
+    if text.contains("more than one document") && e_has_no_location(&err) {
+        // The pre-scan found one document, libyaml two: it closed the first
+        // at malformed text (e.g. a stray `}` after a flow mapping) and
+        // reports no position for where the second begins.
+        if let ConfigError::Invalid { problem, .. } = &mut err {
+            let message = "the text does not parse as one YAML document: the parser ended the \
+                           first document early and gives no line for it; look for unbalanced \
+                           `{` `}` `[` `]` or a stray `---`";
+            **problem = Problem::Other {
+                message: message.into(),
+            };
+        }
+    }
     let alias = (limit.then(|| scan::scan(src, MAX_DEPTH).first_alias)).flatten();
     if let (Some(alias), ConfigError::Invalid { at, problem, .. }) = (alias, &mut err) {
         if at.is_none() {
@@ -240,6 +254,10 @@ pub fn error_in(src: &str, file: &str, e: serde_yaml::Error) -> ConfigError {
         }
     }
     err
+}
+
+fn e_has_no_location(e: &ConfigError) -> bool {
+    matches!(e, ConfigError::Invalid { at: None, .. })
 }
 
 /// Turns serde_yaml's message into a [`Problem`]. serde's wording for unknown

@@ -60,6 +60,13 @@ pub fn scan(src: &str, max_depth: usize) -> Scan {
     st.scan
 }
 
+/// Whether a line starts with the document marker `m` (`---` or `...`):
+/// the three characters, then the end of the line, a space or a tab.
+fn marker(line: &str, m: &str) -> bool {
+    line.strip_prefix(m)
+        .is_some_and(|r| r.is_empty() || r.starts_with([' ', '\t']))
+}
+
 impl State {
     fn line(&mut self, text: &str, at: usize) {
         let indent = text.len() - text.trim_start_matches(' ').len();
@@ -75,14 +82,14 @@ impl State {
             if rest.is_empty() || rest.starts_with('#') {
                 return;
             }
-            if indent == 0 && (rest == "---" || rest.starts_with("--- ")) {
+            if indent == 0 && marker(rest, "---") {
                 if self.started {
                     self.scan.second_document = Some(at);
                     return;
                 }
                 self.started = true;
                 from = 3;
-            } else if indent == 0 && rest.starts_with("...") {
+            } else if indent == 0 && marker(rest, "...") {
                 self.ended = true;
                 return;
             } else if indent == 0 && rest.starts_with('%') {
@@ -215,6 +222,9 @@ mod tests {
         assert_eq!(scan(two, 8).second_document, Some(5));
         let after_end = "a: 1\n...\nb: 2\n";
         assert_eq!(scan(after_end, 8).second_document, Some(9));
+        let tab = "a: 1\n---\tb: 2\n";
+        assert_eq!(scan(tab, 8).second_document, Some(5));
+        assert_eq!(scan("a: 1\n---x: 2\n....: 3\n", 8), Scan::default());
         let alias = "a: &x [1, 2]\nb: *x\n";
         assert_eq!(scan(alias, 8).first_alias, Some(16));
     }

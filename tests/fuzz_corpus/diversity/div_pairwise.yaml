@@ -1,0 +1,4 @@
+# A bare measure mapping.
+measure: mean_pairwise
+norm: l2
+weights: { torque: 2.0 }

@@ -1,0 +1,2 @@
+measure: dpp
+kernel: { kind: rbf, bandwidth: 0.5 }

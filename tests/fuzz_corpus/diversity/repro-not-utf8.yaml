@@ -1,0 +1,2 @@
+measure: mean_pairwise
+weights: { a: ÿ }

@@ -1,0 +1,3 @@
+measure: mean_pairwise
+---
+measure: dpp
