@@ -15,6 +15,7 @@ pub mod actor;
 pub mod agent;
 pub mod backbone;
 pub mod config;
+pub mod limits;
 pub mod nets;
 pub mod policy;
 pub mod rundir;
