@@ -18,3 +18,4 @@ pub mod seeded;
 pub mod suggest;
 pub mod train;
 pub mod traj;
+pub mod yaml;

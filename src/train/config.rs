@@ -1,13 +1,14 @@
 //! The training config (YAML, `docs/training.md`): typed with serde and
 //! `deny_unknown_fields`, so every unknown key and bad value is an error with
-//! a line, a column and a did-you-mean. The messages are made by the
-//! diversity config's helpers (`diversity::config`), shared, not duplicated.
+//! a line, a column and a did-you-mean. Reading, limits and messages are the
+//! shared YAML module's (`crate::yaml`).
 
 mod backbone;
 
 pub use super::nets::Activation;
 use super::nets::{NatureCnn, NetKind};
-use crate::diversity::{self, ConfigError, DiversityConfig, LoadedConfig, Location, Problem};
+use crate::diversity::{self, DiversityConfig, LoadedConfig};
+use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::{check_backbone, check_moved_keys};
 pub use backbone::{Backbone, BdEstimatorConfig};
 use serde::{Deserialize, Serialize};
@@ -419,9 +420,21 @@ impl Loaded {
         }
     }
 
-    /// Checks the network against the env's observation width: the CNN's
-    /// `frame` must hold exactly one observation.
+    /// Checks the config against the env's observation width: one rollout's
+    /// observations fit [`super::limits::ROLLOUT_VALUES`], and the CNN's `frame`
+    /// holds exactly one observation.
     pub fn check_obs_width(&self, width: usize) -> Result<(), ConfigError> {
+        let samples = self.config.env.num_envs.0 * self.config.ppo.rollout_steps.0;
+        if samples.saturating_mul(width) > super::limits::ROLLOUT_VALUES {
+            return Err(self.error_at(
+                &["ppo", "rollout_steps"],
+                format!(
+                    "env.num_envs × ppo.rollout_steps × the observation width ({samples} × \
+                     {width}) is past the limit of {} values per rollout",
+                    super::limits::ROLLOUT_VALUES
+                ),
+            ));
+        }
         let n = &self.config.network;
         if n.kind != NetworkKind::NatureCnn {
             return Ok(());
@@ -431,7 +444,7 @@ impl Loaded {
         if size == width {
             return Ok(());
         }
-        let key: &[&str] = if diversity::locate_key(&self.src, &["network", "frame"]).is_some() {
+        let key: &[&str] = if yaml::locate_key(&self.src, &["network", "frame"]).is_some() {
             &["network", "frame"]
         } else {
             &["network", "kind"]
@@ -445,11 +458,20 @@ impl Loaded {
         ))
     }
 
+    /// `file:line:column` of the key path `key` (just `file` when not found),
+    /// for errors about what the key names, e.g. an unreadable `bd:` path.
+    pub fn place(&self, key: &[&str]) -> String {
+        match yaml::locate_key(&self.src, key) {
+            Some(l) => format!("{}:{}:{}", self.file, l.line, l.column),
+            None => self.file.clone(),
+        }
+    }
+
     /// An error about the value under the key path `key`, located in the file.
     pub fn error_at(&self, key: &[&str], message: String) -> ConfigError {
         ConfigError::Invalid {
             file: self.file.clone(),
-            at: diversity::locate_key(&self.src, key),
+            at: yaml::locate_key(&self.src, key),
             problem: Box::new(Problem::Other { message }),
         }
     }
@@ -458,10 +480,7 @@ impl Loaded {
 /// Reads and parses a training config file.
 pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
     let file = path.display().to_string();
-    let src = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        file: file.clone(),
-        source,
-    })?;
+    let src = yaml::read(path)?;
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -471,9 +490,9 @@ pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
 
 /// [`load`] on a string; `file` labels errors, `dir` resolves the `bd` path.
 pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError> {
+    yaml::check_text(src, file)?;
     check_moved_keys(src, file)?;
-    let config: TrainConfig =
-        serde_yaml::from_str(src).map_err(|e| diversity::yaml_error(file, e))?;
+    let config: TrainConfig = yaml::from_str(src, file)?;
     let diversity = diversity::parse_str(src, file)?;
     let loaded = Loaded {
         config,
@@ -555,6 +574,7 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
             return Err(l.error_at(&key, m));
         }
     }
+    super::limits::check(l)?;
     if c.population.0 < 2 && c.method != Method::Independent {
         return Err(l.error_at(
             &["population"],
@@ -602,7 +622,7 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
 
 /// The location of a key path in YAML text, if found (for errors after parsing).
 pub fn key_location(src: &str, key: &[&str]) -> Option<Location> {
-    diversity::locate_key(src, key)
+    yaml::locate_key(src, key)
 }
 
 #[cfg(test)]

@@ -84,7 +84,8 @@ impl<'a> Setup<'a> {
         let bd_path = loaded.bd_path();
         let bd_file = bd_path.display().to_string();
         let bytes = crate::lang::read_spec(&bd_path).map_err(|e| {
-            TrainError::Io(format!("{bd_file}: cannot read the BD spec (`bd:`): {e}"))
+            let at = loaded.place(&["bd"]);
+            TrainError::Io(format!("{at}: cannot read the BD spec `{bd_file}`: {e}"))
         })?;
         let spec = Spec::check(&bd_file, bytes)?;
         let env_opts = loaded.config.env.options();

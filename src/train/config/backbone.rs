@@ -3,7 +3,7 @@
 //! section with its backbone and say where keys moved out of `ppo:` went.
 
 use super::{Activation, Count, Loaded, NonNeg, Unit};
-use crate::diversity::{self, ConfigError, Problem};
+use crate::yaml::{self, ConfigError, Problem};
 use serde::{Deserialize, Serialize};
 
 /// Which RL algorithm each agent runs (`train::backbone`).
@@ -69,13 +69,13 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
         Backbone::Ppo => ("ppo", "td3"),
         Backbone::Td3 => ("td3", "ppo"),
     };
-    if diversity::locate_key(&l.src, &[other]).is_some() {
+    if yaml::locate_key(&l.src, &[other]).is_some() {
         return Err(l.error_at(
             &[other],
             format!(
                 "`{other}:` configures `backbone: {other}`, but this config trains with \
                  `backbone: {own}`{}; remove the section or set `backbone: {other}`",
-                if diversity::locate_key(&l.src, &["backbone"]).is_none() {
+                if yaml::locate_key(&l.src, &["backbone"]).is_none() {
                     " (the default)"
                 } else {
                     ""
@@ -97,7 +97,7 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
 /// A key that moved out of `ppo:` is an error at the key that says where it went.
 pub(super) fn check_moved_keys(src: &str, file: &str) -> Result<(), ConfigError> {
     for (old, new) in MOVED_KEYS {
-        if let Some(at) = diversity::locate_key(src, old) {
+        if let Some(at) = yaml::locate_key(src, old) {
             return Err(ConfigError::Invalid {
                 file: file.to_string(),
                 at: Some(at),

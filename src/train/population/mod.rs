@@ -41,6 +41,9 @@ pub struct Options {
     pub stop_after: Option<u64>,
     /// Draw the progress bar (on a terminal).
     pub progress: bool,
+    /// Validate the config, the spec, the env and the measure, then return
+    /// without touching the run directory or training (`qsd train --check`).
+    pub check_only: bool,
 }
 
 /// What a finished (or stopped) run reports.
@@ -58,6 +61,24 @@ pub struct Summary {
     pub finished: bool,
 }
 
+impl Summary {
+    /// What `check_only` returns: nothing ran.
+    fn checked(method: Method, agents: usize) -> Summary {
+        Summary {
+            run_dir: PathBuf::new(),
+            method,
+            steps: 0,
+            updates: 0,
+            seconds: 0.0,
+            env_steps_per_s: 0.0,
+            returns: vec![0.0; agents],
+            div: None,
+            archive_records: 0,
+            finished: false,
+        }
+    }
+}
+
 fn internal(e: impl std::fmt::Display) -> TrainError {
     TrainError::Internal(e.to_string())
 }
@@ -65,6 +86,10 @@ fn internal(e: impl std::fmt::Display) -> TrainError {
 /// Runs (or resumes) a training run; see the module docs.
 pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
     let setup = Setup::prepare(loaded)?;
+    if opts.check_only {
+        let cfg = &loaded.config;
+        return Ok(Summary::checked(cfg.method, cfg.population.0));
+    }
     // Held (with its lock) until the run ends.
     let dir = open_run_dir(loaded, &setup.spec, opts.resume.as_deref(), opts.overwrite)?;
     let mut pop = Population::new(loaded, &setup, &dir)?;
