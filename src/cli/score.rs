@@ -383,7 +383,7 @@ fn table(args: &ScoreArgs, results: &[(PathBuf, usize, QsdScore)]) -> String {
 }
 
 /// Up to 4 decimals, without trailing zeros.
-fn fmt_num(v: f64) -> String {
+pub(super) fn fmt_num(v: f64) -> String {
     let s = format!("{v:.4}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s == "-0" {

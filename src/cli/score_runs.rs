@@ -116,13 +116,17 @@ fn group_tasks(runs: &[Run], several: bool) -> Result<Vec<Task>, Error> {
             }
         }
     }
-    // Two specs on one env: number them so the column groups differ.
+    // Two specs on one env: number them so the column groups differ (the
+    // header line names each task's spec).
     let mut out: Vec<Task> = tasks.into_iter().map(|(t, _)| t).collect();
     for k in 0..out.len() {
+        let before = out[..k]
+            .iter()
+            .filter(|t| t.env_id == out[k].env_id)
+            .count();
         let same = out.iter().filter(|t| t.env_id == out[k].env_id).count();
         if same > 1 {
-            let spec = runs[out[k].runs[0]].dir.join("spec.bd");
-            out[k].label = format!("{} ({})", out[k].env_id, spec.display());
+            out[k].label = format!("{} #{}", out[k].env_id, before + 1);
         }
     }
     Ok(out)
@@ -282,14 +286,17 @@ fn text(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
         }
         for &(k, ref rs, _) in &table.tasks {
             let t = &tasks[k];
+            let spec = rs.first().map_or(String::new(), |r| {
+                r.dir.join("spec.bd").display().to_string()
+            });
             let _ = writeln!(
                 out,
-                "{}: R_max {}, M = {}, {} runs, #step = env steps per agent until the mean quality reaches 0.9 R_max = {}",
+                "{}: spec {spec}, R_max {}, M = {}, {} runs; #step: env steps per agent until the mean quality reaches 0.9 R_max = {}",
                 t.label,
-                t.rmax,
+                super::score::fmt_num(t.rmax),
                 args.intervals,
                 rs.len(),
-                0.9 * t.rmax
+                super::score::fmt_num(0.9 * t.rmax)
             );
         }
         let several = table.tasks.len() > 1;
