@@ -90,3 +90,34 @@ def test_a_spec_without_a_mapping_needs_one():
         if term or trunc:
             break
     assert "bd" in info and info["bd"].shape == (1,)
+
+
+def test_vector_wrapper_same_step_autoreset_and_features():
+    spec = qsd.check(SPEC)
+    n = 2
+    venv = gym.make_vec(
+        "CartPole-v1",
+        num_envs=n,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP},
+    )
+    env = BDVectorWrapper(venv, spec, features_in_obs=True)
+    obs, _ = env.reset(seed=2)
+    assert obs.shape == (n, 4 + env.encoder.num_features)
+    rng = np.random.default_rng(2)
+    streams = [{k: [] for k in spec.streams} for _ in range(n)]
+    checked = 0
+    for _ in range(200):
+        actions = rng.integers(0, 2, size=n)
+        nxt, reward, term, trunc, info = env.step(actions)
+        done = term | trunc
+        for i in range(n):
+            after = info["final_obs"][i] if done[i] else nxt[i, :4]
+            record(streams[i], obs[i, :4], int(actions[i]), float(reward[i]), after)
+        for i in np.flatnonzero(done):
+            expected = spec.evaluate(as_arrays(streams[i]), [len(streams[i]["x"])])[0]
+            assert info["bd"][i].tolist() == expected.tolist()
+            streams[i] = {k: [] for k in spec.streams}
+            checked += 1
+        obs = nxt
+    assert checked >= n

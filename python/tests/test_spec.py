@@ -212,3 +212,9 @@ def test_evaluate_releases_the_gil():
         th.join()
     # With the GIL held the spinning thread could not run during the call at all.
     assert during > 1000, during
+
+
+def test_the_module_docstring_example_runs():
+    import doctest
+
+    assert doctest.testmod(qsd).failed == 0
