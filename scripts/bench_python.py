@@ -55,8 +55,14 @@ def per_step(env, steps, vector=False):
     n = env.num_envs if vector else 1
     actions = rng.integers(0, 2, size=(steps, n))
     t = time.perf_counter()
-    for a in actions:
-        env.step(a if vector else int(a[0]))
+    if vector:  # a vector env resets its finished envs itself
+        for a in actions:
+            env.step(a)
+    else:
+        for a in actions:
+            *_, term, trunc, _ = env.step(int(a[0]))
+            if term or trunc:
+                env.reset()
     return (time.perf_counter() - t) / (steps * n) * 1e6
 
 
