@@ -278,11 +278,21 @@ pub fn prepare_resume(
             )))
         }
     }
-    if !matches!(survey(dir)?, Found::Run) {
-        return Err(TrainError::Io(format!(
-            "--resume {}: the directory holds no qsd run (no `config.yaml` and `spec.bd`)",
-            dir.display()
-        )));
+    match survey(dir)? {
+        Found::Run => {}
+        Found::Empty | Found::Missing => {
+            return Err(TrainError::Io(format!(
+                "--resume {}: the directory holds no qsd run yet (no `config.yaml`: empty, or a \
+                 start killed before it wrote its config); start the run again without --resume",
+                dir.display()
+            )))
+        }
+        Found::Foreign(_) => {
+            return Err(TrainError::Io(format!(
+                "--resume {}: the directory holds no qsd run (no `config.yaml` and `spec.bd`)",
+                dir.display()
+            )))
+        }
     }
     for name in RUN_ENTRIES {
         refuse_symlink(&dir.join(name)).map_err(TrainError::Io)?;
