@@ -8,8 +8,16 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 cargo test --all-targets "$@"
 cargo test --doc
+# The Python package (python/): build it into .venv with maturin (dev
+# profile, sharing target/ with the builds above) and run its pytest suite
+# against the CLI those builds made.
+scripts/test-python.sh
 # MuJoCo parity against Gymnasium (feature `mujoco`, linked to the libmujoco setup.sh fetched).
 cargo test --features mujoco --test mujoco --lib "$@"
 # Atari parity against ale-py 0.12.1 (feature `atari`: build.rs compiles ALE
 # 0.12.1 from the sources setup.sh extracted; the first build takes minutes).
 cargo test --features atari --test atari --lib "$@"
+# A population across MPI ranks (feature `mpi`, OpenMPI from setup.sh): the
+# tests start `mpirun --oversubscribe -n 2` and `-n 4` themselves (as root
+# through OpenMPI's OMPI_ALLOW_RUN_AS_ROOT switches).
+cargo test --features mpi --test mpi "$@"

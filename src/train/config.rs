@@ -3,8 +3,13 @@
 //! a line, a column and a did-you-mean. The messages are made by the
 //! diversity config's helpers (`diversity::config`), shared, not duplicated.
 
+mod backbone;
+
+pub use super::nets::Activation;
 use super::nets::{NatureCnn, NetKind};
 use crate::diversity::{self, ConfigError, DiversityConfig, LoadedConfig, Location, Problem};
+use backbone::{check_backbone, check_moved_keys};
+pub use backbone::{Backbone, BdEstimatorConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -31,8 +36,18 @@ pub struct TrainConfig {
     /// Worker threads for the agents (0: one per core).
     #[serde(default)]
     pub threads: usize,
+    /// The RL algorithm every agent runs.
+    #[serde(default)]
+    pub backbone: Backbone,
     #[serde(default)]
     pub ppo: PpoConfig,
+    /// `backbone: td3`'s section (not built yet: kept as written so that a
+    /// misplaced section is a located error, not an unknown key).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub td3: Option<serde_yaml::Value>,
+    /// The BD estimator, whatever the backbone.
+    #[serde(default)]
+    pub bd_estimator: BdEstimatorConfig,
     #[serde(default)]
     pub network: NetworkConfig,
     #[serde(default)]
@@ -114,13 +129,9 @@ pub struct PpoConfig {
     pub learning_rate: PosF,
     pub gamma: Unit,
     pub gae_lambda: Unit,
-    /// GAE λ for the BD advantages (γ is always 1 there).
-    pub bd_gae_lambda: Unit,
     pub clip: PosF,
     /// c1, the value loss coefficient.
     pub value_coef: NonNeg,
-    /// Coefficient of the BD estimators' MSE loss.
-    pub bd_coef: NonNeg,
     pub entropy_coef: NonNeg,
     pub update_epochs: Count,
     /// Mini-batch size in samples (per agent).
@@ -147,10 +158,8 @@ impl Default for PpoConfig {
             learning_rate: PosF(1e-4),
             gamma: Unit(0.99),
             gae_lambda: Unit(0.95),
-            bd_gae_lambda: Unit(0.95),
             clip: PosF(0.2),
             value_coef: NonNeg(0.5),
-            bd_coef: NonNeg(0.5),
             entropy_coef: NonNeg(0.01),
             update_epochs: Count(4),
             minibatch_size: Count(256),
@@ -222,14 +231,6 @@ impl NetworkConfig {
             },
         }
     }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Activation {
-    #[default]
-    Tanh,
-    Relu,
 }
 
 /// λ_j = λ0 · exp(−(t/t0) · max_k R_k / R_j) (eq. 9), or λ0 · exp(−t/t0).
@@ -470,6 +471,7 @@ pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
 
 /// [`load`] on a string; `file` labels errors, `dir` resolves the `bd` path.
 pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError> {
+    check_moved_keys(src, file)?;
     let config: TrainConfig =
         serde_yaml::from_str(src).map_err(|e| diversity::yaml_error(file, e))?;
     let diversity = diversity::parse_str(src, file)?;
@@ -496,15 +498,18 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
         (vec!["ppo", "learning_rate"], p.learning_rate.check()),
         (vec!["ppo", "gamma"], p.gamma.check()),
         (vec!["ppo", "gae_lambda"], p.gae_lambda.check()),
-        (vec!["ppo", "bd_gae_lambda"], p.bd_gae_lambda.check()),
         (vec!["ppo", "clip"], p.clip.check()),
         (vec!["ppo", "value_coef"], p.value_coef.check()),
-        (vec!["ppo", "bd_coef"], p.bd_coef.check()),
         (vec!["ppo", "entropy_coef"], p.entropy_coef.check()),
         (vec!["ppo", "update_epochs"], p.update_epochs.check()),
         (vec!["ppo", "minibatch_size"], p.minibatch_size.check()),
         (vec!["ppo", "max_grad_norm"], p.max_grad_norm.check()),
         (vec!["ppo", "adam_eps"], p.adam_eps.check()),
+        (vec!["bd_estimator", "coef"], c.bd_estimator.coef.check()),
+        (
+            vec!["bd_estimator", "gae_lambda"],
+            c.bd_estimator.gae_lambda.check(),
+        ),
         (vec!["lambda", "lambda0"], c.lambda.lambda0.check()),
         (vec!["lambda", "t0"], c.lambda.t0.check()),
         (vec!["pbt", "interval"], c.pbt.interval.check()),
@@ -530,6 +535,9 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
     for h in &c.network.hidden {
         checks.push((vec!["network", "hidden"], h.check()));
     }
+    for h in c.bd_estimator.hidden.iter().flatten() {
+        checks.push((vec!["bd_estimator", "hidden"], h.check()));
+    }
     for f in &c.network.frame {
         checks.push((vec!["network", "frame"], f.check()));
     }
@@ -554,6 +562,14 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
                 "method `{}` needs a population of at least 2",
                 c.method.name()
             ),
+        ));
+    }
+    check_backbone(l)?;
+    if c.bd_estimator.hidden.as_ref().is_some_and(Vec::is_empty) {
+        return Err(l.error_at(
+            &["bd_estimator", "hidden"],
+            "give at least one hidden layer width (or leave `hidden` out for `network.hidden`)"
+                .into(),
         ));
     }
     if c.network.hidden.is_empty() {
@@ -613,6 +629,9 @@ mod tests {
         assert_eq!(c.lambda.lambda0.0, 0.1);
         assert_eq!(c.pbt.truncation.0, 0.2);
         assert_eq!(c.pbt.interval.0, 20_000);
+        assert_eq!(c.bd_estimator, BdEstimatorConfig::default());
+        assert_eq!(c.bd_estimator.coef.0, 0.5);
+        assert_eq!(c.bd_estimator.gae_lambda.0, 0.95);
     }
 
     #[test]

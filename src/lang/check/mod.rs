@@ -6,11 +6,15 @@
 //! reported and poisons only the expression containing it (`None`), so one
 //! run reports every independent error.
 
-mod calls;
+pub(crate) mod calls;
 mod expr;
+mod index;
 mod schema;
 
+pub use index::{BdInfo, Def, DefKind, Facts, Index, Ref};
+
 use super::ast::{self, Item, Normalization, Span, Spec};
+use super::limits;
 use crate::diag::codes::Code;
 use crate::diag::{did_you_mean, Diagnostic};
 use crate::ir::{Bd, Builder, Elem, Id, Interval, Level, Program, Term, Ty, F64};
@@ -26,6 +30,9 @@ enum Binding {
     Index(i64),
     /// `x` inside `normalize`.
     Value(Id),
+    /// A `const` or `let` whose definition has an error, reported there:
+    /// its uses are poisoned without a second, misleading "unknown name".
+    Invalid,
 }
 
 #[derive(Debug)]
@@ -43,14 +50,24 @@ pub(crate) struct Checker {
     seen: HashSet<(Code, Span, String)>,
     /// The aggregates whose argument is being lowered (innermost last).
     aggregate_ctx: Vec<(String, Span)>,
+    /// Sum of the widths of the non-constant nodes so far (`limits::MAX_CELLS`).
+    cells: usize,
+    /// Definitions, uses and facts by position, for editors.
+    index: index::Recorder,
 }
 
 /// Checks a parsed spec. Returns the program when there is no error, and
 /// every diagnostic (warnings included) either way.
 pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
+    let (program, diags, _) = check_indexed(spec);
+    (program, diags)
+}
+
+/// [`check`], with the side table of what was resolved and inferred where.
+pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
     let mut diags = Vec::new();
     let Some(schema) = schema::resolve(spec, &mut diags) else {
-        return (None, diags);
+        return (None, diags, Index::default());
     };
     let mut c = Checker {
         b: Builder::default(),
@@ -59,7 +76,13 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
         diags,
         seen: HashSet::new(),
         aggregate_ctx: Vec::new(),
+        cells: 0,
+        index: index::Recorder::default(),
     };
+    for s in &c.schema.streams {
+        let span = declared_stream(spec, &s.name);
+        c.index.define(&s.name, DefKind::Stream, span, None);
+    }
     for (i, s) in c.schema.streams.iter().enumerate() {
         c.scope.insert(
             s.name.clone(),
@@ -76,29 +99,28 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
         match item {
             Item::Env(_) | Item::Streams { .. } => {}
             Item::Const { name, value } => {
-                if let Some(id) = c.expr(value) {
-                    if c.b.node(id).level != Level::Const {
-                        c.error(
-                            Diagnostic::new(
-                                Code::NotConstant,
-                                value.span,
-                                format!("`const {}` is not a compile-time constant", name.name),
-                            )
-                            .label("depends on the trajectory")
-                            .help(format!(
-                                "use `let {} = ...` for values computed from streams",
-                                name.name
-                            )),
-                        );
-                    } else {
-                        c.define(name, Binding::Const(id));
-                    }
+                let id = c.expr(value);
+                if id.is_some_and(|id| c.b.node(id).level != Level::Const) {
+                    c.error(
+                        Diagnostic::new(
+                            Code::NotConstant,
+                            value.span,
+                            format!("`const {}` is not a compile-time constant", name.name),
+                        )
+                        .label("depends on the trajectory")
+                        .help(format!(
+                            "use `let {} = ...` for values computed from streams",
+                            name.name
+                        )),
+                    );
+                    c.define(name, Binding::Invalid);
+                } else {
+                    c.define(name, id.map_or(Binding::Invalid, Binding::Const));
                 }
             }
             Item::Let { name, value } => {
-                if let Some(id) = c.expr(value) {
-                    c.define(name, Binding::Let(id));
-                }
+                let id = c.expr(value);
+                c.define(name, id.map_or(Binding::Invalid, Binding::Let));
             }
             Item::Bd(decl) => {
                 if let Some(first) = bd_names.get(&decl.name.name) {
@@ -115,7 +137,17 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
                     continue;
                 }
                 bd_names.insert(decl.name.name.clone(), decl.name.span);
+                let def = c
+                    .index
+                    .define(&decl.name.name, DefKind::Bd, Some(decl.name.span), None);
+                let before = bds.len();
                 c.bd(decl, &mut bds);
+                if let Some(first) = bds.get(before) {
+                    let width = c.b.node(first.value).ty.width();
+                    let dim = (bds.len() - before) * width;
+                    c.index
+                        .bd(def, first.value, dim, first.normalized, first.raw);
+                }
             }
         }
     }
@@ -142,6 +174,7 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
                 .help("remove it, or use it in a BD"),
         );
     }
+    let index = c.finish_index();
     let Checker {
         b,
         schema,
@@ -150,7 +183,18 @@ pub fn check(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>) {
     } = c;
     diags.sort_by_key(|d| (d.span.start, d.code));
     let ok = !diags.iter().any(|d| d.is_error());
-    (ok.then(|| b.finish(schema, bds)), diags)
+    (ok.then(|| b.finish(schema, bds)), diags, index)
+}
+
+/// Where a `streams { }` block declares `name`.
+fn declared_stream(spec: &Spec, name: &str) -> Option<Span> {
+    spec.items.iter().find_map(|i| match i {
+        Item::Streams { decls, .. } => decls
+            .iter()
+            .find(|d| d.name.name == name)
+            .map(|d| d.name.span),
+        _ => None,
+    })
 }
 
 fn spec_end(spec: &Spec) -> usize {
@@ -167,6 +211,21 @@ fn spec_end(spec: &Spec) -> usize {
 }
 
 impl Checker {
+    /// Lowers an expression, noting the name it uses and the facts of the
+    /// term for the side table.
+    fn expr(&mut self, e: &ast::Expr) -> Option<Id> {
+        if let ast::ExprKind::Name(id) = &e.kind {
+            if let Some(binding) = self.scope.get(&id.name).map(|e| e.binding) {
+                self.note_use(&id.name, id.span, binding);
+            }
+        }
+        let out = self.lower_expr(e);
+        if let Some(id) = out {
+            self.index.term(e.span, id);
+        }
+        out
+    }
+
     /// Records a diagnostic once (family instances re-check the same source).
     fn error(&mut self, d: Diagnostic) {
         if self.seen.insert((d.code, d.span, d.message.clone())) {
@@ -194,6 +253,12 @@ impl Checker {
             self.error(d);
             return;
         }
+        let (kind, value) = match binding {
+            Binding::Const(id) => (DefKind::Const, Some(id)),
+            Binding::Let(id) => (DefKind::Let, Some(id)),
+            _ => (DefKind::FamilyIndex, None),
+        };
+        self.index.define(&name.name, kind, Some(name.span), value);
         let used = name.name.starts_with('_');
         self.scope.insert(
             name.name.clone(),
@@ -205,8 +270,65 @@ impl Checker {
         );
     }
 
+    /// Counts a new non-constant node of `width` values; false (and one
+    /// `bd::limit` error) once the program holds more than `MAX_CELLS`.
+    fn count_cells(&mut self, width: usize, span: Span) -> bool {
+        self.cells += width;
+        if self.cells <= limits::MAX_CELLS {
+            return true;
+        }
+        if self.cells - width <= limits::MAX_CELLS {
+            self.error(limits::exceeded(
+                span,
+                "the number of values per step across the spec's expressions",
+                self.cells,
+                limits::MAX_CELLS,
+                "slice or index wide vectors before computing with them, \
+                 or split the spec",
+            ));
+        }
+        false
+    }
+
+    /// Whether `n` more BDs fit in `MAX_BDS` after the `have` so far; reports
+    /// the limit at `span` when they do not.
+    fn bds_fit(&mut self, have: usize, n: usize, span: Span) -> bool {
+        if have.saturating_add(n) <= limits::MAX_BDS {
+            return true;
+        }
+        self.error(limits::exceeded(
+            span,
+            "the number of BDs (index families expanded)",
+            have.saturating_add(n),
+            limits::MAX_BDS,
+            "a diversity measure over this many BDs is dominated by noise: \
+             aggregate related entries (e.g. `norm(v[a..b])`)",
+        ));
+        false
+    }
+
     /// Checks one `bd` item (every instance of a family) and appends its BDs.
     fn bd(&mut self, decl: &ast::BdDecl, out: &mut Vec<Bd>) {
+        let n = decl
+            .family
+            .as_ref()
+            .map_or(1, |f| f.hi.saturating_sub(f.lo));
+        let span = decl.family.as_ref().map_or(decl.name.span, |f| f.span);
+        if !self.bds_fit(out.len(), n, span) {
+            return;
+        }
+        if let Some(f) = decl.family.as_ref().filter(|f| f.hi > limits::MAX_INDEX) {
+            let what = "the family's upper bound";
+            let help = "family indices are numbers in expressions: keep them exact";
+            self.error(limits::exceeded(
+                f.span,
+                what,
+                f.hi,
+                limits::MAX_INDEX,
+                help,
+            ));
+            return;
+        }
         let Some(family) = &decl.family else {
             if let Some(bd) = self.bd_instance(decl, decl.name.name.clone()) {
                 out.push(bd);
@@ -229,6 +351,12 @@ impl Checker {
             self.define(&family.var, Binding::Index(0));
             return;
         }
+        self.index.define(
+            &family.var.name,
+            DefKind::FamilyIndex,
+            Some(family.var.span),
+            None,
+        );
         for j in family.lo..family.hi {
             self.scope.insert(
                 family.var.name.clone(),
@@ -265,6 +393,7 @@ impl Checker {
             }
         }
         self.scope.remove(&family.var.name);
+        self.index.forget(&family.var.name);
     }
 
     fn bd_instance(&mut self, decl: &ast::BdDecl, name: String) -> Option<Bd> {
@@ -326,7 +455,7 @@ impl Checker {
         match n {
             Normalization::Scale(k) => {
                 let k = self.constant(k, "a `scale` factor")?;
-                Some(self.binary(Op2::Mul, k, raw, span))
+                self.binary(Op2::Mul, k, raw, span)
             }
             Normalization::Range(lo_e, hi_e) => {
                 let lo = self.constant(lo_e, "a normalization bound")?;
@@ -343,9 +472,9 @@ impl Checker {
                     );
                     return None;
                 }
-                let shifted = self.binary(Op2::Sub, raw, lo, raw_span);
-                let width = self.binary(Op2::Sub, hi, lo, hi_e.span);
-                Some(self.binary(Op2::Div, shifted, width, span))
+                let shifted = self.binary(Op2::Sub, raw, lo, raw_span)?;
+                let width = self.binary(Op2::Sub, hi, lo, hi_e.span)?;
+                self.binary(Op2::Div, shifted, width, span)
             }
             Normalization::Expr(e) => {
                 let shadowed = self.scope.insert(
