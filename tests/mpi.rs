@@ -2,33 +2,30 @@
 //! scripts/setup.sh). Each outer test starts `mpirun --oversubscribe -n K` on
 //! this very test binary, filtered to one `#[ignore]`d inner test that only
 //! runs with `QSD_MPI_INNER` set, and judges the job by its exit: an assertion
-//! that fails on any rank fails the job.
+//! that fails on any rank fails the job. Then `qsd train` itself across ranks:
+//! the same archive on 1, 2 and 4 ranks, the errors, kill -9 and resume.
 #![cfg(feature = "mpi")]
 
 use qsd::comm::{tensors, Comm, CommError, Split};
+use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// Runs `inner` on `k` ranks; the exit status (None: killed after `limit`)
-/// and everything the ranks printed.
-fn mpirun(k: usize, inner: &str, limit: Duration) -> (Option<ExitStatus>, String) {
-    let exe = std::env::current_exe().unwrap();
-    let log = tempfile::NamedTempFile::new().unwrap();
-    let mut child = Command::new("mpirun")
-        .args(["--oversubscribe", "-n", &k.to_string()])
-        .arg(&exe)
-        .args([
-            inner,
-            "--exact",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env("QSD_MPI_INNER", "1")
-        // CI runs as root: OpenMPI's allow-run-as-root switches.
+/// `mpirun --oversubscribe -n K` with OpenMPI's switches for root (CI runs as root).
+fn mpirun_command(k: usize) -> Command {
+    let mut c = Command::new("mpirun");
+    c.args(["--oversubscribe", "-n", &k.to_string()])
         .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
         .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
-        .stdin(Stdio::null())
+        .stdin(Stdio::null());
+    c
+}
+
+/// Runs `cmd`; its exit status (None: killed after `limit`) and everything
+/// it printed.
+fn run(mut cmd: Command, limit: Duration) -> (Option<ExitStatus>, String) {
+    let log = tempfile::NamedTempFile::new().unwrap();
+    let mut child = cmd
         .stdout(log.reopen().unwrap())
         .stderr(log.reopen().unwrap())
         .spawn()
@@ -49,6 +46,21 @@ fn mpirun(k: usize, inner: &str, limit: Duration) -> (Option<ExitStatus>, String
         status,
         std::fs::read_to_string(log.path()).unwrap_or_default(),
     )
+}
+
+/// Runs the inner test `inner` of this binary on `k` ranks.
+fn mpirun(k: usize, inner: &str, limit: Duration) -> (Option<ExitStatus>, String) {
+    let mut c = mpirun_command(k);
+    c.arg(std::env::current_exe().unwrap())
+        .args([
+            inner,
+            "--exact",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("QSD_MPI_INNER", "1");
+    run(c, limit)
 }
 
 fn inner() -> Option<Comm> {
@@ -176,4 +188,280 @@ fn inner_abort() {
     }
     comm.barrier();
     println!("rank {} survived", comm.rank());
+}
+
+// --- qsd train across ranks ------------------------------------------------
+
+const QSD: &str = env!("CARGO_BIN_EXE_qsd");
+
+/// A tiny run of `n` agents named `run` under `dir/runs`; `extra` lines are
+/// appended. Returns the config's path.
+fn train_config(dir: &Path, method: &str, n: usize, extra: &str) -> PathBuf {
+    std::fs::write(
+        dir.join("t.bd"),
+        "env testbed/tunnel\nbd direction = count(action has RIGHT) / len\nbd row = mean(y) / 4\n",
+    )
+    .unwrap();
+    let path = dir.join(format!("{method}.yaml"));
+    std::fs::write(
+        &path,
+        format!(
+            "env: {{ id: testbed/tunnel, num_envs: 2 }}
+bd: t.bd
+diversity: {{ measure: mean_pairwise }}
+method: {method}
+population: {n}
+total_steps: 768
+seed: 5
+threads: 1
+name: run
+out_dir: {out}
+ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
+network: {{ hidden: [8] }}
+lambda: {{ lambda0: 0.5, t0: 1000 }}
+pbt: {{ interval: 128 }}
+archive: {{ every: 256, eval_episodes: 1 }}
+{extra}",
+            out = dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// `qsd train ARGS --quiet` on `k` ranks (0: a plain process, no mpirun).
+fn qsd_train(k: usize, args: &[&std::ffi::OsStr]) -> Command {
+    let mut c = if k == 0 {
+        Command::new(QSD)
+    } else {
+        let mut c = mpirun_command(k);
+        c.arg(QSD);
+        c
+    };
+    c.arg("train").args(args).arg("--quiet");
+    c
+}
+
+fn run_dir(dir: &Path) -> PathBuf {
+    dir.join("runs").join("run")
+}
+
+/// The archive's bytes and the bytes of every checkpoint it references.
+fn archive_and_checkpoints(rd: &Path) -> (Vec<u8>, Vec<Vec<u8>>) {
+    let archive = std::fs::read(rd.join("archive.jsonl")).unwrap();
+    let ckpts = qsd::score::read(&rd.join("archive.jsonl"))
+        .unwrap()
+        .records
+        .iter()
+        .map(|r| std::fs::read(rd.join(r.checkpoint.as_ref().unwrap())).unwrap())
+        .collect();
+    (archive, ckpts)
+}
+
+fn metrics(rd: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(rd.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn the_archive_is_byte_identical_on_1_2_and_4_ranks() {
+    for (method, extra) in [
+        ("qsd-pbt", "guidance: { weight: 1.0, below: 0.99 }\n"),
+        ("pbt", ""),
+    ] {
+        let mut runs = Vec::new();
+        for k in [0, 2, 4] {
+            let d = tempfile::tempdir().unwrap();
+            let cfg = train_config(d.path(), method, 4, extra);
+            let (status, log) = run(qsd_train(k, &[cfg.as_os_str()]), LIMIT);
+            assert!(
+                status.is_some_and(|s| s.success()),
+                "{method} on {k} ranks:\n{log}"
+            );
+            let rd = run_dir(d.path());
+            let m = metrics(&rd);
+            // The cross-agent parts ran: guided agents, PBT copies.
+            let crossed = if method == "pbt" {
+                m.iter()
+                    .filter(|v| !v["exploit"].as_array().unwrap().is_empty())
+                    .count()
+            } else {
+                m.iter()
+                    .flat_map(|v| v["losses"].as_array().unwrap().clone())
+                    .filter(|l| l["guidance"].as_f64().unwrap_or(0.0) > 0.0)
+                    .count()
+            };
+            assert!(crossed > 0, "{method} on {k} ranks: {m:?}");
+            assert_eq!(m.len(), 6, "{method} on {k} ranks");
+            runs.push((k, archive_and_checkpoints(&rd)));
+        }
+        let (_, (first, first_ck)) = &runs[0];
+        // 3 archive points × 4 agents.
+        assert_eq!(first_ck.len(), 12);
+        for (k, (a, ck)) in &runs[1..] {
+            assert!(
+                a == first,
+                "{method}: archive.jsonl on {k} ranks differs from one process:\n{}\n---\n{}",
+                String::from_utf8_lossy(a),
+                String::from_utf8_lossy(first)
+            );
+            assert!(ck == first_ck, "{method}: checkpoints on {k} ranks differ");
+        }
+    }
+}
+
+#[test]
+fn more_ranks_than_agents_is_an_error_before_training() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = train_config(d.path(), "qsd-pbt", 3, "");
+    let (status, log) = run(qsd_train(4, &[cfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| !s.success()), "{log}");
+    assert!(log.contains("4 ranks for a population of 3"), "{log}");
+    // Said once (rank 0), and nothing was started.
+    assert_eq!(
+        log.matches("4 ranks for a population of 3").count(),
+        1,
+        "{log}"
+    );
+    assert!(!run_dir(d.path()).exists());
+}
+
+#[test]
+fn ranks_started_with_different_configs_are_named() {
+    let d = tempfile::tempdir().unwrap();
+    let a = train_config(d.path(), "qsd-pbt", 4, "");
+    let b = d.path().join("other.yaml");
+    let text = std::fs::read_to_string(&a)
+        .unwrap()
+        .replace("seed: 5", "seed: 6");
+    std::fs::write(&b, text).unwrap();
+    // MPMD: rank 0 and rank 1 read a.yaml, rank 2 reads b.yaml.
+    let mut c = mpirun_command(2);
+    c.args([QSD, "train"]).arg(&a).arg("--quiet");
+    c.args([":", "-n", "1", QSD, "train"])
+        .arg(&b)
+        .arg("--quiet");
+    let (status, log) = run(c, LIMIT);
+    assert!(status.is_some_and(|s| !s.success()), "{log}");
+    assert!(
+        log.contains("rank 2 was started with a different config than rank 0"),
+        "{log}"
+    );
+    assert!(!run_dir(d.path()).join("archive.jsonl").exists());
+}
+
+#[test]
+fn an_unwritable_run_directory_ends_every_rank() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = train_config(d.path(), "pbt", 4, "");
+    // `runs` is a file: rank 0 cannot make the run directory.
+    std::fs::write(d.path().join("runs"), "not a directory").unwrap();
+    let (status, log) = run(qsd_train(2, &[cfg.as_os_str()]), LIMIT);
+    let status = status.unwrap_or_else(|| panic!("a rank hung:\n{log}"));
+    assert!(!status.success(), "{log}");
+    assert!(log.contains("error (rank 0 of 2)"), "{log}");
+    assert!(log.contains("runs"), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("runs")).unwrap(),
+        "not a directory"
+    );
+}
+
+/// The ranks of the job `mpirun` (pid) started: its children named qsd.
+fn ranks_of(mpirun: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+            continue;
+        };
+        let Some((name, rest)) = stat.split_once(") ") else {
+            continue;
+        };
+        let ppid = rest
+            .split_whitespace()
+            .nth(1)
+            .and_then(|p| p.parse::<u32>().ok());
+        if name.ends_with("(qsd") && ppid == Some(mpirun) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = train_config(d.path(), "qsd-pbt", 4, "");
+    // 30 updates: the kill lands well before the end.
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("total_steps: 768", "total_steps: 3840");
+    std::fs::write(&cfg, text).unwrap();
+    let rd = run_dir(d.path());
+    let log = tempfile::NamedTempFile::new().unwrap();
+    let mut job = qsd_train(2, &[cfg.as_os_str()])
+        .stdout(log.reopen().unwrap())
+        .stderr(log.reopen().unwrap())
+        .spawn()
+        .unwrap();
+    // At the first resume point, kill -9 one of the two ranks.
+    let t0 = Instant::now();
+    while !rd.join("state").join("state.json").exists() {
+        assert!(t0.elapsed() < LIMIT, "no resume point written");
+        assert!(job.try_wait().unwrap().is_none(), "the job ended early");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ranks = ranks_of(job.id());
+    assert_eq!(ranks.len(), 2, "the job's ranks: {ranks:?}");
+    Command::new("kill")
+        .args(["-9", &ranks[1].to_string()])
+        .status()
+        .unwrap();
+    let t1 = Instant::now();
+    let status = loop {
+        if let Some(s) = job.try_wait().unwrap() {
+            break s;
+        }
+        if t1.elapsed() > Duration::from_secs(60) {
+            let _ = job.kill();
+            panic!("the other rank hung after a kill -9");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(!status.success());
+    let before = qsd::score::read(&rd.join("archive.jsonl"))
+        .unwrap()
+        .records
+        .len();
+    assert!(before < 4 * 15, "the kill came after the end");
+    // The same killed state resumed on 4 ranks and, in a copy, on one process.
+    let copy = d.path().join("copy");
+    assert!(Command::new("cp")
+        .arg("-r")
+        .arg(&rd)
+        .arg(&copy)
+        .status()
+        .unwrap()
+        .success());
+    for (k, dir) in [(4, &rd), (0, &copy)] {
+        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
+        let (status, log) = run(qsd_train(k, &args), LIMIT);
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "resume on {k} ranks:\n{log}"
+        );
+    }
+    let (a, ack) = archive_and_checkpoints(&rd);
+    let (b, bck) = archive_and_checkpoints(&copy);
+    assert_eq!(ack.len(), 4 * 15);
+    assert!(
+        a == b && ack == bck,
+        "resumed on 4 ranks and on one process differ"
+    );
 }

@@ -38,20 +38,9 @@ pub fn run(args: Args) -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if comm.size() > 1 {
-        eprintln!(
-            "error: training on {} MPI ranks is not wired into the trainer yet (issue 13); \
-             run `qsd train` without mpirun",
-            comm.size()
-        );
-        return ExitCode::from(2);
-    }
     let loaded = match train::load(&args.config) {
         Ok(l) => l,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(e.exit_code());
-        }
+        Err(e) => return fail(&comm, &e.to_string(), e.exit_code(), false),
     };
     let opts = Options {
         resume: args.resume.clone(),
@@ -59,7 +48,8 @@ pub fn run(args: Args) -> ExitCode {
         stop_after: None,
         progress: !args.quiet && std::io::stderr().is_terminal(),
     };
-    match train::train(&loaded, &opts) {
+    match train::train_on(&loaded, &opts, &comm) {
+        Ok(_) if !comm.is_root() => ExitCode::SUCCESS,
         Ok(s) => {
             use std::io::Write;
             let mut out = std::io::stdout().lock();
@@ -91,8 +81,24 @@ pub fn run(args: Args) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(e.exit_code())
+            let shared = matches!(e, train::TrainError::Ranks(_));
+            fail(&comm, &e.to_string(), e.exit_code(), shared)
         }
     }
+}
+
+/// The end of a run on an error. One process prints it. Of several ranks, an
+/// error they all share (`shared`: K > N, inputs that differ) is printed by
+/// rank 0 and every rank exits; any other error is printed with its rank and
+/// ends the whole job through `MPI_Abort`, so that no rank waits for this one
+/// in an exchange.
+fn fail(comm: &crate::comm::Comm, msg: &str, code: u8, shared: bool) -> ExitCode {
+    if comm.size() == 1 || shared {
+        if comm.is_root() {
+            eprintln!("error: {msg}");
+        }
+        return ExitCode::from(code);
+    }
+    eprintln!("error (rank {} of {}): {msg}", comm.rank(), comm.size());
+    comm.abort(i32::from(code))
 }

@@ -102,6 +102,8 @@ fn too_large(source: String) -> Checked {
         source,
         program: None,
         diagnostics: vec![d],
+        spec: None,
+        index: Default::default(),
     }
 }
 

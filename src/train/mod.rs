@@ -23,7 +23,7 @@ pub mod schedule;
 pub mod setup;
 
 pub use config::{load, parse, Loaded, Method, TrainConfig};
-pub use population::{train, Options, Summary};
+pub use population::{train, train_on, Options, Summary};
 pub use schedule::{gae, lambdas};
 
 /// Everything that stops a run; each knows its exit code.
@@ -46,6 +46,10 @@ pub enum TrainError {
     /// A loss became NaN or infinite.
     #[error("training diverged: {0}")]
     Diverged(String),
+    /// The ranks of a run across processes disagree, or cannot split the
+    /// population (every rank sees the same error).
+    #[error("{0}")]
+    Ranks(String),
     #[error("internal error: {0}")]
     Internal(String),
 }
@@ -55,7 +59,7 @@ impl TrainError {
     pub fn exit_code(&self) -> u8 {
         match self {
             TrainError::Config(e) => e.exit_code(),
-            TrainError::Io(_) | TrainError::Locked(_) => 2,
+            TrainError::Io(_) | TrainError::Locked(_) | TrainError::Ranks(_) => 2,
             _ => 1,
         }
     }

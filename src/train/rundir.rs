@@ -15,7 +15,7 @@
 //! not write) is [`prepare_fresh`] / [`prepare_resume`].
 
 use super::backbone::{Backbone, OptimizerState};
-use super::nets::{load_tensors, save_tensors};
+use super::nets::save_tensors;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, VecDeque};
@@ -75,23 +75,38 @@ pub fn state_path(dir: &Path) -> PathBuf {
 
 /// Saves every agent's tensors and then `state.json` (both atomically), and
 /// removes the previous tensors file.
-pub fn save_state(
+pub fn save_state(dir: &Path, agents: &[Box<dyn Backbone>], state: State) -> Result<(), String> {
+    let mut tensors: Vec<(String, Tensor)> = Vec::new();
+    for (j, a) in agents.iter().enumerate() {
+        tensors.extend(state_tensors(j, a.as_ref()));
+    }
+    save_state_tensors(dir, tensors, state)
+}
+
+/// Agent `j`'s tensors as the resume state names them: parameters
+/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`.
+pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Vec<(String, Tensor)> {
+    let mut out: Vec<(String, Tensor)> = agent
+        .parameters()
+        .into_iter()
+        .map(|(n, t)| (format!("a{j}.{n}"), t))
+        .collect();
+    for (n, t) in agent.optimizer_state().moments {
+        out.push((format!("a{j}.opt.{n}"), t));
+    }
+    out
+}
+
+/// [`save_state`] from tensors already named by [`state_tensors`] (rank 0
+/// of a run across ranks, which gathered them).
+pub fn save_state_tensors(
     dir: &Path,
-    agents: &[Box<dyn Backbone>],
+    tensors: Vec<(String, Tensor)>,
     mut state: State,
 ) -> Result<(), String> {
     let sdir = dir.join("state");
     std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
     let name = format!("state-{}.safetensors", state.iteration);
-    let mut tensors: Vec<(String, Tensor)> = Vec::new();
-    for (j, a) in agents.iter().enumerate() {
-        for (n, t) in a.parameters() {
-            tensors.push((format!("a{j}.{n}"), t));
-        }
-        for (n, t) in a.optimizer_state().moments {
-            tensors.push((format!("a{j}.opt.{n}"), t));
-        }
-    }
     let path = sdir.join(&name);
     save_tensors(&path, &tensors).map_err(|e| format!("{}: {e}", path.display()))?;
     let old = std::fs::read_to_string(state_path(dir))
@@ -109,6 +124,23 @@ pub fn save_state(
 
 /// Reads the resume point and restores every agent's tensors from it.
 pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State, String> {
+    let (state, bytes) = read_state(dir)?;
+    if state.agents.len() != agents.len() {
+        return Err(format!(
+            "{}: {} agents, the config has {}",
+            state_path(dir).display(),
+            state.agents.len(),
+            agents.len()
+        ));
+    }
+    let tp = dir.join("state").join(&state.tensors);
+    let map = tensors_from_bytes(&bytes).map_err(|e| format!("{}: {e}", tp.display()))?;
+    restore(&state, &map, agents, 0).map_err(|e| format!("{}: {e}", tp.display()))?;
+    Ok(state)
+}
+
+/// The resume point: `state.json` and the bytes of the tensors file it names.
+pub fn read_state(dir: &Path) -> Result<(State, Vec<u8>), String> {
     let p = state_path(dir);
     let text = std::fs::read_to_string(&p).map_err(|e| {
         format!(
@@ -127,26 +159,40 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
         };
         format!("{}: {e}{hint}", p.display())
     })?;
-    if state.agents.len() != agents.len() {
-        return Err(format!(
-            "{}: {} agents, the config has {}",
-            p.display(),
-            state.agents.len(),
-            agents.len()
-        ));
-    }
     let tp = dir.join("state").join(&state.tensors);
-    let map = load_tensors(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
-    for (j, (a, s)) in agents.iter_mut().zip(&state.agents).enumerate() {
-        let (params, opt) = agent_tensors(&map, j, s);
+    let bytes = std::fs::read(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
+    Ok((state, bytes))
+}
+
+/// A resume state's tensors file, read from its bytes.
+pub fn tensors_from_bytes(bytes: &[u8]) -> Result<HashMap<String, Tensor>, String> {
+    candle_core::safetensors::load_buffer(bytes, &candle_core::Device::Cpu)
+        .map_err(|e| e.to_string())
+}
+
+/// Restores agents `first`, `first + 1`, … (`agents`) from a resume state's
+/// tensors `map`.
+pub fn restore(
+    state: &State,
+    map: &HashMap<String, Tensor>,
+    agents: &mut [Box<dyn Backbone>],
+    first: usize,
+) -> Result<(), String> {
+    for (i, a) in agents.iter_mut().enumerate() {
+        let j = first + i;
+        let s = state
+            .agents
+            .get(j)
+            .ok_or_else(|| format!("agent {j} is not in the resume state"))?;
+        let (params, opt) = agent_tensors(map, j, s);
         a.load(&params, Some(&opt))
-            .map_err(|e| format!("{}: agent {j}: {e}", tp.display()))?;
+            .map_err(|e| format!("agent {j}: {e}"))?;
         for (name, v) in &s.hyper {
             a.set_hyper(name, *v)
-                .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
+                .map_err(|e| format!("agent {j}: {e}"))?;
         }
     }
-    Ok(state)
+    Ok(())
 }
 
 /// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,

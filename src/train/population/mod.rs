@@ -4,11 +4,14 @@
 //! agent owns its envs and seeded RNG streams, so results do not depend on
 //! scheduling), then the population steps — monitor, λ and the diversity
 //! signal for the next round, PBT, metrics, the archive and the resume
-//! state — run in agent order.
+//! state — run in agent order. Across MPI ranks (`train_on`, `ranks`) each
+//! rank plays its block of agents and the population steps run on every
+//! rank from the same all-gathered numbers; rank 0 writes the run directory.
 
 mod evaluate;
 mod monitor;
 mod pbt;
+mod ranks;
 
 pub use evaluate::{evaluate_agent, EvalPlan};
 pub use monitor::Monitor;
@@ -16,14 +19,15 @@ pub use monitor::Monitor;
 use super::backbone::{self, Actor, Backbone, DiversitySignal, Guide, Losses, Round};
 use super::config::{Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Timing};
-use super::rundir::Prepared;
 use super::rundir::{self, AgentState, State};
 use super::schedule::lambdas;
 use super::setup::{open_run_dir, Setup};
 use super::TrainError;
+use crate::comm::Comm;
 use crate::diversity::Matrix;
 use crate::score::{ArchiveWriter, Record};
 use crate::seeded::{rng_for, splitmix};
+use ranks::{Ranks, RoundRow};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -62,12 +66,34 @@ fn internal(e: impl std::fmt::Display) -> TrainError {
     TrainError::Internal(e.to_string())
 }
 
-/// Runs (or resumes) a training run; see the module docs.
+/// Runs (or resumes) a training run in this process; see the module docs.
 pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
+    train_on(loaded, opts, &Comm::single())
+}
+
+/// Runs (or resumes) a training run as one of `comm`'s ranks (`mpirun -n K
+/// qsd train`; docs/scale.md): this rank plays its block of agents and rank
+/// 0 writes the run directory. With several ranks, an error on one rank must
+/// end the job (`Comm::abort`, as `qsd train` does): the others would wait
+/// for it in the next exchange.
+pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary, TrainError> {
+    let ranks = Ranks::new(comm, loaded.config.population.0)?;
     let setup = Setup::prepare(loaded)?;
-    // Held (with its lock) until the run ends.
-    let dir = open_run_dir(loaded, &setup.spec, opts.resume.as_deref(), opts.overwrite)?;
-    let mut pop = Population::new(loaded, &setup, &dir)?;
+    ranks.check_inputs(loaded.src.as_bytes(), &setup.spec.bytes)?;
+    // Rank 0 alone opens the run directory, and holds it (with its lock)
+    // until the run ends.
+    let dir = match ranks.is_root() {
+        true => Some(open_run_dir(
+            loaded,
+            &setup.spec,
+            opts.resume.as_deref(),
+            opts.overwrite,
+        )?),
+        false => None,
+    };
+    let (path, resumed) =
+        ranks.share_run_dir(dir.as_ref().map(|d| (d.dir.as_path(), d.resume_point)))?;
+    let mut pop = Population::new(loaded, &setup, &path, resumed, &ranks)?;
     pop.run(opts)
 }
 
@@ -76,13 +102,17 @@ struct Population<'a> {
     cfg: &'a TrainConfig,
     setup: &'a Setup<'a>,
     run_dir: PathBuf,
+    /// This rank's agents (`ranks.mine`), their envs and evaluation envs.
     agents: Vec<Box<dyn Backbone>>,
     envs: Vec<Envs>,
     eval_envs: Vec<Box<dyn crate::env::Env>>,
+    /// Every agent's, on every rank.
     monitor: Monitor,
     state: State,
-    archive: ArchiveWriter,
-    metrics: std::fs::File,
+    ranks: &'a Ranks<'a>,
+    /// Rank 0's writers.
+    archive: Option<ArchiveWriter>,
+    metrics: Option<std::fs::File>,
     metrics_path: PathBuf,
     pool: rayon::ThreadPool,
     /// Env steps per agent per round.
@@ -107,12 +137,17 @@ impl<'a> Population<'a> {
     fn new(
         loaded: &'a Loaded,
         setup: &'a Setup<'a>,
-        dir: &Prepared,
+        path: &Path,
+        resumed: bool,
+        ranks: &'a Ranks<'a>,
     ) -> Result<Population<'a>, TrainError> {
         let cfg = &loaded.config;
         let n = cfg.population.0;
         let e = cfg.env.num_envs.0;
-        let agents = (0..n)
+        let root = ranks.is_root();
+        let agents = ranks
+            .mine
+            .clone()
             .map(|j| {
                 backbone::build(
                     cfg,
@@ -133,24 +168,36 @@ impl<'a> Population<'a> {
         };
         let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
-        let archive_path = dir.dir.join("archive.jsonl");
-        let metrics_path = dir.dir.join("metrics.jsonl");
-        if dir.resume_point {
-            pop_state = rundir::load_state(&dir.dir, &mut agents).map_err(TrainError::Io)?;
+        let archive_path = path.join("archive.jsonl");
+        let metrics_path = path.join("metrics.jsonl");
+        if resumed {
+            pop_state = ranks.resume(path, &mut agents)?;
             for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
                 *w = s.window.clone();
             }
-            rundir::truncate_jsonl(&archive_path, pop_state.steps).map_err(TrainError::Io)?;
-            rundir::truncate_jsonl(&metrics_path, pop_state.steps).map_err(TrainError::Io)?;
+            if root {
+                rundir::truncate_jsonl(&archive_path, pop_state.steps).map_err(TrainError::Io)?;
+                rundir::truncate_jsonl(&metrics_path, pop_state.steps).map_err(TrainError::Io)?;
+            }
         }
-        let archive = ArchiveWriter::open(&archive_path, &setup.bd_names)
-            .map_err(|x| TrainError::Io(x.to_string()))?;
-        let metrics = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&metrics_path)
-            .map_err(|x| TrainError::Io(format!("{}: {x}", metrics_path.display())))?;
-        let (envs, eval_envs) = Self::make_envs(cfg, setup, pop_state.iteration)?;
+        let (archive, metrics) = match root {
+            true => (
+                Some(
+                    ArchiveWriter::open(&archive_path, &setup.bd_names)
+                        .map_err(|x| TrainError::Io(x.to_string()))?,
+                ),
+                Some(
+                    std::fs::OpenOptions::new()
+                        .create(true)
+                        .append(true)
+                        .open(&metrics_path)
+                        .map_err(|x| TrainError::Io(format!("{}: {x}", metrics_path.display())))?,
+                ),
+            ),
+            false => (None, None),
+        };
+        let (envs, eval_envs) =
+            Self::make_envs(cfg, setup, ranks.mine.clone(), pop_state.iteration)?;
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(cfg.threads)
             .build()
@@ -159,12 +206,13 @@ impl<'a> Population<'a> {
         Ok(Population {
             cfg,
             setup,
-            run_dir: dir.dir.clone(),
+            run_dir: path.to_path_buf(),
             agents,
             envs,
             eval_envs,
             monitor,
             state: pop_state,
+            ranks,
             archive,
             metrics,
             metrics_path,
@@ -179,12 +227,13 @@ impl<'a> Population<'a> {
     fn make_envs(
         cfg: &TrainConfig,
         setup: &Setup,
+        agents: std::ops::Range<usize>,
         epoch: u64,
     ) -> Result<(Vec<Envs>, Vec<Box<dyn crate::env::Env>>), TrainError> {
         let e = cfg.env.num_envs.0;
         let mut envs = Vec::new();
         let mut eval_envs = Vec::new();
-        for j in 0..cfg.population.0 {
+        for j in agents {
             let group = (0..e)
                 .map(|_| setup.make_env())
                 .collect::<Result<Vec<_>, _>>()?;
@@ -199,13 +248,16 @@ impl<'a> Population<'a> {
 
     fn run(&mut self, opts: &Options) -> Result<Summary, TrainError> {
         let total = self.cfg.total_steps.0 as u64;
-        let bar = progress_bar(opts.progress, total);
+        let bar = progress_bar(opts.progress && self.ranks.is_root(), total);
         bar.set_position(self.state.steps.min(total));
         let started = Instant::now();
         let mut updates = 0u64;
         let mut last_div = None;
-        let mut records = archive_len(&self.run_dir.join("archive.jsonl"));
-        let n = self.agents.len() as u64;
+        let mut records = match self.ranks.is_root() {
+            true => archive_len(&self.run_dir.join("archive.jsonl")),
+            false => 0,
+        };
+        let n = self.ranks.n() as u64;
         while self.state.steps < total {
             if opts.stop_after.is_some_and(|k| updates >= k) {
                 break;
@@ -220,7 +272,7 @@ impl<'a> Population<'a> {
             updates += 1;
             let exploits = self.pbt_step()?;
             let secs = round.elapsed().as_secs_f64();
-            self.write_metrics(&plan, &losses, &exploits, &timing, secs)?;
+            self.write_metrics(&plan, losses.as_deref(), &exploits, &timing, secs)?;
             if self.state.steps >= self.state.next_archive || self.state.steps >= total {
                 records += self.archive_point()?;
             }
@@ -250,7 +302,7 @@ impl<'a> Population<'a> {
     /// this round's updates (taken only when someone is guided).
     fn plan_round(&self) -> Result<RoundPlan, TrainError> {
         let cfg = self.cfg;
-        let n = self.agents.len();
+        let n = self.ranks.n();
         let returns = self.monitor.returns();
         let lam = match cfg.method {
             Method::QsdPbt => lambdas(
@@ -286,12 +338,15 @@ impl<'a> Population<'a> {
         let coefs = cfg.guidance.coefficients(&returns);
         let best = (0..n).max_by(|&a, &b| returns[a].total_cmp(&returns[b]).then(b.cmp(&a)));
         let guide = match best {
-            Some(b) if coefs.iter().any(|&c| c > 0.0) => Some((
-                b,
-                self.agents[b]
-                    .snapshot()
-                    .map_err(|x| internal(format!("guidance: {x}")))?,
-            )),
+            Some(b) if coefs.iter().any(|&c| c > 0.0) => {
+                let shell = || {
+                    let rng = &mut rng_for(cfg.seed, &[6, self.ranks.comm.rank() as u64]);
+                    backbone::build(cfg, self.setup.dims.clone(), cfg.env.num_envs.0, rng)
+                };
+                self.ranks
+                    .guide(b, &coefs, &self.agents, shell)?
+                    .map(|g| (b, g))
+            }
             _ => None,
         };
         Ok(RoundPlan {
@@ -310,6 +365,7 @@ impl<'a> Population<'a> {
     ) -> Result<Vec<Result<Played, ActorError>>, TrainError> {
         let (seed, iter) = (self.cfg.seed, self.state.iteration);
         let layout = &self.setup.layout;
+        let first = self.ranks.mine.start;
         let agents = &mut self.agents;
         let envs = &mut self.envs;
         Ok(self.pool.install(|| {
@@ -317,7 +373,8 @@ impl<'a> Population<'a> {
                 .par_iter_mut()
                 .zip(envs.par_iter_mut())
                 .enumerate()
-                .map(|(j, (agent, envs))| {
+                .map(|(i, (agent, envs))| {
+                    let j = first + i;
                     let guide = match &plan.guide {
                         Some((b, src)) if *b != j && plan.coefs[j] > 0.0 => Some(Guide {
                             coef: plan.coefs[j],
@@ -337,14 +394,17 @@ impl<'a> Population<'a> {
     }
 
     /// The agents' results in agent order: errors and non-finite losses stop
-    /// the run; episodes go to the monitor.
+    /// the run; every agent's episodes (all-gathered) go to the monitor, and
+    /// the losses to rank 0 (`None` elsewhere).
     fn take_results(
         &mut self,
         played: Vec<Result<Played, ActorError>>,
-    ) -> Result<(Vec<Losses>, Timing), TrainError> {
+    ) -> Result<(Option<Vec<Losses>>, Timing), TrainError> {
         let mut losses = Vec::with_capacity(played.len());
-        let mut timing = Timing::default();
-        for (j, r) in played.into_iter().enumerate() {
+        let mut rows = Vec::with_capacity(played.len());
+        let first = self.ranks.mine.start;
+        for (i, r) in played.into_iter().enumerate() {
+            let j = first + i;
             let (ls, eps, tm) = r.map_err(|x| self.setup.actor_error(x))?;
             if !ls.all_finite() {
                 let list: Vec<String> = ls.0.iter().map(|(k, v)| format!("{k} {v}")).collect();
@@ -352,14 +412,21 @@ impl<'a> Population<'a> {
                     "agent {j}'s losses are not finite at update {} ({}); {} and start a new run",
                     self.state.iteration + 1,
                     list.join(", "),
-                    self.agents[j].divergence_hint()
+                    self.agents[i].divergence_hint()
                 )));
             }
-            self.monitor.push(j, &eps);
             losses.push(ls);
-            timing.add(&tm);
+            rows.push(RoundRow {
+                episodes: eps,
+                timing: tm,
+            });
         }
-        Ok((losses, timing))
+        let mut timing = Timing::default();
+        for (j, row) in self.ranks.all_gather_round(&rows)?.iter().enumerate() {
+            self.monitor.push(j, &row.episodes);
+            timing.add(&row.timing);
+        }
+        Ok((self.ranks.gather_losses(&losses)?, timing))
     }
 
     /// PBT's truncation selection when it is due (`method: pbt`).
@@ -371,19 +438,33 @@ impl<'a> Population<'a> {
         while s.next_exploit <= s.steps {
             s.next_exploit += self.cfg.pbt.interval.0 as u64;
         }
-        pbt::exploit(&mut self.agents, &mut self.monitor, self.cfg, s.iteration).map_err(internal)
+        let iteration = s.iteration;
+        pbt::exploit(
+            &mut self.agents,
+            self.ranks,
+            &mut self.monitor,
+            self.cfg,
+            iteration,
+        )
+        .map_err(internal)
     }
 
+    /// Rank 0's line of `metrics.jsonl` (with several ranks, `comm`: this
+    /// rank's bytes and seconds in exchanges since the last line).
     fn write_metrics(
         &mut self,
         plan: &RoundPlan,
-        losses: &[Losses],
+        losses: Option<&[Losses]>,
         exploits: &[(usize, usize)],
         timing: &Timing,
         secs: f64,
     ) -> Result<(), TrainError> {
-        let n = self.agents.len() as u64;
-        let line = serde_json::json!({
+        let comm = self.ranks.exchanged_since_last();
+        let (Some(out), Some(losses)) = (self.metrics.as_mut(), losses) else {
+            return Ok(());
+        };
+        let n = self.ranks.n() as u64;
+        let mut line = serde_json::json!({
             "step": self.state.steps,
             "update": self.state.iteration,
             "R": self.monitor.returns(),
@@ -396,7 +477,10 @@ impl<'a> Population<'a> {
                         "encoder": timing.encoder, "learn": timing.learn},
             "env_steps_per_s": (self.per_round * n) as f64 / secs.max(1e-9),
         });
-        writeln!(self.metrics, "{line}")
+        if self.ranks.split.ranks() > 1 {
+            line["comm"] = serde_json::json!({"bytes": comm.0, "seconds": comm.1});
+        }
+        writeln!(out, "{line}")
             .map_err(|x| TrainError::Io(format!("{}: {x}", self.metrics_path.display())))
     }
 
@@ -409,13 +493,22 @@ impl<'a> Population<'a> {
             s.next_archive += every;
         }
         let step = s.steps;
-        let evals = self.evaluate_all(step);
-        for (j, r) in evals.into_iter().enumerate() {
-            let (quality, bd) = r.map_err(|x| self.setup.actor_error(x))?;
+        let mut local = Vec::with_capacity(self.agents.len());
+        for r in self.evaluate_all(step) {
+            local.push(r.map_err(|x| self.setup.actor_error(x))?);
+        }
+        let evals = self.ranks.all_gather_evals(&local)?;
+        let Some(all) = self.ranks.gather_agents(&self.agents)? else {
+            return Ok(0);
+        };
+        let (Some(archive), Some(metrics)) = (self.archive.as_mut(), self.metrics.as_mut()) else {
+            return Err(internal("rank 0 has no run directory writers"));
+        };
+        for (j, (quality, bd)) in evals.into_iter().enumerate() {
             let ck = format!("ckpt/a{j}_s{step}.safetensors");
-            rundir::save_checkpoint(&self.run_dir.join(&ck), &self.agents[j].parameters())
+            rundir::save_checkpoint(&self.run_dir.join(&ck), &all.parameters(j))
                 .map_err(TrainError::Io)?;
-            self.archive
+            archive
                 .append(&Record {
                     agent: j as u64,
                     step,
@@ -425,21 +518,23 @@ impl<'a> Population<'a> {
                 })
                 .map_err(|x| TrainError::Io(x.to_string()))?;
         }
-        self.archive
-            .sync()
-            .map_err(|x| TrainError::Io(x.to_string()))?;
-        self.metrics
+        archive.sync().map_err(|x| TrainError::Io(x.to_string()))?;
+        metrics
             .sync_data()
             .map_err(|x| TrainError::Io(format!("{}: {x}", self.metrics_path.display())))?;
-        self.state.agents = self
+        self.state.agents = all
             .agents
-            .iter()
+            .into_iter()
             .zip(&self.monitor.windows)
-            .map(|(a, w)| AgentState::of(a.as_ref(), w.clone()))
+            .map(|(a, w)| AgentState {
+                window: w.clone(),
+                ..a
+            })
             .collect();
-        rundir::save_state(&self.run_dir, &self.agents, self.state.clone())
+        let tensors: Vec<_> = all.tensors.into_iter().collect();
+        rundir::save_state_tensors(&self.run_dir, tensors, self.state.clone())
             .map_err(TrainError::Io)?;
-        Ok(self.agents.len())
+        Ok(self.ranks.n())
     }
 
     /// Every agent's archive evaluation at `step` (in parallel).
@@ -448,12 +543,14 @@ impl<'a> Population<'a> {
         let setup = self.setup;
         let actors: Vec<&dyn Actor> = self.agents.iter().map(|a| a.actor()).collect();
         let eval_envs = &mut self.eval_envs;
+        let first = self.ranks.mine.start;
         self.pool.install(|| {
             actors
                 .par_iter()
                 .zip(eval_envs.par_iter_mut())
                 .enumerate()
-                .map(|(j, (actor, env))| {
+                .map(|(i, (actor, env))| {
+                    let j = first + i;
                     let mut rng = rng_for(cfg.seed, &[3, j as u64, step]);
                     let seed = splitmix(cfg.seed ^ 0xE7A1 ^ (j as u64) << 32 ^ step);
                     evaluate_agent(

@@ -1,0 +1,462 @@
+//! The population across processes (`crate::comm`; `mpirun -n K qsd train`,
+//! docs/scale.md): which agents this rank plays, and the exchanges that cross
+//! agents. Each population-level signal is one collective whose rows are in
+//! agent order, so every rank holds the same monitor, computes the same Div,
+//! ∂f/∂B̂ and λ_j, draws the same PBT pairs, and the run directory that rank 0
+//! writes does not depend on K. On one process every exchange is the identity.
+
+use super::TrainError;
+use crate::comm::{tensors, Comm, CommError, Split};
+use crate::train::backbone::{Actor, Backbone, Losses, OptimizerState};
+use crate::train::experience::{Episode, Timing};
+use crate::train::rundir::{self, AgentState, State};
+use candle_core::Tensor;
+use std::cell::Cell;
+use std::collections::{BTreeMap, HashMap};
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// This rank's place in the population.
+pub struct Ranks<'c> {
+    pub comm: &'c Comm,
+    pub split: Split,
+    /// The agents this rank steps and updates.
+    pub mine: Range<usize>,
+    /// A spare backbone that holds another rank's best agent for guidance.
+    shell: std::cell::RefCell<Option<Box<dyn Backbone>>>,
+    /// (bytes, seconds) in exchanges at the last metrics line.
+    reported: Cell<(u64, f64)>,
+}
+
+/// Errors every rank sees alike (K > N, different inputs) are `Ranks`;
+/// a failed exchange is internal.
+fn comm_error(e: CommError) -> TrainError {
+    match e {
+        CommError::Mpi(m) => TrainError::Internal(format!("MPI: {m}")),
+        e => TrainError::Ranks(e.to_string()),
+    }
+}
+
+fn json_error(e: serde_json::Error) -> TrainError {
+    TrainError::Internal(format!("a message between ranks: {e}"))
+}
+
+/// What one agent's round gave, as the other ranks need it.
+pub struct RoundRow {
+    pub episodes: Vec<Episode>,
+    pub timing: Timing,
+}
+
+impl<'c> Ranks<'c> {
+    /// `n` agents over `comm`'s ranks; K > N is an error before training.
+    pub fn new(comm: &'c Comm, n: usize) -> Result<Ranks<'c>, TrainError> {
+        let split = Split::new(n, comm.size()).map_err(comm_error)?;
+        let mine = split.agents(comm.rank());
+        Ok(Ranks {
+            comm,
+            split,
+            mine,
+            shell: Default::default(),
+            reported: Cell::new((0, 0.0)),
+        })
+    }
+
+    /// Rank 0's run directory (and whether it resumes) on every rank; also
+    /// the point where the others wait until rank 0 has opened it.
+    pub fn share_run_dir(&self, dir: Option<(&Path, bool)>) -> Result<(PathBuf, bool), TrainError> {
+        let msg = dir.map_or(
+            serde_json::Value::Null,
+            |(p, r)| serde_json::json!({"path": p.to_string_lossy(), "resumed": r}),
+        );
+        let got = self
+            .comm
+            .broadcast_bytes(0, msg.to_string().into_bytes())
+            .map_err(comm_error)?;
+        let v: serde_json::Value = serde_json::from_slice(&got).map_err(json_error)?;
+        match (v["path"].as_str(), v["resumed"].as_bool()) {
+            (Some(p), Some(r)) => Ok((PathBuf::from(p), r)),
+            _ => Err(TrainError::Internal("rank 0 sent no run directory".into())),
+        }
+    }
+
+    /// The resume point, read by rank 0 and broadcast; each rank restores its
+    /// own agents (`local`) from it.
+    pub fn resume(&self, dir: &Path, local: &mut [Box<dyn Backbone>]) -> Result<State, TrainError> {
+        let (json, bytes) = match self.is_root() {
+            true => {
+                let (state, bytes) = rundir::read_state(dir).map_err(TrainError::Io)?;
+                (serde_json::to_vec(&state).map_err(json_error)?, bytes)
+            }
+            false => (Vec::new(), Vec::new()),
+        };
+        let json = self.comm.broadcast_bytes(0, json).map_err(comm_error)?;
+        let bytes = self.comm.broadcast_bytes(0, bytes).map_err(comm_error)?;
+        let state: State = serde_json::from_slice(&json).map_err(json_error)?;
+        let file = dir.join("state").join(&state.tensors);
+        let at = |e: String| TrainError::Io(format!("{}: {e}", file.display()));
+        if state.agents.len() != self.n() {
+            return Err(at(format!(
+                "{} agents, the config has {}",
+                state.agents.len(),
+                self.n()
+            )));
+        }
+        let map = rundir::tensors_from_bytes(&bytes).map_err(at)?;
+        rundir::restore(&state, &map, local, self.mine.start).map_err(at)?;
+        Ok(state)
+    }
+
+    /// (bytes, seconds) this rank spent in exchanges since the last call.
+    pub fn exchanged_since_last(&self) -> (u64, f64) {
+        let now = (
+            self.comm.bytes_exchanged(),
+            self.comm.time_in_exchanges().as_secs_f64(),
+        );
+        let before = self.reported.replace(now);
+        (now.0 - before.0, now.1 - before.1)
+    }
+
+    /// Guidance's frozen copy of the best agent `b`, on the ranks that guide
+    /// an agent with it (`coefs[j] > 0`, j ≠ b): a snapshot on `b`'s rank, a
+    /// broadcast of its parameters into a spare backbone (`shell` builds
+    /// one, once) elsewhere — only when some other rank needs it.
+    pub fn guide(
+        &self,
+        b: usize,
+        coefs: &[f64],
+        local: &[Box<dyn Backbone>],
+        shell: impl FnOnce() -> crate::train::nets::Result<Box<dyn Backbone>>,
+    ) -> Result<Option<Box<dyn Actor>>, TrainError> {
+        let err = |e: String| TrainError::Internal(format!("guidance: {e}"));
+        let owner = self.split.owner(b);
+        let wants = |r: usize| self.split.agents(r).any(|j| j != b && coefs[j] > 0.0);
+        let here = wants(self.comm.rank());
+        let elsewhere = (0..self.split.ranks()).any(|r| r != owner && wants(r));
+        let mine = self.owns(b);
+        let snapshot = match mine && here {
+            true => Some(
+                local[b - self.mine.start]
+                    .snapshot()
+                    .map_err(|e| err(e.to_string()))?,
+            ),
+            false => None,
+        };
+        if !elsewhere {
+            return Ok(snapshot);
+        }
+        let bytes = match mine {
+            true => tensors::to_bytes(&local[b - self.mine.start].parameters(), "").map_err(err)?,
+            false => Vec::new(),
+        };
+        let got = self
+            .comm
+            .broadcast_bytes(owner, bytes)
+            .map_err(comm_error)?;
+        if mine || !here {
+            return Ok(snapshot);
+        }
+        let (params, _) = tensors::from_bytes(&got).map_err(err)?;
+        let mut slot = self.shell.borrow_mut();
+        if slot.is_none() {
+            *slot = Some(shell().map_err(|e| err(e.to_string()))?);
+        }
+        let spare = slot
+            .as_mut()
+            .ok_or_else(|| err("no spare backbone".into()))?;
+        spare.load(&params, None).map_err(err)?;
+        Ok(Some(spare.snapshot().map_err(|e| err(e.to_string()))?))
+    }
+
+    pub fn is_root(&self) -> bool {
+        self.comm.is_root()
+    }
+
+    pub fn n(&self) -> usize {
+        self.split.n()
+    }
+
+    /// Whether agent `j` is stepped here.
+    pub fn owns(&self, j: usize) -> bool {
+        self.mine.contains(&j)
+    }
+
+    /// The start-up check: every rank read the same config and spec.
+    pub fn check_inputs(&self, config: &[u8], spec: &[u8]) -> Result<(), TrainError> {
+        self.comm.check_same("config", config).map_err(comm_error)?;
+        self.comm.check_same("BD spec", spec).map_err(comm_error)
+    }
+
+    /// Every agent's episodes and time split on every rank, in agent order
+    /// (one all-gather): row = [env, inference, encoder, learn, episodes,
+    /// then per episode its return, its BD's length and its entries].
+    pub fn all_gather_round(&self, local: &[RoundRow]) -> Result<Vec<RoundRow>, TrainError> {
+        let rows: Vec<Vec<f64>> = local
+            .iter()
+            .map(|r| {
+                let t = &r.timing;
+                let mut row = vec![t.env, t.inference, t.encoder, t.learn];
+                row.push(r.episodes.len() as f64);
+                for e in &r.episodes {
+                    row.push(e.ret);
+                    row.push(e.bd.len() as f64);
+                    row.extend(&e.bd);
+                }
+                row
+            })
+            .collect();
+        let all = self
+            .comm
+            .all_gather_rows(&self.split, &rows)
+            .map_err(comm_error)?;
+        all.into_iter()
+            .map(|row| {
+                let bad = || TrainError::Internal("a gathered round row is torn".into());
+                let head = row.get(..5).ok_or_else(bad)?;
+                let timing = Timing {
+                    env: head[0],
+                    inference: head[1],
+                    encoder: head[2],
+                    learn: head[3],
+                };
+                let count = head[4] as usize;
+                let mut body = &row[5..];
+                let mut episodes = Vec::with_capacity(count);
+                for _ in 0..count {
+                    let (&ret, rest) = body.split_first().ok_or_else(bad)?;
+                    let (&len, rest) = rest.split_first().ok_or_else(bad)?;
+                    let bd = rest.get(..len as usize).ok_or_else(bad)?;
+                    episodes.push(Episode {
+                        ret,
+                        bd: bd.to_vec(),
+                    });
+                    body = &rest[len as usize..];
+                }
+                if !body.is_empty() {
+                    return Err(bad());
+                }
+                Ok(RoundRow { episodes, timing })
+            })
+            .collect()
+    }
+
+    /// Every agent's losses on rank 0 (`metrics.jsonl`), in agent order;
+    /// `None` on the other ranks.
+    pub fn gather_losses(&self, local: &[Losses]) -> Result<Option<Vec<Losses>>, TrainError> {
+        let pairs: Vec<Vec<(&str, f64)>> = local.iter().map(|l| l.0.clone()).collect();
+        let bytes = serde_json::to_vec(&pairs).map_err(json_error)?;
+        let Some(parts) = self.comm.gather_bytes(bytes).map_err(comm_error)? else {
+            return Ok(None);
+        };
+        let mut all = Vec::with_capacity(self.n());
+        for p in parts {
+            let rows: Vec<Vec<(String, f64)>> = serde_json::from_slice(&p).map_err(json_error)?;
+            all.extend(
+                rows.into_iter()
+                    .map(|r| Losses(r.into_iter().map(|(k, v)| (intern(&k), v)).collect())),
+            );
+        }
+        Ok(Some(all))
+    }
+
+    /// Every agent's archive evaluation (quality, BD) on every rank.
+    pub fn all_gather_evals(
+        &self,
+        local: &[(f64, Vec<f64>)],
+    ) -> Result<Vec<(f64, Vec<f64>)>, TrainError> {
+        let rows: Vec<Vec<f64>> = local
+            .iter()
+            .map(|(q, bd)| std::iter::once(*q).chain(bd.iter().copied()).collect())
+            .collect();
+        let all = self
+            .comm
+            .all_gather_rows(&self.split, &rows)
+            .map_err(comm_error)?;
+        Ok(all.into_iter().map(|r| (r[0], r[1..].to_vec())).collect())
+    }
+
+    /// Every agent's tensors and scalars on rank 0 (checkpoints and the
+    /// resume state), named as in the resume state (`aJ.NAME`, `aJ.opt.NAME`);
+    /// `None` on the other ranks. `local` are this rank's agents.
+    pub fn gather_agents(
+        &self,
+        local: &[Box<dyn Backbone>],
+    ) -> Result<Option<Gathered>, TrainError> {
+        let mut named = Vec::new();
+        let mut scalars = Vec::new();
+        for (a, j) in local.iter().zip(self.mine.clone()) {
+            named.extend(rundir::state_tensors(j, a.as_ref()));
+            scalars.push(AgentState::of(a.as_ref(), Default::default()));
+        }
+        let note = serde_json::to_string(&scalars).map_err(json_error)?;
+        let bytes = tensors::to_bytes(&named, &note).map_err(TrainError::Internal)?;
+        let Some(parts) = self.comm.gather_bytes(bytes).map_err(comm_error)? else {
+            return Ok(None);
+        };
+        let mut out = Gathered::default();
+        for p in parts {
+            let (map, note) = tensors::from_bytes(&p).map_err(TrainError::Internal)?;
+            let s: Vec<AgentState> = serde_json::from_str(&note).map_err(json_error)?;
+            out.tensors.extend(map);
+            out.agents.extend(s);
+        }
+        Ok(Some(out))
+    }
+
+    /// PBT's copy of agent `top` into agent `bottom` (parameters, optimizer
+    /// state, hyperparameters times `factors`, in `names` order): in place when
+    /// one rank owns both, else one message from `top`'s rank to `bottom`'s.
+    pub fn copy_agent(
+        &self,
+        local: &mut [Box<dyn Backbone>],
+        top: usize,
+        bottom: usize,
+        factors: &[(&'static str, f64)],
+    ) -> Result<(), String> {
+        let (from, to) = (self.split.owner(top), self.split.owner(bottom));
+        let me = self.comm.rank();
+        if me != from && me != to {
+            return Ok(());
+        }
+        let at = |j: usize| j - self.mine.start;
+        let source = if me == from {
+            let a = local[at(top)].as_ref();
+            Some(Source::of(a))
+        } else {
+            None
+        };
+        let source = if from == to {
+            source
+        } else {
+            let bytes = source.map(|s| s.to_bytes()).transpose()?;
+            self.comm
+                .transfer_bytes(from, to, bytes)
+                .map_err(|e| e.to_string())?
+                .map(|b| Source::from_bytes(&b))
+                .transpose()?
+        };
+        let Some(src) = source.filter(|_| me == to) else {
+            return Ok(());
+        };
+        let b = &mut local[at(bottom)];
+        b.load(&src.params, Some(&src.opt))
+            .map_err(|e| format!("PBT: agent {bottom} from agent {top}: {e}"))?;
+        for (name, f) in factors {
+            let v = src
+                .hyper
+                .get(*name)
+                .ok_or_else(|| format!("PBT: agent {top} has no `{name}`"))?;
+            b.set_hyper(name, v * f)?;
+        }
+        Ok(())
+    }
+}
+
+/// Every agent's state gathered on rank 0.
+#[derive(Default)]
+pub struct Gathered {
+    /// By resume-state name (`aJ.NAME`, `aJ.opt.NAME`).
+    pub tensors: HashMap<String, Tensor>,
+    /// In agent order (windows empty: the monitor has them).
+    pub agents: Vec<AgentState>,
+}
+
+impl Gathered {
+    /// Agent `j`'s parameters, named as in its checkpoint.
+    pub fn parameters(&self, j: usize) -> Vec<(String, Tensor)> {
+        let prefix = format!("a{j}.");
+        let mut out: Vec<(String, Tensor)> = self
+            .tensors
+            .iter()
+            .filter_map(|(k, t)| {
+                let name = k.strip_prefix(&prefix)?;
+                (!name.starts_with("opt.")).then(|| (name.to_string(), t.clone()))
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+}
+
+/// What PBT copies from a top agent.
+struct Source {
+    params: HashMap<String, Tensor>,
+    opt: OptimizerState,
+    hyper: BTreeMap<String, f64>,
+}
+
+impl Source {
+    fn of(a: &dyn Backbone) -> Source {
+        Source {
+            params: a.parameters().into_iter().collect(),
+            opt: a.optimizer_state(),
+            hyper: a
+                .hyper()
+                .into_iter()
+                .map(|(k, v)| (k.to_string(), v))
+                .collect(),
+        }
+    }
+
+    /// Parameters as `p.NAME`, moments as `m.NAME`; steps and hyperparameters
+    /// in the note.
+    fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let mut named: Vec<(String, Tensor)> = self
+            .params
+            .iter()
+            .map(|(k, t)| (format!("p.{k}"), t.clone()))
+            .collect();
+        named.extend(
+            self.opt
+                .moments
+                .iter()
+                .map(|(k, t)| (format!("m.{k}"), t.clone())),
+        );
+        let note = serde_json::json!({"steps": self.opt.steps, "hyper": self.hyper});
+        tensors::to_bytes(&named, &note.to_string())
+    }
+
+    fn from_bytes(bytes: &[u8]) -> Result<Source, String> {
+        let (map, note) = tensors::from_bytes(bytes)?;
+        #[derive(serde::Deserialize)]
+        struct Note {
+            steps: Vec<(String, u64)>,
+            hyper: BTreeMap<String, f64>,
+        }
+        let note: Note = serde_json::from_str(&note).map_err(|e| format!("PBT message: {e}"))?;
+        let mut params = HashMap::new();
+        let mut moments = Vec::new();
+        for (k, t) in map {
+            if let Some(p) = k.strip_prefix("p.") {
+                params.insert(p.to_string(), t);
+            } else if let Some(m) = k.strip_prefix("m.") {
+                moments.push((m.to_string(), t));
+            }
+        }
+        moments.sort_by(|a, b| a.0.cmp(&b.0));
+        Ok(Source {
+            params,
+            opt: OptimizerState {
+                steps: note.steps,
+                moments,
+            },
+            hyper: note.hyper,
+        })
+    }
+}
+
+/// A loss name as the `'static` str `Losses` holds: the few distinct names
+/// that arrive from other ranks are leaked once each.
+fn intern(name: &str) -> &'static str {
+    use std::sync::{Mutex, OnceLock};
+    static NAMES: OnceLock<Mutex<std::collections::HashSet<&'static str>>> = OnceLock::new();
+    let mut set = NAMES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(s) = set.get(name) {
+        return s;
+    }
+    let s: &'static str = Box::leak(name.to_string().into_boxed_str());
+    set.insert(s);
+    s
+}
