@@ -15,7 +15,7 @@
 //! not write) is [`prepare_fresh`] / [`prepare_resume`].
 
 use super::backbone::{Backbone, OptimizerState};
-use super::nets::{load_tensors, save_tensors};
+use super::nets::save_tensors;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, VecDeque};
@@ -86,37 +86,67 @@ pub fn state_path(dir: &Path) -> PathBuf {
 
 /// Saves every agent's tensors and then `state.json` (both atomically), and
 /// removes the previous tensors file.
-pub fn save_state(
-    dir: &Path,
-    agents: &[Box<dyn Backbone>],
-    mut state: State,
-) -> Result<(), String> {
-    let sdir = dir.join("state");
-    std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
-    let name = format!("state-{}.safetensors", state.iteration);
+pub fn save_state(dir: &Path, agents: &[Box<dyn Backbone>], state: State) -> Result<(), String> {
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (j, a) in agents.iter().enumerate() {
-        for (n, t) in a.parameters() {
-            tensors.push((format!("a{j}.{n}"), t));
-        }
-        for (n, t) in a.optimizer_state().moments {
-            tensors.push((format!("a{j}.opt.{n}"), t));
-        }
+        tensors.extend(state_tensors(j, a.as_ref()));
     }
-    let path = sdir.join(&name);
-    save_tensors(&path, &tensors).map_err(|e| format!("{}: {e}", path.display()))?;
-    // Experience files first, state.json last: a kill in between leaves the
-    // previous resume point whole.
-    let mut experience = Vec::new();
-    for (j, a) in agents.iter().enumerate() {
-        let files = a.save_experience(&experience_prefix(dir, state.iteration, j))?;
-        experience.extend(
+    let experience = save_experience(dir, state.iteration, agents, 0)?;
+    save_state_tensors(dir, tensors, state, experience)
+}
+
+/// Agents `first`, `first + 1`, … (`agents`) write their experience for the
+/// resume point at `iteration` (`Backbone::save_experience`: TD3's replay
+/// buffers); returns the file names, for `state.json`.
+pub fn save_experience(
+    dir: &Path,
+    iteration: u64,
+    agents: &[Box<dyn Backbone>],
+    first: usize,
+) -> Result<Vec<String>, String> {
+    let mut names = Vec::new();
+    for (i, a) in agents.iter().enumerate() {
+        let files = a.save_experience(&experience_prefix(dir, iteration, first + i))?;
+        names.extend(
             files
                 .iter()
                 .filter_map(|f| f.file_name())
                 .map(|f| f.to_string_lossy().into_owned()),
         );
     }
+    Ok(names)
+}
+
+/// Agent `j`'s tensors as the resume state names them: parameters
+/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`.
+pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Vec<(String, Tensor)> {
+    let mut out: Vec<(String, Tensor)> = agent
+        .parameters()
+        .into_iter()
+        .map(|(n, t)| (format!("a{j}.{n}"), t))
+        .collect();
+    for (n, t) in agent.optimizer_state().moments {
+        out.push((format!("a{j}.opt.{n}"), t));
+    }
+    out
+}
+
+/// [`save_state`] from tensors already named by [`state_tensors`] (rank 0
+/// of a run across ranks, which gathered them) and the experience files the
+/// agents wrote ([`save_experience`]).
+pub fn save_state_tensors(
+    dir: &Path,
+    tensors: Vec<(String, Tensor)>,
+    mut state: State,
+    experience: Vec<String>,
+) -> Result<(), String> {
+    let sdir = dir.join("state");
+    std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
+    let name = format!("state-{}.safetensors", state.iteration);
+    let path = sdir.join(&name);
+    save_tensors(&path, &tensors).map_err(|e| format!("{}: {e}", path.display()))?;
+    // Experience files (written before) and tensors first, state.json last:
+    // a kill in between leaves the previous resume point whole.
     let old = std::fs::read_to_string(state_path(dir))
         .ok()
         .and_then(|s| serde_json::from_str::<State>(&s).ok());
@@ -139,6 +169,23 @@ pub fn save_state(
 
 /// Reads the resume point and restores every agent's tensors from it.
 pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State, String> {
+    let (state, bytes) = read_state(dir)?;
+    if state.agents.len() != agents.len() {
+        return Err(format!(
+            "{}: {} agents, the config has {}",
+            state_path(dir).display(),
+            state.agents.len(),
+            agents.len()
+        ));
+    }
+    let tp = dir.join("state").join(&state.tensors);
+    let map = tensors_from_bytes(&bytes).map_err(|e| format!("{}: {e}", tp.display()))?;
+    restore(dir, &state, &map, agents, 0).map_err(|e| format!("{}: {e}", tp.display()))?;
+    Ok(state)
+}
+
+/// The resume point: `state.json` and the bytes of the tensors file it names.
+pub fn read_state(dir: &Path) -> Result<(State, Vec<u8>), String> {
     let p = state_path(dir);
     let text = std::fs::read_to_string(&p).map_err(|e| {
         format!(
@@ -157,27 +204,42 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
         };
         format!("{}: {e}{hint}", p.display())
     })?;
-    if state.agents.len() != agents.len() {
-        return Err(format!(
-            "{}: {} agents, the config has {}",
-            p.display(),
-            state.agents.len(),
-            agents.len()
-        ));
-    }
     let tp = dir.join("state").join(&state.tensors);
-    let map = load_tensors(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
-    for (j, (a, s)) in agents.iter_mut().zip(&state.agents).enumerate() {
-        let (params, opt) = agent_tensors(&map, j, s);
+    let bytes = std::fs::read(&tp).map_err(|e| format!("{}: {e}", tp.display()))?;
+    Ok((state, bytes))
+}
+
+/// A resume state's tensors file, read from its bytes.
+pub fn tensors_from_bytes(bytes: &[u8]) -> Result<HashMap<String, Tensor>, String> {
+    candle_core::safetensors::load_buffer(bytes, &candle_core::Device::Cpu)
+        .map_err(|e| e.to_string())
+}
+
+/// Restores agents `first`, `first + 1`, … (`agents`) from a resume state's
+/// tensors `map`.
+pub fn restore(
+    dir: &Path,
+    state: &State,
+    map: &HashMap<String, Tensor>,
+    agents: &mut [Box<dyn Backbone>],
+    first: usize,
+) -> Result<(), String> {
+    for (i, a) in agents.iter_mut().enumerate() {
+        let j = first + i;
+        let s = state
+            .agents
+            .get(j)
+            .ok_or_else(|| format!("agent {j} is not in the resume state"))?;
+        let (params, opt) = agent_tensors(map, j, s);
         a.load(&params, Some(&opt))
-            .map_err(|e| format!("{}: agent {j}: {e}", tp.display()))?;
+            .map_err(|e| format!("agent {j}: {e}"))?;
         for (name, v) in &s.hyper {
             a.set_hyper(name, *v)
-                .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
+                .map_err(|e| format!("agent {j}: {e}"))?;
         }
         a.load_experience(&experience_prefix(dir, state.iteration, j))?;
     }
-    Ok(state)
+    Ok(())
 }
 
 /// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,
