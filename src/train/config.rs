@@ -41,10 +41,9 @@ pub struct TrainConfig {
     pub backbone: Backbone,
     #[serde(default)]
     pub ppo: PpoConfig,
-    /// `backbone: td3`'s section (not built yet: kept as written so that a
-    /// misplaced section is a located error, not an unknown key).
+    /// `backbone: td3`'s section (Table 9 defaults when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub td3: Option<serde_yaml::Value>,
+    pub td3: Option<crate::train::backbone::td3::Td3Config>,
     /// The BD estimator, whatever the backbone.
     #[serde(default)]
     pub bd_estimator: BdEstimatorConfig,

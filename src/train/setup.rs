@@ -95,6 +95,11 @@ impl<'a> Setup<'a> {
         loaded
             .check_obs_width(probe.observation_space().size())
             .map_err(TrainError::Config)?;
+        if loaded.config.backbone == super::config::Backbone::Td3 {
+            let id = &loaded.config.env.id;
+            super::backbone::td3::config::check_action_space(&probe.action_space(), id)
+                .map_err(|m| TrainError::Config(loaded.error_at(&["backbone"], m)))?;
+        }
         let (encoder, dims) = shapes(loaded, &spec.program, probe.as_ref());
         let layout = RowLayout::new(&probe.schema());
         if layout.width != encoder.row_width() {

@@ -222,5 +222,12 @@ pub fn build(
     envs: usize,
     rng: &mut ChaCha8Rng,
 ) -> Result<Box<dyn Backbone>> {
-    Ok(Box::new(ppo::Ppo::new(cfg, dims, envs, rng)?))
+    Ok(match cfg.backbone {
+        crate::train::config::Backbone::Ppo => Box::new(ppo::Ppo::new(cfg, dims, envs, rng)?),
+        crate::train::config::Backbone::Td3 => Box::new(td3::Td3::new(
+            &cfg.td3.clone().unwrap_or_default(),
+            dims,
+            rng,
+        )?),
+    })
 }

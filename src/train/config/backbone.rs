@@ -62,7 +62,7 @@ const MOVED_KEYS: [(&[&str], &str); 2] = [
 
 /// A backbone's section belongs to that backbone: `td3:` with `backbone:
 /// ppo` (the default) or `ppo:` with `backbone: td3` is an error at the
-/// section. TD3 itself is not built yet.
+/// section; the `td3:` values are checked (`Td3Config::problems`).
 pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
     let c = &l.config;
     let (own, other) = match c.backbone {
@@ -84,12 +84,16 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
         ));
     }
     if c.backbone == Backbone::Td3 {
-        return Err(l.error_at(
-            &["backbone"],
-            "`backbone: td3` is not built yet in this version of qsd (issue 11); use \
-             `backbone: ppo`"
-                .into(),
-        ));
+        let td3 = c.td3.clone().unwrap_or_default();
+        if let Some((key, msg)) = td3.problems(c.total_steps.0).into_iter().next() {
+            // An absent section has only defaults: the fix is in the run's size.
+            let at: &[&str] = if c.td3.is_some() {
+                &["td3", key]
+            } else {
+                &["total_steps"]
+            };
+            return Err(l.error_at(at, format!("td3.{key}: {msg}")));
+        }
     }
     Ok(())
 }
@@ -177,11 +181,32 @@ mod tests {
             e.starts_with("c.yaml:6:1:") && e.contains("`ppo:` configures `backbone: ppo`"),
             "{e}"
         );
+        // Table 9's 10k random steps do not fit a 1000-step run.
         let e = err(&format!("{OK}backbone: td3\n"));
         assert!(
-            e.starts_with("c.yaml:5:") && e.contains("not built yet"),
+            e.starts_with("c.yaml:4:")
+                && e.contains("td3.learning_starts")
+                && e.contains("never learn"),
             "{e}"
         );
+        let td3 = |body: &str| format!("{OK}backbone: td3\ntd3:\n  learning_starts: 100\n{body}");
+        assert!(parse(&td3(""), "c.yaml", ".".into()).is_ok());
+        let e = err(&td3("  tau: 0\n"));
+        assert!(e.starts_with("c.yaml:8:") && e.contains("(0, 1]"), "{e}");
+        let e = err(&td3("  policy_noise: -0.2\n"));
+        assert!(e.starts_with("c.yaml:8:") && e.contains(">= 0"), "{e}");
+        let e = err(&td3("  batch_size: 512\n  buffer_size: 256\n"));
+        assert!(
+            e.starts_with("c.yaml:8:") && e.contains("larger than the replay buffer"),
+            "{e}"
+        );
+        let e = err(&td3("  learning_starts: 5000\n").replace("  learning_starts: 100\n", ""));
+        assert!(
+            e.starts_with("c.yaml:7:") && e.contains("never learn"),
+            "{e}"
+        );
+        let e = err(&td3("  taw: 0.1\n"));
+        assert!(e.contains("c.yaml:8:") && e.contains("tau"), "{e}");
         let e = err(&format!("{OK}backbone: sac\n"));
         assert!(e.contains("c.yaml:5:") && e.contains("`td3`"), "{e}");
     }

@@ -18,13 +18,13 @@ const ACT_STREAM: u64 = 0x7d3_0001;
 const UPDATE_STREAM: u64 = 0x7d3_0002;
 
 /// A teacher's actions for `n` states (row-major observations → `n × A`).
-pub type TeacherFn = dyn Fn(&[f32], usize) -> Result<Vec<f32>>;
+pub type TeacherFn<'a> = dyn Fn(&[f32], usize) -> Result<Vec<f32>> + 'a;
 
 /// Guidance for a round: the teacher's actions for `n` states (row-major
 /// observations → `n × A`), and the weight of the pull toward them.
 pub struct Teacher<'a> {
     pub coef: f64,
-    pub actions: &'a TeacherFn,
+    pub actions: &'a TeacherFn<'a>,
 }
 
 pub struct Td3Agent {

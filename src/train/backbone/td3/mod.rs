@@ -4,6 +4,7 @@
 //! parameter name ([`optim`]) and the update ([`update`]).
 
 pub mod agent;
+pub mod backbone;
 pub mod config;
 pub mod nets;
 pub mod optim;
@@ -14,6 +15,7 @@ pub mod update;
 #[cfg(test)]
 mod update_tests;
 
+pub use backbone::{Td3, Td3Policy};
 pub use config::Td3Config;
 #[cfg(test)]
 mod agent_tests;

@@ -1,0 +1,280 @@
+//! TD3 behind the backbone seam: [`Td3`] turns the loop's vector steps into
+//! replay transitions, hands its agent the round's diversity signal and
+//! guide, and exposes its parameters, optimizer state and counters by name.
+
+use super::agent::{Td3Agent, Teacher};
+use super::config::Td3Config;
+use super::nets::{Shape, Td3Nets};
+use super::replay::Transition;
+use super::update::Signal;
+use crate::env::Action;
+use crate::train::backbone::{ActSpace, Actor, Backbone, Dims, Losses, OptimizerState, Round};
+use crate::train::experience::Step;
+use crate::train::nets::Result;
+use candle_core::{DType, Device, Tensor};
+use rand::rngs::ChaCha8Rng;
+use rand::Rng;
+use std::collections::HashMap;
+
+/// The optimizers' names in [`OptimizerState`].
+const ACTOR_OPT: &str = "actor";
+const CRITIC_OPT: &str = "critic";
+/// The agent's counters, stored as "optimizer steps" so the run state
+/// carries them (`owed` by its bits: exact).
+const ENV_STEPS: &str = "td3.env_steps";
+const UPDATES: &str = "td3.updates";
+const OWED: &str = "td3.owed_bits";
+
+pub struct Td3 {
+    pub agent: Td3Agent,
+    /// The last actor loss (the actor learns every `policy_delay` updates).
+    last_actor: f64,
+}
+
+impl Td3 {
+    pub fn new(cfg: &Td3Config, dims: Dims, rng: &mut ChaCha8Rng) -> Result<Td3> {
+        let ActSpace::Continuous { low, high } = dims.space else {
+            candle_core::bail!("TD3 needs continuous actions");
+        };
+        let shape = Shape {
+            obs: dims.obs,
+            feats: dims.feats,
+            bd: dims.bds,
+            low,
+            high,
+            hidden: cfg.hidden.clone(),
+        };
+        // The agent's streams are named by a seed drawn from the loop's
+        // stream for it (so agents differ and the run stays seeded).
+        let seed = rng.next_u64();
+        Ok(Td3 {
+            agent: Td3Agent::new(&shape, cfg, seed, 0)?,
+            last_actor: f64::NAN,
+        })
+    }
+}
+
+fn f32s(v: &[f64]) -> Vec<f32> {
+    v.iter().map(|&x| x as f32).collect()
+}
+
+/// A frozen deterministic actor (guidance, `qsd rollout --policy`).
+pub struct Td3Policy {
+    pub nets: Td3Nets,
+}
+
+impl Td3Policy {
+    /// A copy of `nets`' current values.
+    pub fn copy_of(nets: &Td3Nets) -> Result<Td3Policy> {
+        let copy = Td3Nets::new(
+            &nets.shape,
+            nets.dtype,
+            &mut crate::train::nets::rng_for(0, &[]),
+        )?;
+        copy.load(&nets.named_tensors().into_iter().collect())?;
+        Ok(Td3Policy { nets: copy })
+    }
+}
+
+fn act_with(nets: &Td3Nets, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+    let x = Tensor::from_vec(obs.to_vec(), (n, nets.shape.obs), &Device::Cpu)?;
+    nets.act(&x)?.to_dtype(DType::F32)?.flatten_all()?.to_vec1()
+}
+
+fn to_actions(flat: &[f32], width: usize) -> Vec<Action> {
+    flat.chunks(width)
+        .map(|a| Action::Continuous(a.iter().map(|&x| x as f64).collect()))
+        .collect()
+}
+
+impl Actor for Td3Policy {
+    /// The deterministic actor; TD3 has no stochastic policy, so `greedy`
+    /// changes nothing here.
+    fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        _rng: &mut ChaCha8Rng,
+        _greedy: bool,
+    ) -> Result<Vec<Action>> {
+        Ok(to_actions(
+            &act_with(&self.nets, obs, n)?,
+            self.nets.shape.act(),
+        ))
+    }
+
+    fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        act_with(&self.nets, obs, n)
+    }
+}
+
+impl Actor for Td3Agent {
+    fn act(
+        &self,
+        obs: &[f32],
+        n: usize,
+        _rng: &mut ChaCha8Rng,
+        _greedy: bool,
+    ) -> Result<Vec<Action>> {
+        Ok(to_actions(
+            &act_with(&self.learner.nets, obs, n)?,
+            self.shape().act(),
+        ))
+    }
+
+    fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        act_with(&self.learner.nets, obs, n)
+    }
+}
+
+impl Backbone for Td3 {
+    fn round_steps(&self) -> usize {
+        self.agent.cfg.round_steps
+    }
+
+    fn act(
+        &mut self,
+        obs: &[f32],
+        _feats: &[f32],
+        n: usize,
+        _rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<Action>> {
+        let a = self.agent.act(obs, n, false)?;
+        Ok(a.chunks(self.agent.shape().act())
+            .map(|v| Action::Continuous(v.to_vec()))
+            .collect())
+    }
+
+    fn observe(
+        &mut self,
+        step: &Step,
+        round: &Round<'_>,
+        _rng: &mut ChaCha8Rng,
+    ) -> Result<Option<Losses>> {
+        let sh = self.agent.shape().clone();
+        let (o, f, a) = (sh.obs, sh.feats, sh.act());
+        let actions: Vec<Vec<f32>> = step
+            .actions
+            .iter()
+            .map(|x| match x {
+                Action::Continuous(v) => Ok(f32s(v)),
+                Action::Discrete(_) => {
+                    Err(candle_core::Error::Msg("TD3 got a discrete action".into()))
+                }
+            })
+            .collect::<Result<_>>()?;
+        let finals: Vec<Option<Vec<f32>>> = step
+            .final_bd
+            .iter()
+            .map(|b| b.as_deref().map(f32s))
+            .collect();
+        let transitions: Vec<Transition> = (0..step.envs)
+            .map(|k| Transition {
+                obs: &step.obs[k * o..(k + 1) * o],
+                feats: &step.feats[k * f..(k + 1) * f],
+                action: &actions[k][..a.min(actions[k].len())],
+                reward: step.rewards[k] as f32,
+                terminated: step.terminated[k],
+                ended: step.done(k),
+                next_obs: &step.next_obs[k * o..(k + 1) * o],
+                next_feats: &step.next_feats[k * f..(k + 1) * f],
+                final_bd: finals[k].as_deref(),
+            })
+            .collect();
+        let zeros = vec![0.0; sh.bd];
+        let signal = match round.signal {
+            Some(s) => Signal {
+                weights: &s.grad,
+                lambda: s.lambda,
+            },
+            None => Signal {
+                weights: &zeros,
+                lambda: 0.0,
+            },
+        };
+        let teach = |obs: &[f32], n: usize| match &round.guide {
+            Some(g) => g.actor.guide_targets(obs, n),
+            None => Ok(vec![]),
+        };
+        let teacher = round.guide.as_ref().map(|g| Teacher {
+            coef: g.coef,
+            actions: &teach,
+        });
+        let Some(l) = self.agent.observe(&transitions, signal, teacher.as_ref())? else {
+            return Ok(None);
+        };
+        if let Some(x) = l.actor {
+            self.last_actor = x;
+        }
+        Ok(Some(Losses(vec![
+            ("critic", l.critic),
+            ("q_bd", l.q_bd),
+            ("actor", self.last_actor),
+        ])))
+    }
+
+    fn actor(&self) -> &dyn Actor {
+        &self.agent
+    }
+
+    fn snapshot(&self) -> Result<Box<dyn Actor>> {
+        Ok(Box::new(Td3Policy::copy_of(&self.agent.learner.nets)?))
+    }
+
+    fn parameters(&self) -> Vec<(String, Tensor)> {
+        self.agent.learner.nets.named_tensors()
+    }
+
+    fn optimizer_state(&self) -> OptimizerState {
+        let l = &self.agent.learner;
+        let mut s = l.actor_opt.adam.state(ACTOR_OPT);
+        s.extend(l.critic_opt.adam.state(CRITIC_OPT));
+        let (steps, owed) = self.agent.counters();
+        s.steps.push((ENV_STEPS.into(), steps));
+        s.steps.push((UPDATES.into(), l.updates));
+        s.steps.push((OWED.into(), owed.to_bits()));
+        s
+    }
+
+    fn load(
+        &mut self,
+        params: &HashMap<String, Tensor>,
+        opt: Option<&OptimizerState>,
+    ) -> std::result::Result<(), String> {
+        self.agent
+            .learner
+            .nets
+            .load(params)
+            .map_err(|e| e.to_string())?;
+        let Some(s) = opt else { return Ok(()) };
+        self.agent.learner.actor_opt.adam.load_state(ACTOR_OPT, s)?;
+        self.agent
+            .learner
+            .critic_opt
+            .adam
+            .load_state(CRITIC_OPT, s)?;
+        let get = |name: &str| {
+            s.steps
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, v)| *v)
+                .ok_or_else(|| format!("the optimizer state has no `{name}`"))
+        };
+        self.agent
+            .set_counters(get(ENV_STEPS)?, f64::from_bits(get(OWED)?));
+        self.agent.learner.updates = get(UPDATES)?;
+        Ok(())
+    }
+
+    fn hyper(&self) -> Vec<(&'static str, f64)> {
+        self.agent.hyper()
+    }
+
+    fn set_hyper(&mut self, name: &str, value: f64) -> std::result::Result<(), String> {
+        self.agent.set_hyper(name, value)
+    }
+
+    fn divergence_hint(&self) -> &'static str {
+        "lower `td3.learning_rate` or `lambda.lambda0`, or scale the rewards"
+    }
+}
