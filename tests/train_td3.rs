@@ -61,3 +61,59 @@ fn td3_runs_and_the_same_seed_gives_the_same_archive() {
         }
     }
 }
+
+/// Interrupted after the archive point at 200 steps, a TD3 run resumes
+/// with its replay buffers and finishes with a valid archive; a torn
+/// buffer file stops the resume with an error naming the file.
+#[test]
+fn td3_resumes_with_its_replay_buffers() {
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "qsd-pbt", "");
+    let stop = Options {
+        stop_after: Some(3),
+        ..Options::default()
+    };
+    let first = run(d.path(), "r", &src, &stop).unwrap();
+    assert!(!first.finished);
+    let sdir = first.run_dir.join("state");
+    let replays: Vec<_> = std::fs::read_dir(&sdir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with("replay-"))
+        .collect();
+    assert_eq!(replays.len(), 2, "one buffer per agent: {replays:?}");
+    let resume = Options {
+        resume: Some(first.run_dir.clone()),
+        ..Options::default()
+    };
+    // A torn buffer: a clear error that names it, nothing trained.
+    let victim = sdir.join(&replays[0]);
+    let bytes = std::fs::read(&victim).unwrap();
+    std::fs::write(&victim, &bytes[..bytes.len() / 2]).unwrap();
+    let e = run(d.path(), "r", &src, &resume).unwrap_err().to_string();
+    assert!(e.contains(&replays[0]) && e.contains("torn"), "{e}");
+    std::fs::write(&victim, &bytes).unwrap();
+    let resumed = run(d.path(), "r", &src, &resume).unwrap();
+    assert!(resumed.finished);
+    assert_eq!(resumed.steps, 600);
+    let ar = qsd::score::read(&resumed.run_dir.join("archive.jsonl")).unwrap();
+    let steps: Vec<u64> = ar.records.iter().map(|r| r.step).collect();
+    assert_eq!(steps, [200, 200, 400, 400, 600, 600]);
+}
+
+#[test]
+fn td3_on_a_discrete_env_is_a_located_error() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(d.path().join("c.bd"), "env cartpole\nbd x = mean(obs[0])\n").unwrap();
+    let src = format!(
+        "env: {{ id: cartpole }}\nbd: c.bd\ndiversity: {{ measure: mean_pairwise }}\nbackbone: td3\ntotal_steps: 20000\nout_dir: {}\n",
+        d.path().join("runs").display()
+    );
+    let e = run(d.path(), "c", &src, &Options::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("c.yaml:4:") && e.contains("discrete") && e.contains("backbone: ppo"),
+        "{e}"
+    );
+}

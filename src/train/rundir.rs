@@ -94,6 +94,13 @@ pub fn save_state(
     }
     let path = sdir.join(&name);
     save_tensors(&path, &tensors).map_err(|e| format!("{}: {e}", path.display()))?;
+    for (j, a) in agents
+        .iter()
+        .enumerate()
+        .filter(|(_, a)| a.keeps_experience())
+    {
+        a.save_experience(&sdir.join(experience_file(&name, j)))?;
+    }
     let old = std::fs::read_to_string(state_path(dir))
         .ok()
         .and_then(|s| serde_json::from_str::<State>(&s).ok())
@@ -102,9 +109,24 @@ pub fn save_state(
     let json = serde_json::to_vec_pretty(&state).map_err(|e| e.to_string())?;
     crate::score::write_atomic(&state_path(dir), &json).map_err(|e| e.to_string())?;
     if let Some(old) = old.filter(|o| *o != name) {
-        let _ = std::fs::remove_file(sdir.join(old));
+        let _ = std::fs::remove_file(sdir.join(&old));
+        for j in 0..agents.len() {
+            let _ = std::fs::remove_file(sdir.join(experience_file(&old, j)));
+        }
     }
     Ok(())
+}
+
+/// Agent `j`'s experience file beside the resume tensors `tensors`
+/// (`state-K.safetensors` → `replay-K-aJ.safetensors`): written before
+/// `state.json` names `tensors`, so a kill in between leaves the previous
+/// resume point and its files whole.
+pub fn experience_file(tensors: &str, j: usize) -> String {
+    let k = tensors
+        .strip_prefix("state-")
+        .and_then(|t| t.strip_suffix(".safetensors"))
+        .unwrap_or(tensors);
+    format!("replay-{k}-a{j}.safetensors")
 }
 
 /// Reads the resume point and restores every agent's tensors from it.
@@ -144,6 +166,10 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
         for (name, v) in &s.hyper {
             a.set_hyper(name, *v)
                 .map_err(|e| format!("{}: agent {j}: {e}", p.display()))?;
+        }
+        if a.keeps_experience() {
+            let ep = dir.join("state").join(experience_file(&state.tensors, j));
+            a.load_experience(&ep)?;
         }
     }
     Ok(state)

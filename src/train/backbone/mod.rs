@@ -211,6 +211,23 @@ pub trait Backbone: Send {
     /// Sets one of [`Backbone::hyper`].
     fn set_hyper(&mut self, name: &str, value: f64) -> std::result::Result<(), String>;
 
+    /// Whether the backbone keeps experience across rounds that a resume
+    /// needs (TD3's replay buffer; PPO's rollout is used up every round).
+    fn keeps_experience(&self) -> bool {
+        false
+    }
+
+    /// Writes that experience to `path` (atomically), at archive points.
+    fn save_experience(&self, _path: &std::path::Path) -> std::result::Result<(), String> {
+        Ok(())
+    }
+
+    /// Reads what [`Backbone::save_experience`] wrote; a torn or missing
+    /// file is an error that names it.
+    fn load_experience(&mut self, _path: &std::path::Path) -> std::result::Result<(), String> {
+        Ok(())
+    }
+
     /// What to change when a loss is not finite (the config keys).
     fn divergence_hint(&self) -> &'static str;
 }

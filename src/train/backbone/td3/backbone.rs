@@ -274,6 +274,21 @@ impl Backbone for Td3 {
         self.agent.set_hyper(name, value)
     }
 
+    fn keeps_experience(&self) -> bool {
+        true
+    }
+
+    fn save_experience(&self, path: &std::path::Path) -> std::result::Result<(), String> {
+        super::replay_io::save(path, &self.agent.buffer)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    fn load_experience(&mut self, path: &std::path::Path) -> std::result::Result<(), String> {
+        let b = &self.agent.buffer;
+        self.agent.buffer = super::replay_io::load(path, b.widths(), b.capacity())?;
+        Ok(())
+    }
+
     fn divergence_hint(&self) -> &'static str {
         "lower `td3.learning_rate` or `lambda.lambda0`, or scale the rewards"
     }
