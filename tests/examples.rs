@@ -21,7 +21,7 @@ fn examples() -> Vec<PathBuf> {
 #[test]
 fn every_example_parses_and_its_spec_passes_deny_warnings() {
     let all = examples();
-    // The paper's tasks that have a config (the TD3 ones join as they land).
+    // The paper's tasks that have a config.
     for task in [
         "ms_pacman",
         "river_raid",
@@ -29,6 +29,9 @@ fn every_example_parses_and_its_spec_passes_deny_warnings() {
         "ice_hockey",
         "boxing",
         "hopper",
+        "hopper_td3",
+        "walker2d_td3",
+        "humanoid_td3",
     ] {
         assert!(
             all.iter().any(|p| p.file_stem().is_some_and(|s| s == task)),
