@@ -117,3 +117,63 @@ fn td3_on_a_discrete_env_is_a_located_error() {
         "{e}"
     );
 }
+
+/// `qsd rollout --policy` plays a TD3 checkpoint with its deterministic
+/// actor: twice the same file, and every recorded action is the actor's
+/// action in the recorded observation.
+#[test]
+fn a_td3_checkpoint_plays_through_rollout() {
+    use qsd::traj::ColumnData;
+    use std::process::Command;
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "independent", "");
+    let s = run(d.path(), "p", &src, &Options::default()).unwrap();
+    let archive = qsd::score::read(&s.run_dir.join("archive.jsonl")).unwrap();
+    let ck = s
+        .run_dir
+        .join(archive.records.last().unwrap().checkpoint.as_ref().unwrap());
+    let play = |out: &str| {
+        let o = Command::new(env!("CARGO_BIN_EXE_qsd"))
+            .args(["rollout", "testbed/torque", "--policy"])
+            .arg(&ck)
+            .args(["--episodes", "2", "--seed", "4", "--greedy", "--out"])
+            .arg(d.path().join(out))
+            .output()
+            .unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    play("a.npz");
+    play("b.npz");
+    let a = std::fs::read(d.path().join("a.npz")).unwrap();
+    assert_eq!(a, std::fs::read(d.path().join("b.npz")).unwrap());
+    let policy = qsd::train::policy::Policy::load(&ck).unwrap();
+    let schema = qsd::schema::builtin("testbed/torque").unwrap();
+    let set = qsd::traj::read(&d.path().join("a.npz"), &schema, &["action", "obs"]).unwrap();
+    let (ColumnData::F64(actions), ColumnData::F64(obs)) =
+        (&set.columns["action"].data, &set.columns["obs"].data)
+    else {
+        panic!("column types")
+    };
+    let steps = obs.len() / 5;
+    assert_eq!(steps, 100, "two 50-step episodes");
+    let mut rng = qsd::train::nets::rng_for(0, &[]);
+    for t in 0..steps {
+        let qsd::env::Action::Continuous(want) = policy
+            .act(&obs[t * 5..(t + 1) * 5], &mut rng, true)
+            .unwrap()
+        else {
+            panic!("a continuous action")
+        };
+        for (k, w) in want.iter().enumerate() {
+            assert!(
+                (actions[t * 3 + k] - w.clamp(-1.0, 1.0)).abs() < 1e-6,
+                "step {t}"
+            );
+        }
+    }
+}

@@ -293,3 +293,109 @@ impl Backbone for Td3 {
         "lower `td3.learning_rate` or `lambda.lambda0`, or scale the rewards"
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::config::Activation;
+    use crate::train::nets::{rng_for, NetKind};
+
+    fn td3(seed: u64) -> Td3 {
+        let dims = Dims {
+            obs: 3,
+            feats: 2,
+            bds: 2,
+            space: ActSpace::Continuous {
+                low: vec![-1.0; 2],
+                high: vec![1.0; 2],
+            },
+            hidden: vec![8],
+            act: Activation::Relu,
+            bd_hidden: vec![8],
+            bd_act: Activation::Relu,
+            kind: NetKind::Mlp,
+        };
+        let cfg = Td3Config {
+            hidden: vec![8],
+            batch_size: 8,
+            buffer_size: 100,
+            learning_starts: 10,
+            ..Td3Config::default()
+        };
+        Td3::new(&cfg, dims, &mut rng_for(seed, &[])).unwrap()
+    }
+
+    /// One vector step of 2 envs through the seam (the second env's
+    /// episode is cut by its time limit).
+    fn step(t: &mut Td3, k: usize) {
+        let x = (k as f32 * 0.3).sin();
+        let obs = vec![x, 0.0, 1.0, -x, 0.5, 0.0];
+        let actions = Backbone::act(t, &obs, &[0.0; 4], 2, &mut rng_for(0, &[])).unwrap();
+        let s = Step {
+            envs: 2,
+            obs: obs.clone(),
+            feats: vec![0.1; 4],
+            actions,
+            rewards: vec![x as f64, 1.0],
+            terminated: vec![false, false],
+            truncated: vec![false, k % 4 == 3],
+            next_obs: obs,
+            next_feats: vec![0.2; 4],
+            final_bd: vec![None, (k % 4 == 3).then(|| vec![0.5, 0.25])],
+        };
+        let sig = crate::train::backbone::DiversitySignal {
+            lambda: 0.3,
+            grad: vec![1.0, -1.0],
+        };
+        let round = Round {
+            signal: Some(&sig),
+            guide: None,
+        };
+        t.observe(&s, &round, &mut rng_for(0, &[])).unwrap();
+    }
+
+    fn values(ts: Vec<(String, Tensor)>) -> Vec<(String, Vec<f32>)> {
+        ts.into_iter()
+            .map(|(n, t)| (n, t.flatten_all().unwrap().to_vec1::<f32>().unwrap()))
+            .collect()
+    }
+
+    /// PBT's copy through the seam (parameters, optimizer state, hyper):
+    /// every network and target, both optimizers' moments and counts by
+    /// name; the replay buffer stays.
+    #[test]
+    fn pbt_copies_a_td3_agent_completely_through_the_seam() {
+        let (mut top, mut low) = (td3(1), td3(2));
+        for k in 0..20 {
+            step(&mut top, k);
+            step(&mut low, k + 100);
+        }
+        top.set_hyper("exploration_noise", 0.2).unwrap();
+        let own = low.agent.buffer.clone();
+        let params: HashMap<_, _> = top.parameters().into_iter().collect();
+        low.load(&params, Some(&top.optimizer_state())).unwrap();
+        for (n, v) in top.hyper() {
+            low.set_hyper(n, v).unwrap();
+        }
+        assert_eq!(values(low.parameters()), values(top.parameters()));
+        let (a, b) = (top.optimizer_state(), low.optimizer_state());
+        assert_eq!(a.steps, b.steps);
+        assert!(a.steps.iter().any(|(n, t)| n == "critic" && *t > 0));
+        assert_eq!(values(a.moments), values(b.moments));
+        assert_eq!(low.agent.buffer, own, "the buffer stays with its agent");
+        // The copy acts as its source (its own noise and batches stay its own).
+        let obs = [0.3, -0.2, 0.9];
+        let mut r = rng_for(0, &[]);
+        let (x, y) = (
+            top.actor().guide_targets(&obs, 1),
+            low.actor().guide_targets(&obs, 1),
+        );
+        assert_eq!(x.unwrap(), y.unwrap());
+        let _ = low.snapshot().unwrap().act(&obs, 1, &mut r, true).unwrap();
+        let missing: HashMap<_, _> = params
+            .into_iter()
+            .filter(|(n, _)| n != "q_bd.0.w")
+            .collect();
+        assert!(low.load(&missing, None).unwrap_err().contains("q_bd.0.w"));
+    }
+}
