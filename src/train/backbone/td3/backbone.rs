@@ -206,11 +206,13 @@ impl Backbone for Td3 {
         if let Some(x) = l.actor {
             self.last_actor = x;
         }
-        Ok(Some(Losses(vec![
-            ("critic", l.critic),
-            ("q_bd", l.q_bd),
-            ("actor", self.last_actor),
-        ])))
+        let mut losses = vec![("critic", l.critic), ("q_bd", l.q_bd)];
+        // Before the first (delayed) actor step there is no actor loss to
+        // report; a NaN here would read as divergence.
+        if !self.last_actor.is_nan() {
+            losses.push(("actor", self.last_actor));
+        }
+        Ok(Some(Losses(losses)))
     }
 
     fn actor(&self) -> &dyn Actor {
@@ -301,6 +303,10 @@ mod tests {
     use crate::train::nets::{rng_for, NetKind};
 
     fn td3(seed: u64) -> Td3 {
+        td3_with(seed, 1.0)
+    }
+
+    fn td3_with(seed: u64, gradient_steps: f64) -> Td3 {
         let dims = Dims {
             obs: 3,
             feats: 2,
@@ -320,6 +326,7 @@ mod tests {
             batch_size: 8,
             buffer_size: 100,
             learning_starts: 10,
+            gradient_steps,
             ..Td3Config::default()
         };
         Td3::new(&cfg, dims, &mut rng_for(seed, &[])).unwrap()
@@ -351,13 +358,26 @@ mod tests {
             signal: Some(&sig),
             guide: None,
         };
-        t.observe(&s, &round, &mut rng_for(0, &[])).unwrap();
+        let l = t.observe(&s, &round, &mut rng_for(0, &[])).unwrap();
+        assert!(l.as_ref().is_none_or(|l| l.all_finite()), "{l:?}");
     }
 
     fn values(ts: Vec<(String, Tensor)>) -> Vec<(String, Vec<f32>)> {
         ts.into_iter()
             .map(|(n, t)| (n, t.flatten_all().unwrap().to_vec1::<f32>().unwrap()))
             .collect()
+    }
+
+    /// The first update of a run has no actor step yet (policy delay 2):
+    /// its losses leave `actor` out rather than report a NaN.
+    #[test]
+    fn losses_before_the_first_actor_step_are_finite() {
+        let mut t = td3_with(3, 0.5);
+        // 5 vector steps of 2 envs: learning starts at 10 env steps, with one update.
+        for k in 0..5 {
+            step(&mut t, k);
+        }
+        assert_eq!(t.agent.learner.updates, 1);
     }
 
     /// PBT's copy through the seam (parameters, optimizer state, hyper):
