@@ -104,6 +104,8 @@ pub fn save_experience(
     agents: &[Box<dyn Backbone>],
     first: usize,
 ) -> Result<Vec<String>, String> {
+    let sdir = dir.join("state");
+    std::fs::create_dir_all(&sdir).map_err(|e| format!("{}: {e}", sdir.display()))?;
     let mut names = Vec::new();
     for (i, a) in agents.iter().enumerate() {
         let files = a.save_experience(&experience_prefix(dir, iteration, first + i))?;
