@@ -2,7 +2,7 @@
 //! `qsd.score` (the QSD score of archives, as `qsd score --format json`).
 
 use super::guarded;
-use crate::cli::score::{Format, ScoreArgs};
+use crate::cli::score::{Format, GroupBy, ScoreArgs};
 use crate::diversity::{self, Matrix};
 use crate::score::Reduce;
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
@@ -160,7 +160,12 @@ pub fn score<'py>(
     })?;
     let args = ScoreArgs {
         archives,
-        diversity,
+        diversity: Some(diversity),
+        tasks: false,
+        task_rmax: Vec::new(),
+        bd: None,
+        per_bd: false,
+        group_by: GroupBy::Method,
         intervals,
         rmax,
         rmin,
