@@ -79,7 +79,7 @@ fn td3_resumes_with_its_replay_buffers() {
     let replays: Vec<_> = std::fs::read_dir(&sdir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with("replay-"))
+        .filter(|n| n.ends_with(".replay.safetensors"))
         .collect();
     assert_eq!(replays.len(), 2, "one buffer per agent: {replays:?}");
     let resume = Options {
