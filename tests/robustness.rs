@@ -38,55 +38,11 @@ fn specs() -> Vec<Vec<u8>> {
     out
 }
 
-/// Tokens worth splicing into a spec: keywords, operators, brackets.
-const TOKENS: &[&str] = &[
-    "(",
-    ")",
-    "[",
-    "]",
-    "{",
-    "}",
-    ",",
-    "..",
-    "^",
-    "-",
-    "+",
-    "*",
-    "/",
-    "==",
-    "<",
-    "not ",
-    " and ",
-    " or ",
-    "if ",
-    " then ",
-    " else ",
-    " where ",
-    " has ",
-    " in ",
-    "scale ",
-    "bd ",
-    "let ",
-    "const ",
-    "env ",
-    "streams ",
-    "mean(",
-    "sum(",
-    "prev(",
-    "len",
-    "t",
-    "x",
-    "action",
-    "0",
-    "1e308",
-    "1e999",
-    "99999999999999999999999",
-    "#",
-    "\n",
-    "é",
-    "\u{0}",
-    "\u{FFFD}",
-];
+#[path = "common/mutate.rs"]
+mod mutate;
+
+/// Tokens worth splicing into a spec: the fuzz harness's spec tokens.
+use mutate::SPEC_TOKENS as TOKENS;
 
 #[derive(Debug, Clone)]
 enum Mutation {

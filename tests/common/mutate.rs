@@ -69,7 +69,9 @@ impl Kind {
     }
 }
 
-const SPEC_TOKENS: &[&str] = &[
+/// The spec grammar's keywords, operators and brackets (also the
+/// robustness test's splice tokens).
+pub const SPEC_TOKENS: &[&str] = &[
     "(",
     ")",
     "[",
