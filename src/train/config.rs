@@ -4,6 +4,7 @@
 //! shared YAML module's (`crate::yaml`).
 
 mod backbone;
+mod dvd;
 
 pub use super::nets::Activation;
 use super::nets::{NatureCnn, NetKind};
@@ -11,6 +12,7 @@ use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::{check_backbone, check_moved_keys};
 pub use backbone::{Backbone, BdEstimatorConfig};
+pub use dvd::{Dvd, DvdConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -56,6 +58,9 @@ pub struct TrainConfig {
     pub pbt: PbtConfig,
     #[serde(default)]
     pub guidance: GuidanceConfig,
+    /// `method: dvd`'s section (the paper's defaults per backbone when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dvd: Option<DvdConfig>,
     #[serde(default)]
     pub monitor: MonitorConfig,
     #[serde(default)]
@@ -108,6 +113,19 @@ pub enum Method {
     Independent,
     /// Quality-only PBT: truncation selection and perturbation (C.4).
     Pbt,
+    /// DvD (Parker-Holder et al. 2020): every agent's policy loss adds
+    /// −factor · log det of a kernel over the agents' actions on shared
+    /// probe states (`dvd:`; λ = 0 for the BD term).
+    Dvd,
+}
+
+impl TrainConfig {
+    /// `method: dvd`'s settings with the backbone's defaults; `None` for
+    /// another method.
+    pub fn dvd_settings(&self) -> Option<Dvd> {
+        (self.method == Method::Dvd)
+            .then(|| self.dvd.clone().unwrap_or_default().resolved(self.backbone))
+    }
 }
 
 impl Method {
@@ -116,6 +134,7 @@ impl Method {
             Method::QsdPbt => "qsd-pbt",
             Method::Independent => "independent",
             Method::Pbt => "pbt",
+            Method::Dvd => "dvd",
         }
     }
 }
@@ -584,6 +603,7 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
         ));
     }
     check_backbone(l)?;
+    dvd::check_dvd(l)?;
     if c.bd_estimator.hidden.as_ref().is_some_and(Vec::is_empty) {
         return Err(l.error_at(
             &["bd_estimator", "hidden"],

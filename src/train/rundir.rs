@@ -414,6 +414,9 @@ mod experience_tests {
         fn set_hyper(&mut self, n: &str, v: f64) -> Fallible<()> {
             self.ppo.set_hyper(n, v)
         }
+        fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+            self.ppo.embed(obs, n)
+        }
         fn divergence_hint(&self) -> &'static str {
             ""
         }

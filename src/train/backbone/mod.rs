@@ -108,12 +108,30 @@ pub struct Guide<'a> {
     pub actor: &'a dyn Actor,
 }
 
+/// DvD's push on one agent for one round (`method: dvd`,
+/// `train::population::dvd`): the population's shared probe states and
+/// ∂ log det K / ∂e_j at the agents' embeddings as the round began. The
+/// backbone adds `−factor · <grad, e_j(θ)>` to its policy loss, where
+/// `e_j(θ)` is [`Backbone::embed`] with gradients, so that the policy's
+/// gradient gains exactly `factor · ∂ log det K / ∂θ_j`.
+#[derive(Debug, Clone, Copy)]
+pub struct DvdPush<'a> {
+    /// `n` observations, row-major.
+    pub probes: &'a [f32],
+    pub n: usize,
+    /// Same layout as [`Backbone::embed`]'s output.
+    pub grad: &'a [f32],
+    pub factor: f64,
+}
+
 /// What stays fixed for one agent during one round.
 #[derive(Default)]
 pub struct Round<'a> {
     /// `None`: train for quality only (λ = 0, or no gradient yet).
     pub signal: Option<&'a DiversitySignal>,
     pub guide: Option<Guide<'a>>,
+    /// `None` for every method but `dvd` (and before the first probes).
+    pub dvd: Option<DvdPush<'a>>,
 }
 
 /// Mean losses of one update, by name (`metrics.jsonl`'s `losses`), in the
@@ -211,6 +229,12 @@ pub trait Backbone: Send {
 
     /// Sets one of [`Backbone::hyper`].
     fn set_hyper(&mut self, name: &str, value: f64) -> std::result::Result<(), String>;
+
+    /// DvD's behavioural embedding of the current policy on `n` probe
+    /// states (`obs` row-major), flattened state-major: PPO's action
+    /// probabilities (discrete) or Gaussian means, TD3's deterministic
+    /// actions. [`DvdPush`] is the gradient with respect to it.
+    fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>>;
 
     /// What to change when a loss is not finite (the config keys).
     fn divergence_hint(&self) -> &'static str;

@@ -8,15 +8,17 @@
 //! rank plays its block of agents and the population steps run on every
 //! rank from the same all-gathered numbers; rank 0 writes the run directory.
 
+mod dvd;
 mod evaluate;
 mod monitor;
 mod pbt;
 mod ranks;
 
+pub use dvd::{bandwidth, log_det_and_grad, mean_pairwise_distance};
 pub use evaluate::{evaluate_agent, EvalPlan};
 pub use monitor::Monitor;
 
-use super::backbone::{self, Actor, Backbone, DiversitySignal, Guide, Losses, Round};
+use super::backbone::{self, Actor, Backbone, DiversitySignal, DvdPush, Guide, Losses, Round};
 use super::config::{Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Timing};
 use super::rundir::{self, AgentState, State};
@@ -27,6 +29,7 @@ use crate::comm::Comm;
 use crate::diversity::Matrix;
 use crate::score::{ArchiveWriter, Record};
 use crate::seeded::{rng_for, splitmix};
+use dvd::{DvdRound, DvdState};
 use ranks::{Ranks, RoundRow};
 use rayon::prelude::*;
 use std::io::Write;
@@ -142,6 +145,8 @@ struct Population<'a> {
     pool: rayon::ThreadPool,
     /// Env steps per agent per round.
     per_round: u64,
+    /// `method: dvd`'s probes and settings.
+    dvd: Option<DvdState>,
 }
 
 /// One round's inputs, fixed before the agents play it.
@@ -153,10 +158,13 @@ struct RoundPlan {
     coefs: Vec<f64>,
     /// The best agent and its frozen policy, when someone is guided.
     guide: Option<(usize, Box<dyn Actor>)>,
+    /// DvD's push (`method: dvd`, once there are probes).
+    dvd: Option<DvdRound>,
 }
 
-/// What one agent's round gave.
-type Played = (Losses, Vec<Episode>, Timing);
+/// What one agent's round gave: its losses, episodes, time split and the
+/// observations it picked for DvD's next probe batch.
+type Played = (Losses, Vec<Episode>, Timing, Vec<f32>);
 
 impl<'a> Population<'a> {
     fn new(
@@ -196,8 +204,15 @@ impl<'a> Population<'a> {
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
         let archive_path = path.join("archive.jsonl");
         let metrics_path = path.join("metrics.jsonl");
+        let mut dvd = cfg
+            .dvd_settings()
+            .map(|d| DvdState::new(d, cfg.seed, setup.dims.obs));
         if resumed {
-            pop_state = ranks.resume(path, &mut agents)?;
+            let (st, tensors) = ranks.resume(path, &mut agents)?;
+            pop_state = st;
+            if let (Some(d), Some(t)) = (dvd.as_mut(), tensors.get(dvd::PROBES_TENSOR)) {
+                d.load_probes(t).map_err(TrainError::Io)?;
+            }
             for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
                 *w = s.window.clone();
             }
@@ -244,6 +259,7 @@ impl<'a> Population<'a> {
             metrics_path,
             pool,
             per_round,
+            dvd,
         })
     }
 
@@ -289,7 +305,11 @@ impl<'a> Population<'a> {
                 break;
             }
             let round = Instant::now();
-            let plan = self.plan_round()?;
+            let mut plan = self.plan_round()?;
+            plan.dvd = match self.dvd.as_mut() {
+                Some(d) => d.round(&self.agents, self.ranks)?,
+                None => None,
+            };
             last_div = plan.div.or(last_div);
             let played = self.play_round(&plan)?;
             let (losses, timing) = self.take_results(played)?;
@@ -381,6 +401,7 @@ impl<'a> Population<'a> {
             signals,
             coefs,
             guide,
+            dvd: None,
         })
     }
 
@@ -392,6 +413,9 @@ impl<'a> Population<'a> {
         let (seed, iter) = (self.cfg.seed, self.state.iteration);
         let layout = &self.setup.layout;
         let first = self.ranks.mine.start;
+        let (n, steps) = (self.ranks.n(), self.agents[0].round_steps());
+        let num_envs = self.cfg.env.num_envs.0;
+        let dvd_state = &self.dvd;
         let agents = &mut self.agents;
         let envs = &mut self.envs;
         Ok(self.pool.install(|| {
@@ -411,9 +435,19 @@ impl<'a> Population<'a> {
                     let round = Round {
                         signal: plan.signals[j].as_ref(),
                         guide,
+                        dvd: plan.dvd.as_ref().map(|d| DvdPush {
+                            probes: &d.probes,
+                            n: d.n,
+                            grad: &d.grads[j],
+                            factor: dvd_state.as_ref().map_or(0.0, |s| s.settings.factor),
+                        }),
+                    };
+                    let picks = match dvd_state {
+                        Some(d) => d.picks(j, n, iter, steps, num_envs),
+                        None => Vec::new(),
                     };
                     let mut rng = rng_for(seed, &[2, j as u64, iter]);
-                    play(agent.as_mut(), envs, layout, &round, &mut rng)
+                    play(agent.as_mut(), envs, layout, &round, &picks, &mut rng)
                 })
                 .collect()
         }))
@@ -428,10 +462,12 @@ impl<'a> Population<'a> {
     ) -> Result<(Option<Vec<Losses>>, Timing), TrainError> {
         let mut losses = Vec::with_capacity(played.len());
         let mut rows = Vec::with_capacity(played.len());
+        let mut picked = Vec::with_capacity(played.len());
         let first = self.ranks.mine.start;
         for (i, r) in played.into_iter().enumerate() {
             let j = first + i;
-            let (ls, eps, tm) = r.map_err(|x| self.setup.actor_error(x))?;
+            let (ls, eps, tm, probes) = r.map_err(|x| self.setup.actor_error(x))?;
+            picked.push(probes);
             if !ls.all_finite() {
                 let list: Vec<String> = ls.0.iter().map(|(k, v)| format!("{k} {v}")).collect();
                 return Err(TrainError::Diverged(format!(
@@ -451,6 +487,9 @@ impl<'a> Population<'a> {
         for (j, row) in self.ranks.all_gather_round(&rows)?.iter().enumerate() {
             self.monitor.push(j, &row.episodes);
             timing.add(&row.timing);
+        }
+        if let Some(d) = self.dvd.as_mut() {
+            d.take_probes(picked, self.ranks)?;
         }
         Ok((self.ranks.gather_losses(&losses)?, timing))
     }
@@ -503,6 +542,9 @@ impl<'a> Population<'a> {
                         "encoder": timing.encoder, "learn": timing.learn},
             "env_steps_per_s": (self.per_round * n) as f64 / secs.max(1e-9),
         });
+        if self.dvd.is_some() {
+            line["dvd"] = serde_json::json!({"log_det": plan.dvd.as_ref().map(|d| d.log_det)});
+        }
         if self.ranks.split.ranks() > 1 {
             line["comm"] = serde_json::json!({"bytes": comm.0, "seconds": comm.1});
         }
@@ -557,7 +599,17 @@ impl<'a> Population<'a> {
                 ..a
             })
             .collect();
-        let tensors: Vec<_> = all.tensors.into_iter().collect();
+        let mut tensors: Vec<_> = all.tensors.into_iter().collect();
+        if let Some(t) = self
+            .dvd
+            .as_ref()
+            .map(|d| d.probes_tensor())
+            .transpose()
+            .map_err(internal)?
+            .flatten()
+        {
+            tensors.push((dvd::PROBES_TENSOR.to_string(), t));
+        }
         // Rank 0's own agents' experience (TD3's replay buffers); agents on
         // other ranks keep theirs in memory only (docs/scale.md).
         let experience = rundir::save_experience(
@@ -619,19 +671,32 @@ impl<'a> Population<'a> {
 }
 
 /// One agent's round: `round_steps` vector steps, each acted, stepped and
-/// observed. Returns the round's (last) losses, the finished episodes and
-/// the time split.
+/// observed. Returns the round's (last) losses, the finished episodes, the
+/// time split and the observations at `picks` (sorted indices
+/// `t · envs + k`; DvD's probes).
 fn play(
     agent: &mut dyn Backbone,
     envs: &mut Envs,
     layout: &super::rows::RowLayout,
     round: &Round<'_>,
+    picks: &[usize],
     rng: &mut rand::rngs::ChaCha8Rng,
 ) -> Result<Played, ActorError> {
     let mut timing = Timing::default();
     let mut losses = Losses::default();
     let mut episodes = Vec::new();
-    for _ in 0..agent.round_steps() {
+    let mut picked = Vec::new();
+    let mut next = picks.iter().peekable();
+    for t in 0..agent.round_steps() {
+        let width = envs.obs().len() / envs.len().max(1);
+        while let Some(&&p) = next.peek() {
+            if p / envs.len().max(1) != t {
+                break;
+            }
+            let k = p % envs.len().max(1);
+            picked.extend_from_slice(&envs.obs()[k * width..(k + 1) * width]);
+            next.next();
+        }
         let c0 = Instant::now();
         let actions = agent
             .act(envs.obs(), envs.feats(), envs.len(), rng)
@@ -648,7 +713,7 @@ fn play(
         }
         timing.learn += l0.elapsed().as_secs_f64();
     }
-    Ok((losses, episodes, timing))
+    Ok((losses, episodes, timing, picked))
 }
 
 fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {

@@ -81,7 +81,13 @@ impl<'c> Ranks<'c> {
 
     /// The resume point, read by rank 0 and broadcast; each rank restores its
     /// own agents (`local`) from it.
-    pub fn resume(&self, dir: &Path, local: &mut [Box<dyn Backbone>]) -> Result<State, TrainError> {
+    /// Returns the state and its tensors (population-level ones, such as
+    /// DvD's probes, are read from them by name).
+    pub fn resume(
+        &self,
+        dir: &Path,
+        local: &mut [Box<dyn Backbone>],
+    ) -> Result<(State, HashMap<String, Tensor>), TrainError> {
         let (json, bytes) = match self.is_root() {
             true => {
                 let (state, bytes) = rundir::read_state(dir).map_err(TrainError::Io)?;
@@ -103,7 +109,7 @@ impl<'c> Ranks<'c> {
         }
         let map = rundir::tensors_from_bytes(&bytes).map_err(at)?;
         rundir::restore(dir, &state, &map, local, self.mine.start).map_err(at)?;
-        Ok(state)
+        Ok((state, map))
     }
 
     /// (bytes, seconds) this rank spent in exchanges since the last call.
@@ -237,6 +243,15 @@ impl<'c> Ranks<'c> {
                 Ok(RoundRow { episodes, timing })
             })
             .collect()
+    }
+
+    /// Every agent's row of numbers on every rank, in agent order (one
+    /// all-gather; `local` are this rank's agents'): DvD's probe states and
+    /// embeddings.
+    pub fn all_gather(&self, local: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, TrainError> {
+        self.comm
+            .all_gather_rows(&self.split, local)
+            .map_err(comm_error)
     }
 
     /// Every agent's losses on rank 0 (`metrics.jsonl`), in agent order;

@@ -8,7 +8,7 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
-use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal};
+use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal, DvdPush};
 use crate::train::config::{BdEstimatorConfig, PpoConfig};
 use crate::train::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
 use crate::train::schedule::gae;
@@ -321,6 +321,32 @@ impl Agent {
             .to_vec1::<f32>()
     }
 
+    /// DvD's embedding of the policy on `obs` (a tensor of observations):
+    /// the action probabilities (discrete) or the Gaussian means, `[n, w]`,
+    /// with gradients. σ is state-independent here, so it is left out.
+    fn embedding(&self, obs: &Tensor) -> Result<Tensor> {
+        let out = self.policy.forward(&self.features(obs)?, None)?;
+        match self.dims.space {
+            ActSpace::Discrete(_) => candle_nn::ops::softmax(&out, D::Minus1),
+            ActSpace::Continuous { .. } => Ok(out),
+        }
+    }
+
+    /// [`Agent::embedding`] on `n` states, detached, flattened.
+    pub fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.embedding(&tensor(obs.to_vec(), n, self.dims.obs)?)?
+            .flatten_all()?
+            .to_vec1::<f32>()
+    }
+
+    /// DvD's surrogate `−factor · <grad, e(θ)>` on its probe states (its
+    /// gradient is −factor · ∂ log det K / ∂θ) and `<grad, e>`'s value.
+    fn dvd_loss(&self, push: &DvdPush) -> Result<Tensor> {
+        let e = self.embedding(&tensor(push.probes.to_vec(), push.n, self.dims.obs)?)?;
+        let g = Tensor::from_vec(push.grad.to_vec(), e.shape(), &cpu())?;
+        (e * g)?.sum_all()? * (-push.factor)
+    }
+
     /// Width of a policy output row: the number of actions (logits) or the
     /// action dimension (means).
     pub fn policy_width(&self) -> usize {
@@ -440,6 +466,7 @@ impl Agent {
         params: &PpoParams,
         push: Option<&DiversitySignal>,
         guide: Option<&Guide>,
+        dvd: Option<&DvdPush>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
         let ppo = &params.ppo;
@@ -518,6 +545,9 @@ impl Agent {
                     let gl = self.guidance_loss(&out, &target)?;
                     sums.guidance += gl.to_scalar::<f32>()? as f64;
                     loss = (loss + (gl * g.coef)?)?;
+                }
+                if let Some(d) = dvd {
+                    loss = (loss + self.dvd_loss(d)?)?;
                 }
                 self.opt.step(&loss, ppo.max_grad_norm.0)?;
                 let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;

@@ -86,7 +86,7 @@ mod unit {
         for _ in 0..15 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &params(&ppo), Some(&push), None, &mut rng)
+                .update(&ro, &params(&ppo), Some(&push), None, None, &mut rng)
                 .unwrap();
         }
         p_one(&agent) - before
@@ -111,7 +111,7 @@ mod unit {
         for _ in 0..5 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
         }
         assert!((p_one(&agent) - before).abs() < 0.1);
@@ -177,7 +177,7 @@ mod unit {
             };
             let before = first(&agent);
             let ls = agent
-                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
             assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
             assert_ne!(before, first(&agent), "the first conv kernel moved");
@@ -207,7 +207,7 @@ mod unit {
                 targets: (0..128).flat_map(|_| [0.0f32, 5.0]).collect(),
             };
             let ls = agent
-                .update(&ro, &params(&ppo), None, Some(&guide), &mut rng)
+                .update(&ro, &params(&ppo), None, Some(&guide), None, &mut rng)
                 .unwrap();
             losses.push(ls.guidance);
         }
@@ -219,7 +219,7 @@ mod unit {
         let b0 = p_one(&free);
         for _ in 0..15 {
             let ro = rollout(&free, 128, &mut rng);
-            free.update(&ro, &params(&ppo), None, None, &mut rng)
+            free.update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
         }
         assert!((p_one(&free) - b0).abs() < 0.1);
@@ -267,7 +267,7 @@ mod unit {
             ro.last_obs = obs[..2].to_vec();
             ro.last_feats = vec![0.0];
             let ls = agent
-                .update(&ro, &params(&ppo), None, Some(&guide), &mut rng)
+                .update(&ro, &params(&ppo), None, Some(&guide), None, &mut rng)
                 .unwrap();
             assert!(ls.guidance.is_finite() && ls.guidance > 0.0);
         }
@@ -299,7 +299,7 @@ mod unit {
         for _ in 0..3 {
             let ro = rollout(&agent, 128, &mut rng);
             agent
-                .update(&ro, &params(&ppo), Some(&push), None, &mut rng)
+                .update(&ro, &params(&ppo), Some(&push), None, None, &mut rng)
                 .unwrap();
         }
         assert_ne!(agent.policy_outputs(&obs, 1).unwrap(), frozen);
@@ -318,7 +318,7 @@ mod unit {
         for _ in 0..2 {
             let ro = rollout(&agent, 64, &mut rng);
             agent
-                .update(&ro, &params(&ppo), None, None, &mut rng)
+                .update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
         }
         assert!(agent.opt.t > 0);

@@ -113,9 +113,14 @@ impl Backbone for Ppo {
             }),
             None => None,
         };
-        let losses = self
-            .agent
-            .update(&ro, &self.params, round.signal, guide.as_ref(), rng)?;
+        let losses = self.agent.update(
+            &ro,
+            &self.params,
+            round.signal,
+            guide.as_ref(),
+            round.dvd.as_ref(),
+            rng,
+        )?;
         Ok(Some(losses.named()))
     }
 
@@ -171,6 +176,10 @@ impl Backbone for Ppo {
             _ => return Err(format!("PPO has no hyperparameter `{name}`")),
         }
         Ok(())
+    }
+
+    fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.agent.embed(obs, n)
     }
 
     fn divergence_hint(&self) -> &'static str {

@@ -6,7 +6,7 @@ use super::agent::{Td3Agent, Teacher};
 use super::config::Td3Config;
 use super::nets::{Shape, Td3Nets};
 use super::replay::Transition;
-use super::update::Signal;
+use super::update::{DvdTerm, Signal};
 use crate::env::Action;
 use crate::train::backbone::{ActSpace, Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::train::experience::Step;
@@ -200,7 +200,14 @@ impl Backbone for Td3 {
             coef: g.coef,
             actions: &teach,
         });
-        let Some(l) = self.agent.observe(&transitions, signal, teacher.as_ref())? else {
+        let dtype = self.agent.learner.nets.dtype;
+        self.agent.learner.dvd = match &round.dvd {
+            Some(p) => Some(DvdTerm::new(p, o, dtype)?),
+            None => None,
+        };
+        let observed = self.agent.observe(&transitions, signal, teacher.as_ref());
+        self.agent.learner.dvd = None;
+        let Some(l) = observed? else {
             return Ok(None);
         };
         if let Some(x) = l.actor {
@@ -293,6 +300,10 @@ impl Backbone for Td3 {
         Ok(())
     }
 
+    fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
+        act_with(&self.agent.learner.nets, obs, n)
+    }
+
     fn divergence_hint(&self) -> &'static str {
         "lower `td3.learning_rate` or `lambda.lambda0`, or scale the rewards"
     }
@@ -366,6 +377,7 @@ mod tests {
         let round = Round {
             signal: Some(&sig),
             guide: None,
+            dvd: None,
         };
         let l = t.observe(&s, &round, &mut rng_for(0, &[])).unwrap();
         assert!(l.as_ref().is_none_or(|l| l.all_finite()), "{l:?}");

@@ -99,6 +99,31 @@ pub struct Learner {
     pub hyper: Hyper,
     /// Critic steps taken.
     pub updates: u64,
+    /// DvD's term for the current round (`method: dvd`), set by the
+    /// backbone before each step's updates.
+    pub dvd: Option<DvdTerm>,
+}
+
+/// DvD's push as tensors: probe observations `[P, obs]`, ∂ log det K / ∂e
+/// in the actions' shape `[P, A]`, and the factor. The actor loss adds
+/// `−factor · <grad, μ(probes)>`.
+pub struct DvdTerm {
+    pub probes: Tensor,
+    pub grad: Tensor,
+    pub factor: f64,
+}
+
+impl DvdTerm {
+    pub fn new(p: &crate::train::backbone::DvdPush, obs: usize, dtype: DType) -> Result<DvdTerm> {
+        let probes = Tensor::from_vec(p.probes.to_vec(), (p.n, obs), &Device::Cpu)?;
+        let width = p.grad.len() / p.n.max(1);
+        let grad = Tensor::from_vec(p.grad.to_vec(), (p.n, width), &Device::Cpu)?;
+        Ok(DvdTerm {
+            probes: probes.to_dtype(dtype)?,
+            grad: grad.to_dtype(dtype)?,
+            factor: p.factor,
+        })
+    }
 }
 
 impl Learner {
@@ -115,6 +140,7 @@ impl Learner {
             actor_opt,
             hyper,
             updates: 0,
+            dvd: None,
         })
     }
 
@@ -190,6 +216,10 @@ impl Learner {
             value -= signal.lambda * c_d * scalar(&d.mean_all()?)?;
         }
         let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
+        if let Some(d) = &self.dvd {
+            let e = n.act(&d.probes)?;
+            loss = (loss + ((e * &d.grad)?.sum_all()? * (-d.factor))?)?;
+        }
         if let Some(g) = guide {
             let pull = mse(&a, &g.targets.to_dtype(n.dtype)?.detach())?;
             value += g.coef * scalar(&pull)?;
