@@ -285,6 +285,11 @@ fn dvd_config_errors_are_located() {
         "Table 9: 256",
     );
     check(
+        ppo_config(d.path(), "dvd", "dvd:\n  probe_states: 100000000\n"),
+        "probe_states",
+        "more than the 65536",
+    );
+    check(
         ppo_config(d.path(), "dvd", "dvd:\n  factor: -0.5\n"),
         "factor",
         ">= 0",

@@ -7,6 +7,10 @@ use super::{Backbone, Loaded, Method};
 use crate::yaml::{self, ConfigError};
 use serde::{Deserialize, Serialize};
 
+/// The most probe states: every agent embeds them every round, and the
+/// batch is exchanged and kept in the resume state.
+pub const MAX_PROBES: usize = 1 << 16;
+
 /// `dvd:` as written; absent keys take the backbone's defaults
 /// ([`DvdConfig::resolved`]).
 #[derive(Debug, Clone, PartialEq, Default, Deserialize, Serialize)]
@@ -74,6 +78,15 @@ pub(super) fn check_dvd(l: &Loaded) -> Result<(), ConfigError> {
                 ),
             ));
         }
+    }
+    if let Some(p) = d.probe_states.filter(|&p| p > MAX_PROBES) {
+        return Err(l.error_at(
+            &["dvd", "probe_states"],
+            format!(
+                "{p} probe states is more than the {MAX_PROBES} a round's embedding holds; \
+                 the paper uses 256 (Table 9) and 512 (Table 10)"
+            ),
+        ));
     }
     if d.probe_states == Some(0) {
         return Err(l.error_at(

@@ -174,6 +174,15 @@ impl DvdState {
         }
         let embeddings = self.embeddings(local, ranks)?;
         let embeddings = &embeddings;
+        if let Some(j) = embeddings
+            .iter()
+            .position(|e| e.iter().any(|x| !x.is_finite()))
+        {
+            return Err(TrainError::Diverged(format!(
+                "agent {j}'s DvD embedding (its policy on the probe states) is not finite; \
+                 lower `dvd.factor` and start a new run"
+            )));
+        }
         let Some(h) = bandwidth(embeddings, self.settings.length_scale) else {
             return Ok(None);
         };

@@ -339,10 +339,11 @@ impl Agent {
             .to_vec1::<f32>()
     }
 
-    /// DvD's surrogate `−factor · <grad, e(θ)>` on its probe states (its
-    /// gradient is −factor · ∂ log det K / ∂θ) and `<grad, e>`'s value.
-    fn dvd_loss(&self, push: &DvdPush) -> Result<Tensor> {
-        let e = self.embedding(&tensor(push.probes.to_vec(), push.n, self.dims.obs)?)?;
+    /// DvD's surrogate `−factor · <grad, e(θ)>` on its probe states
+    /// (`probes`, the push's states as a tensor); its gradient is
+    /// −factor · ∂ log det K / ∂θ.
+    fn dvd_loss(&self, probes: &Tensor, push: &DvdPush) -> Result<Tensor> {
+        let e = self.embedding(probes)?;
         let g = Tensor::from_vec(push.grad.to_vec(), e.shape(), &cpu())?;
         (e * g)?.sum_all()? * (-push.factor)
     }
@@ -483,6 +484,11 @@ impl Agent {
         let mut idx: Vec<usize> = (0..n).collect();
         let mut sums = Losses::default();
         let mut count = 0.0;
+        // DvD's probe states, once for every mini-batch.
+        let probes = match dvd {
+            Some(d) => Some((tensor(d.probes.to_vec(), d.n, od)?, d)),
+            None => None,
+        };
         for _ in 0..ppo.update_epochs.0 {
             // Fisher–Yates with the agent's seeded stream.
             for i in (1..n).rev() {
@@ -546,8 +552,8 @@ impl Agent {
                     sums.guidance += gl.to_scalar::<f32>()? as f64;
                     loss = (loss + (gl * g.coef)?)?;
                 }
-                if let Some(d) = dvd {
-                    loss = (loss + self.dvd_loss(d)?)?;
+                if let Some((t, d)) = &probes {
+                    loss = (loss + self.dvd_loss(t, d)?)?;
                 }
                 self.opt.step(&loss, ppo.max_grad_norm.0)?;
                 let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
