@@ -20,6 +20,8 @@ pub use config::Td3Config;
 #[cfg(test)]
 mod agent_tests;
 #[cfg(test)]
+mod dvd_tests;
+#[cfg(test)]
 mod reach_tests;
 #[cfg(test)]
 mod torque_tests;
