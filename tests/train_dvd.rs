@@ -231,7 +231,7 @@ fn spread(s: &train::Summary, probes: &[f32], n: usize) -> f64 {
             e.into_iter().map(f64::from).collect()
         })
         .collect();
-    qsd::train::population::mean_pairwise_distance(&embeddings)
+    qsd::diversity::kernel::mean_pairwise_distance(&embeddings)
 }
 
 /// DvD spreads the agents' action distributions apart on the tunnel where

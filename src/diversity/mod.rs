@@ -16,6 +16,7 @@
 //! policies) and their gradients have short closed forms.
 
 mod config;
+pub mod kernel;
 mod linalg;
 mod matrix;
 mod measure;

@@ -109,19 +109,37 @@ pub struct Guide<'a> {
 }
 
 /// DvD's push on one agent for one round (`method: dvd`,
-/// `train::population::dvd`): the population's shared probe states and
-/// ∂ log det K / ∂e_j at the agents' embeddings as the round began. The
-/// backbone adds `−factor · <grad, e_j(θ)>` to its policy loss, where
-/// `e_j(θ)` is [`Backbone::embed`] with gradients, so that the policy's
-/// gradient gains exactly `factor · ∂ log det K / ∂θ_j`.
+/// `train::population::dvd`): the population's shared probe states, every
+/// agent's embedding on them as the round began, and the kernel's
+/// bandwidth. At each policy step the backbone takes its current embedding
+/// `e_j(θ)` ([`Backbone::embed`], with gradients), asks
+/// [`DvdPush::grad_at`] for ∂ log det K / ∂e_j there (the others' as the
+/// round began), and adds `−factor · <grad, e_j(θ)>` to its policy loss, so
+/// that the policy's gradient gains exactly `factor · ∂ log det K / ∂θ_j`.
 #[derive(Debug, Clone, Copy)]
 pub struct DvdPush<'a> {
     /// `n` observations, row-major.
     pub probes: &'a [f32],
     pub n: usize,
-    /// Same layout as [`Backbone::embed`]'s output.
-    pub grad: &'a [f32],
+    /// Every agent's embedding (agent order), [`Backbone::embed`]'s layout.
+    pub embeddings: &'a [Vec<f64>],
+    /// This agent's row of `embeddings`.
+    pub agent: usize,
+    /// h in k(x, y) = exp(−‖x − y‖² / h), fixed for the round.
+    pub bandwidth: f64,
     pub factor: f64,
+}
+
+impl DvdPush<'_> {
+    /// ∂ log det K / ∂e_j at this agent's embedding `own`.
+    pub fn grad_at(&self, own: &[f64]) -> Result<Vec<f64>> {
+        crate::diversity::kernel::grad_of(self.embeddings, self.agent, own, self.bandwidth)
+            .ok_or_else(|| {
+                candle_core::Error::Msg(
+                    "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
+                )
+            })
+    }
 }
 
 /// What stays fixed for one agent during one round.

@@ -14,7 +14,6 @@ mod monitor;
 mod pbt;
 mod ranks;
 
-pub use dvd::{bandwidth, log_det_and_grad, mean_pairwise_distance};
 pub use evaluate::{evaluate_agent, EvalPlan};
 pub use monitor::Monitor;
 
@@ -438,7 +437,9 @@ impl<'a> Population<'a> {
                         dvd: plan.dvd.as_ref().map(|d| DvdPush {
                             probes: &d.probes,
                             n: d.n,
-                            grad: &d.grads[j],
+                            embeddings: &d.embeddings,
+                            agent: j,
+                            bandwidth: d.bandwidth,
                             factor: dvd_state.as_ref().map_or(0.0, |s| s.settings.factor),
                         }),
                     };

@@ -339,12 +339,14 @@ impl Agent {
             .to_vec1::<f32>()
     }
 
-    /// DvD's surrogate `−factor · <grad, e(θ)>` on its probe states
-    /// (`probes`, the push's states as a tensor); its gradient is
-    /// −factor · ∂ log det K / ∂θ.
+    /// DvD's surrogate `−factor · <g, e(θ)>` on its probe states
+    /// (`probes`, the push's states as a tensor), g = ∂ log det K / ∂e at
+    /// the current embedding e; its gradient is −factor · ∂ log det K / ∂θ.
     fn dvd_loss(&self, probes: &Tensor, push: &DvdPush) -> Result<Tensor> {
         let e = self.embedding(probes)?;
-        let g = Tensor::from_vec(push.grad.to_vec(), e.shape(), &cpu())?;
+        let own = to_f64(&e.flatten_all()?)?;
+        let g: Vec<f32> = push.grad_at(&own)?.into_iter().map(|x| x as f32).collect();
+        let g = Tensor::from_vec(g, e.shape(), &cpu())?;
         (e * g)?.sum_all()? * (-push.factor)
     }
 

@@ -1,11 +1,12 @@
 //! DvD's push through the TD3 actor loss, end to end in f64: the change it
-//! makes to the actor's gradient is −factor · ∂ log det K / ∂θ_j, checked
-//! against central finite differences of log det K through the actor.
+//! makes to the actor's gradient is −factor · ∂ log det K / ∂θ_j at the
+//! actor's current parameters, checked against central finite differences
+//! of log det K through the actor.
 
 use super::nets::{Shape, Td3Nets};
 use super::update::{DvdTerm, Hyper, Learner, Signal};
+use crate::diversity::kernel::{bandwidth, log_det_and_grad};
 use crate::train::nets::rng_for;
-use crate::train::population::{bandwidth, log_det_and_grad};
 use candle_core::{DType, Device, Tensor};
 
 fn shape() -> Shape {
@@ -38,7 +39,6 @@ fn the_dvd_term_adds_minus_factor_times_the_log_det_gradient() {
     let p = Tensor::from_vec(probes, (4, 3), &Device::Cpu).unwrap();
     let e: Vec<Vec<f64>> = nets.iter().map(|n| embed(n, &p)).collect();
     let h = bandwidth(&e, None).unwrap();
-    let (_, g) = log_det_and_grad(&e, h).unwrap();
     let factor = 0.7;
     let hyper = Hyper {
         gamma: 0.99,
@@ -79,38 +79,59 @@ fn the_dvd_term_adds_minus_factor_times_the_log_det_gradient() {
             })
             .collect::<Vec<_>>()
     };
-    let without = grads(&learner);
-    learner.dvd = Some(DvdTerm {
+    let term = || DvdTerm {
         probes: p.clone(),
-        grad: Tensor::from_vec(g[0].clone(), (4, 2), &Device::Cpu).unwrap(),
+        embeddings: e.clone(),
+        agent: 0,
+        bandwidth: h,
         factor,
-    });
-    let with = grads(&learner);
+    };
     let step = 1e-6;
     let mut checked = 0;
-    for ((name, var, g0), (_, _, g1)) in without.iter().zip(&with) {
-        let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
-        for x in 0..base.len() {
-            let at = |d: f64| {
-                let mut v = base.clone();
-                v[x] += d;
-                var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+    // At the round's parameters, and again after the actor has moved away
+    // from them within the round (the push follows the current policy
+    // against the others' embeddings as the round began).
+    for pass in 0..2 {
+        if pass == 1 {
+            for (_, var) in learner.nets.params_of(&["actor"]) {
+                let v: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+                let moved: Vec<f64> = v
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| x + 0.1 * (i as f64).sin())
+                    .collect();
+                var.set(&Tensor::from_vec(moved, var.dims(), &Device::Cpu).unwrap())
                     .unwrap();
-                let mut pe = e.clone();
-                pe[0] = embed(&learner.nets, &p);
-                log_det_and_grad(&pe, h).unwrap().0
-            };
-            let fd = (at(step) - at(-step)) / (2.0 * step);
-            var.set(&Tensor::from_vec(base.clone(), var.dims(), &Device::Cpu).unwrap())
-                .unwrap();
-            let push = g1[x] - g0[x];
-            assert!(
-                (push + factor * fd).abs() <= 1e-6 * (1.0 + fd.abs()),
-                "{name}[{x}]: push {push}, −factor·fd {}",
-                -factor * fd
-            );
-            checked += 1;
+            }
+        }
+        learner.dvd = None;
+        let without = grads(&learner);
+        learner.dvd = Some(term());
+        let with = grads(&learner);
+        for ((name, var, g0), (_, _, g1)) in without.iter().zip(&with) {
+            let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+            for x in 0..base.len() {
+                let at = |d: f64| {
+                    let mut v = base.clone();
+                    v[x] += d;
+                    var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    let mut pe = e.clone();
+                    pe[0] = embed(&learner.nets, &p);
+                    log_det_and_grad(&pe, h).unwrap().0
+                };
+                let fd = (at(step) - at(-step)) / (2.0 * step);
+                var.set(&Tensor::from_vec(base.clone(), var.dims(), &Device::Cpu).unwrap())
+                    .unwrap();
+                let push = g1[x] - g0[x];
+                assert!(
+                    (push + factor * fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "pass {pass} {name}[{x}]: push {push}, −factor·fd {}",
+                    -factor * fd
+                );
+                checked += 1;
+            }
         }
     }
-    assert!(checked > 20, "{checked}");
+    assert!(checked > 40, "{checked}");
 }

@@ -104,25 +104,43 @@ pub struct Learner {
     pub dvd: Option<DvdTerm>,
 }
 
-/// DvD's push as tensors: probe observations `[P, obs]`, ∂ log det K / ∂e
-/// in the actions' shape `[P, A]`, and the factor. The actor loss adds
-/// `−factor · <grad, μ(probes)>`.
+/// DvD's push, owned for one step's updates: the probe observations
+/// `[P, obs]`, every agent's embedding as the round began, this agent's
+/// row, the bandwidth and the factor ([`crate::train::backbone::DvdPush`]).
+/// The actor loss adds `−factor · <g, μ(probes)>` with g = ∂ log det K / ∂e
+/// at the actor's current actions.
 pub struct DvdTerm {
     pub probes: Tensor,
-    pub grad: Tensor,
+    pub embeddings: Vec<Vec<f64>>,
+    pub agent: usize,
+    pub bandwidth: f64,
     pub factor: f64,
 }
 
 impl DvdTerm {
     pub fn new(p: &crate::train::backbone::DvdPush, obs: usize, dtype: DType) -> Result<DvdTerm> {
         let probes = Tensor::from_vec(p.probes.to_vec(), (p.n, obs), &Device::Cpu)?;
-        let width = p.grad.len() / p.n.max(1);
-        let grad = Tensor::from_vec(p.grad.to_vec(), (p.n, width), &Device::Cpu)?;
         Ok(DvdTerm {
             probes: probes.to_dtype(dtype)?,
-            grad: grad.to_dtype(dtype)?,
+            embeddings: p.embeddings.to_vec(),
+            agent: p.agent,
+            bandwidth: p.bandwidth,
             factor: p.factor,
         })
+    }
+
+    /// `−factor · <g, e>` for the actor's actions `e` on the probes.
+    fn loss(&self, e: &Tensor) -> Result<Tensor> {
+        let own: Vec<f64> = e.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
+        let g =
+            crate::diversity::kernel::grad_of(&self.embeddings, self.agent, &own, self.bandwidth)
+                .ok_or_else(|| {
+                candle_core::Error::Msg(
+                    "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
+                )
+            })?;
+        let g = Tensor::from_vec(g, e.shape(), &Device::Cpu)?.to_dtype(e.dtype())?;
+        (e * g)?.sum_all()? * (-self.factor)
     }
 }
 
@@ -217,8 +235,7 @@ impl Learner {
         }
         let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
         if let Some(d) = &self.dvd {
-            let e = n.act(&d.probes)?;
-            loss = (loss + ((e * &d.grad)?.sum_all()? * (-d.factor))?)?;
+            loss = (loss + d.loss(&n.act(&d.probes)?)?)?;
         }
         if let Some(g) = guide {
             let pull = mse(&a, &g.targets.to_dtype(n.dtype)?.detach())?;
