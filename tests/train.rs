@@ -261,3 +261,67 @@ fn an_archived_policy_plays_again_through_rollout() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not a checkpoint of a run directory"));
 }
+
+/// Registry envs handed to the trainer through the `EnvSource` seam (as
+/// `qsd.train(env_fn=…)` hands it Python envs), counting what it makes.
+struct Counted {
+    made: std::sync::atomic::AtomicUsize,
+    batches: std::sync::atomic::AtomicUsize,
+}
+
+impl qsd::env::EnvSource for Counted {
+    fn label(&self) -> String {
+        "counted".into()
+    }
+    fn make(&self, _: &qsd::schema::Schema) -> Result<Box<dyn qsd::env::Env>, qsd::env::EnvError> {
+        use std::sync::atomic::Ordering;
+        self.made.fetch_add(1, Ordering::Relaxed);
+        qsd::env::make("testbed/tunnel", &Default::default())
+    }
+    fn make_batch(
+        &self,
+        n: usize,
+        schema: &qsd::schema::Schema,
+    ) -> Result<Box<dyn qsd::env::EnvBatch>, qsd::env::EnvError> {
+        use std::sync::atomic::Ordering;
+        self.batches.fetch_add(1, Ordering::Relaxed);
+        let envs = (0..n)
+            .map(|_| self.make(schema))
+            .collect::<Result<_, _>>()?;
+        Ok(Box::new(qsd::env::Each(envs)))
+    }
+}
+
+/// A run on envs from a custom source is the run on the registry's envs,
+/// and options that only registry envs take are refused for it.
+#[test]
+fn a_custom_env_source_trains_as_the_registry_does() {
+    use std::sync::{atomic::AtomicUsize, Arc};
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "qsd-pbt", SPEC);
+    let source = Arc::new(Counted {
+        made: AtomicUsize::new(0),
+        batches: AtomicUsize::new(0),
+    });
+    let custom = Options {
+        envs: Some(qsd::env::CustomEnvs(source.clone())),
+        ..Options::default()
+    };
+    let a = run(d.path(), "reg", &src, &Options::default()).unwrap();
+    let b = run(d.path(), "custom", &src, &custom).unwrap();
+    let read =
+        |s: &train::Summary| std::fs::read_to_string(s.run_dir.join("archive.jsonl")).unwrap();
+    assert!(b.finished);
+    assert_eq!(read(&a), read(&b));
+    // 3 agents: a batch of 2 each, an evaluation env each, and the probe
+    let count = |c: &AtomicUsize| c.load(std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(count(&source.batches), 3);
+    assert_eq!(count(&source.made), 3 * 2 + 3 + 1);
+    let noisy = src.replace("num_envs: 2", "num_envs: 2, reset_noise: 0.1");
+    let e = run(d.path(), "noisy", &noisy, &custom).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("`counted` does not take option `reset_noise`"),
+        "{e}"
+    );
+}

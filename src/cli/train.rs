@@ -53,6 +53,7 @@ pub fn run(args: Args) -> ExitCode {
         stop_after: None,
         progress: !args.quiet && std::io::stderr().is_terminal(),
         check_only: args.check,
+        envs: None,
     };
     match train::train_on(&loaded, &opts, &comm) {
         Ok(_) if !comm.is_root() => ExitCode::SUCCESS,

@@ -1,5 +1,7 @@
 //! Environments: one [`Env`] interface, a registry ([`make`], [`list`]),
-//! a thread-parallel [`VecEnv`], and the built-in pure-Rust environments.
+//! a thread-parallel [`VecEnv`], the trainer's batch seam ([`EnvBatch`],
+//! [`EnvSource`] for envs made outside the registry), and the built-in
+//! pure-Rust environments.
 //!
 //! Every env exports its stream [`Schema`] through the constructor registered
 //! in `schema::builtins`, so the `.bd` checker (`env NAME`) and the env agree
@@ -10,6 +12,7 @@
 
 #[cfg(feature = "atari")]
 mod atari;
+mod batch;
 mod cartpole;
 #[cfg(feature = "mujoco")]
 mod mujoco;
@@ -20,6 +23,7 @@ mod vec_env;
 
 #[cfg(feature = "atari")]
 pub use atari::Atari;
+pub use batch::{CustomEnvs, Each, EnvBatch, EnvSource};
 pub use cartpole::CartPole;
 #[cfg(feature = "mujoco")]
 pub use mujoco::Mujoco;

@@ -4,7 +4,7 @@
 
 use super::rows::RowLayout;
 use crate::compile::{Encoder, EvalError};
-use crate::env::{Action, Env};
+use crate::env::{Action, EnvBatch};
 use std::time::Instant;
 
 /// One vector step of an agent's envs (`envs` of them, rows in env order).
@@ -73,9 +73,11 @@ pub enum ActorError {
     Bd(EvalError),
 }
 
-/// An agent's envs mid-episode, each with its encoder.
+/// An agent's envs mid-episode, each with its encoder. The envs are one
+/// [`EnvBatch`], stepped in one call per vector step (one crossing into
+/// Python for an env made there, not one per env).
 pub struct Envs {
-    envs: Vec<Box<dyn Env>>,
+    envs: Box<dyn EnvBatch>,
     encoders: Vec<Encoder>,
     /// The current observations (as the envs gave them, for the step rows).
     obs: Vec<Vec<f64>>,
@@ -90,16 +92,14 @@ pub struct Envs {
 impl Envs {
     /// Resets env `k` with `seeds[k]` and every encoder.
     pub fn new(
-        envs: Vec<Box<dyn Env>>,
+        envs: Box<dyn EnvBatch>,
         encoder: &Encoder,
         seeds: &[u64],
     ) -> Result<Envs, ActorError> {
         let mut envs = envs;
         let obs = envs
-            .iter_mut()
-            .zip(seeds)
-            .map(|(e, &s)| e.reset(Some(s)).map_err(|e| ActorError::Env(e.to_string())))
-            .collect::<Result<Vec<_>, _>>()?;
+            .reset(seeds)
+            .map_err(|e| ActorError::Env(e.to_string()))?;
         let n = envs.len();
         let mut encoders = vec![encoder.clone(); n];
         for e in &mut encoders {
@@ -183,13 +183,15 @@ impl Envs {
         };
         let mut episodes = Vec::new();
         let (mut next_obs, mut next_feats) = (Vec::new(), Vec::new());
-        for (k, action) in actions.iter().enumerate() {
-            let s0 = Instant::now();
-            let out = self.envs[k]
-                .step(action)
-                .map_err(|x| ActorError::Env(x.to_string()))?;
-            let s1 = Instant::now();
-            timing.env += (s1 - s0).as_secs_f64();
+        let s0 = Instant::now();
+        let outs = self
+            .envs
+            .step(&actions)
+            .map_err(|x| ActorError::Env(x.to_string()))?;
+        let s1 = Instant::now();
+        timing.env += (s1 - s0).as_secs_f64();
+        for (k, (action, out)) in actions.iter().zip(outs).enumerate() {
+            let (out, reset_obs) = (out.step, out.reset_obs);
             layout
                 .fill(&mut self.row, action, &self.obs[k], &out)
                 .map_err(ActorError::Env)?;
@@ -197,26 +199,34 @@ impl Envs {
             self.returns[k] += out.reward;
             self.obs[k] = out.obs;
             self.append_state(k, &mut next_obs, &mut next_feats);
-            timing.encoder += s1.elapsed().as_secs_f64();
             step.rewards.push(out.reward);
             step.terminated.push(out.terminated);
             step.truncated.push(out.truncated);
-            if out.terminated || out.truncated {
-                let bd = self.encoders[k].finalize().map_err(ActorError::Bd)?;
-                episodes.push(Episode {
-                    ret: self.returns[k],
-                    bd: bd.clone(),
-                });
-                step.final_bd.push(Some(bd));
-                self.returns[k] = 0.0;
-                self.encoders[k].reset();
-                self.obs[k] = self.envs[k]
-                    .reset(None)
-                    .map_err(|x| ActorError::Env(x.to_string()))?;
-            } else {
-                step.final_bd.push(None);
+            match (out.terminated || out.truncated, reset_obs) {
+                (true, Some(first)) => {
+                    let bd = self.encoders[k].finalize().map_err(ActorError::Bd)?;
+                    episodes.push(Episode {
+                        ret: self.returns[k],
+                        bd: bd.clone(),
+                    });
+                    step.final_bd.push(Some(bd));
+                    self.returns[k] = 0.0;
+                    self.encoders[k].reset();
+                    self.obs[k] = first;
+                }
+                (false, None) => step.final_bd.push(None),
+                (ended, _) => {
+                    return Err(ActorError::Env(format!(
+                        "env {k} of the batch {} (a bug in the env batch)",
+                        match ended {
+                            true => "ended its episode but was not reset",
+                            false => "was reset without ending its episode",
+                        }
+                    )))
+                }
             }
         }
+        timing.encoder += s1.elapsed().as_secs_f64();
         // The next step starts from the successors, except where an episode
         // ended: there from the reset.
         self.obs_f32.clone_from(&next_obs);

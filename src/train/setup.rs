@@ -75,12 +75,24 @@ pub struct Setup<'a> {
     pub layout: RowLayout,
     pub dims: Dims,
     env_opts: env::EnvOptions,
+    /// Where envs come from when not from the registry (`qsd.train(env_fn=…)`).
+    custom: Option<env::CustomEnvs>,
 }
 
 impl<'a> Setup<'a> {
     /// Reads and checks the spec, probes the env, checks that the two agree,
     /// and builds the measure, the encoder and the shapes.
     pub fn prepare(loaded: &'a Loaded) -> Result<Setup<'a>, TrainError> {
+        Self::prepare_with(loaded, None)
+    }
+
+    /// [`Setup::prepare`] with envs from `custom` instead of the registry
+    /// when given: then `env.id` is a label, and only the env option
+    /// `max_episode_steps` applies (the source's envs honour it).
+    pub fn prepare_with(
+        loaded: &'a Loaded,
+        custom: Option<env::CustomEnvs>,
+    ) -> Result<Setup<'a>, TrainError> {
         let bd_path = loaded.bd_path();
         let bd_file = bd_path.display().to_string();
         let bytes = crate::lang::read_spec(&bd_path).map_err(|e| {
@@ -89,7 +101,12 @@ impl<'a> Setup<'a> {
         })?;
         let spec = Spec::check(&bd_file, bytes)?;
         let env_opts = loaded.config.env.options();
-        let probe = make_env(loaded, &env_opts)?;
+        if let Some(c) = &custom {
+            env_opts
+                .only(&c.0.label(), &["max_episode_steps"])
+                .map_err(|e| TrainError::Config(loaded.error_at(&["env"], e.to_string())))?;
+        }
+        let probe = make_env(loaded, &env_opts, custom.as_ref(), &spec)?;
         check_schema(loaded, &spec, probe.as_ref())?;
         let bd_names = spec.bd_names();
         let measure = loaded.measure(&bd_names).map_err(TrainError::Config)?;
@@ -118,13 +135,35 @@ impl<'a> Setup<'a> {
             layout,
             dims,
             env_opts,
+            custom,
         })
     }
 
-    /// A new env of the config's id and options; the one place training
-    /// creates envs.
+    /// A new env of the config's id and options (or of the custom source);
+    /// with [`Setup::make_batch`] the one place training creates envs.
     pub fn make_env(&self) -> Result<Box<dyn Env>, TrainError> {
-        make_env(self.loaded, &self.env_opts)
+        make_env(
+            self.loaded,
+            &self.env_opts,
+            self.custom.as_ref(),
+            &self.spec,
+        )
+    }
+
+    /// An agent's `n` training envs, stepped together.
+    pub fn make_batch(&self, n: usize) -> Result<Box<dyn env::EnvBatch>, TrainError> {
+        match &self.custom {
+            Some(c) => {
+                c.0.make_batch(n, &self.spec.program.schema)
+                    .map_err(|e| TrainError::Env(e.to_string()))
+            }
+            None => {
+                let envs = (0..n)
+                    .map(|_| self.make_env())
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok(Box::new(env::Each(envs)))
+            }
+        }
     }
 
     /// A stepping error as the run reports it (BD errors rendered against the spec).
@@ -139,9 +178,20 @@ impl<'a> Setup<'a> {
     }
 }
 
-fn make_env(loaded: &Loaded, opts: &env::EnvOptions) -> Result<Box<dyn Env>, TrainError> {
-    env::make(&loaded.config.env.id, opts)
-        .map_err(|e| TrainError::Config(loaded.error_at(&["env", "id"], e.to_string())))
+fn make_env(
+    loaded: &Loaded,
+    opts: &env::EnvOptions,
+    custom: Option<&env::CustomEnvs>,
+    spec: &Spec,
+) -> Result<Box<dyn Env>, TrainError> {
+    match custom {
+        Some(c) => {
+            c.0.make(&spec.program.schema)
+                .map_err(|e| TrainError::Env(e.to_string()))
+        }
+        None => env::make(&loaded.config.env.id, opts)
+            .map_err(|e| TrainError::Config(loaded.error_at(&["env", "id"], e.to_string()))),
+    }
 }
 
 /// The spec must be for the env the config trains on.

@@ -48,6 +48,9 @@ pub struct Options {
     /// Validate the config, the spec, the env and the measure, then return
     /// without touching the run directory or training (`qsd train --check`).
     pub check_only: bool,
+    /// Envs from this source instead of the registry (the Python binding's
+    /// `qsd.train(config, env_fn=…)`); `None` for `qsd train`.
+    pub envs: Option<crate::env::CustomEnvs>,
 }
 
 /// What a finished (or stopped) run reports.
@@ -99,7 +102,7 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
 /// for it in the next exchange.
 pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary, TrainError> {
     let ranks = Ranks::new(comm, loaded.config.population.0)?;
-    let setup = Setup::prepare(loaded)?;
+    let setup = Setup::prepare_with(loaded, opts.envs.clone())?;
     if opts.check_only {
         let cfg = &loaded.config;
         return Ok(Summary::checked(cfg.method, cfg.population.0));
@@ -260,9 +263,7 @@ impl<'a> Population<'a> {
         let mut envs = Vec::new();
         let mut eval_envs = Vec::new();
         for j in agents {
-            let group = (0..e)
-                .map(|_| setup.make_env())
-                .collect::<Result<Vec<_>, _>>()?;
+            let group = setup.make_batch(e)?;
             let seeds: Vec<u64> = (0..e)
                 .map(|k| splitmix(cfg.seed ^ ((j as u64) << 40 ^ (k as u64) << 20 ^ epoch)))
                 .collect();

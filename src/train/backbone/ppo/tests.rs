@@ -34,7 +34,7 @@ fn setup(id: &str, spec: &str, max_steps: usize, bootstrap: bool) -> (Ppo, Envs,
     );
     let ppo = Ppo::new(&loaded.config, dims, 1, &mut rng_for(3, &[])).unwrap();
     let layout = RowLayout::new(&program.schema);
-    let envs = Envs::new(vec![env], &encoder, &[11]).unwrap();
+    let envs = Envs::new(Box::new(crate::env::Each(vec![env])), &encoder, &[11]).unwrap();
     (ppo, envs, layout)
 }
 
