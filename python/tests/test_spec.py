@@ -175,6 +175,35 @@ def test_bad_input_names_stream_and_episode():
         spec.evaluate({**arrays, "x": ["a"] * len(bad)}, lengths)
 
 
+def test_evaluate_takes_any_mapping_and_bools_as_0_1_ints(tmp_path):
+    src = "streams { x: number\n up: bool }\nbd f = count(up) / len\nbd m = mean(x where up)\n"
+    spec = qsd.check(src)
+    rng = np.random.default_rng(5)
+    lengths = [7, 9]
+    x, up = rng.uniform(-1, 1, 16), rng.random(16) < 0.5
+    up[[0, 7]] = True
+    expected = spec.evaluate({"x": x, "up": up}, lengths)
+    # numpy.load's NpzFile (a Mapping, not a dict), as qsd eval reads the same file
+    np.savez(tmp_path / "t.npz", x=x, up=up.astype(np.int64), episode_lengths=lengths)
+    with np.load(tmp_path / "t.npz") as z:
+        assert spec.evaluate(z, z["episode_lengths"]).tolist() == expected.tolist()
+    assert spec.evaluate_file(tmp_path / "t.npz").tolist() == expected.tolist()
+    # 0/1 integers of any integer dtype for a bool stream
+    for dtype in (np.int64, np.int8, np.uint8):
+        assert spec.evaluate({"x": x, "up": up.astype(dtype)}, lengths).tolist() == expected.tolist()
+    enc = spec.encoder(1)
+    enc.update({"x": x[:1], "up": np.array([1])})
+    bad = up.astype(np.int64)
+    bad[9] = 2
+    with pytest.raises(qsd.TrajError, match="episode 1, step 2: bool stream `up` has value 2") as e:
+        spec.evaluate({"x": x, "up": bad}, lengths)
+    assert (e.value.stream, e.value.episode, e.value.step) == ("up", 1, 2)
+    with pytest.raises(qsd.TrajError, match="env 0: bool stream `up` has value 2"):
+        enc.update({"x": x[:1], "up": np.array([2])})
+    with pytest.raises(TypeError, match="streams must be a mapping"):
+        spec.evaluate([("x", x)], lengths)
+
+
 def test_a_bd_that_cannot_be_computed_raises_eval_error():
     spec = qsd.check("streams { x: number }\nbd m = mean(x where x > 100)\n")
     with pytest.raises(qsd.EvalError) as e:

@@ -14,6 +14,7 @@ use numpy::{
     PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
+use pyo3::types::PyMapping;
 use std::path::PathBuf;
 
 /// One stream's array, borrowed read-only for as long as this lives.
@@ -32,6 +33,27 @@ impl Held<'_> {
             Held::I64(a) => Values::I64(a.as_slice().map_err(err)?),
             Held::Bool(a) => Values::Bool(a.as_slice().map_err(err)?),
         })
+    }
+}
+
+/// `obj` as a mapping from stream names to arrays: a `dict`, or any
+/// `collections.abc.Mapping` (e.g. the `NpzFile` of `numpy.load`).
+pub fn mapping<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyMapping>> {
+    match obj.cast::<PyMapping>() {
+        Ok(m) => Ok(m.clone()),
+        Err(_) => Err(pyo3::exceptions::PyTypeError::new_err(format!(
+            "streams must be a mapping from stream name to array (a dict, or e.g. \
+             numpy.load's NpzFile), got {}",
+            obj.get_type()
+        ))),
+    }
+}
+
+/// The value of `name` in `m`, `None` when it has no such key.
+pub fn get<'py>(m: &Bound<'py, PyMapping>, name: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+    match m.contains(name)? {
+        true => Ok(Some(m.get_item(name)?)),
+        false => Ok(None),
     }
 }
 
@@ -58,10 +80,12 @@ pub fn hold<'py>(
     obj: &Bound<'py, PyAny>,
     rows: &str,
 ) -> PyResult<(Held<'py>, usize)> {
-    let np = py.import("numpy")?;
+    // numpy is imported only to convert: a step of `Encoder.update` on
+    // arrays that are already right is read without it (a few µs a stream).
     let array = match obj.cast::<PyUntypedArray>() {
         Ok(a) => a.clone(),
-        Err(_) => np
+        Err(_) => py
+            .import("numpy")?
             .call_method1("asarray", (obj,))
             .and_then(|a| Ok(a.cast_into::<PyUntypedArray>()?))
             .map_err(|e| {
@@ -90,10 +114,12 @@ pub fn hold<'py>(
     let found = || array.dtype().to_string();
     let held = match (&stream.ty, kind) {
         (StreamType::Number(_) | StreamType::Vector { .. }, 'f' | 'i' | 'u') => {
-            Held::F64(contiguous::<f64>(&np, &array, "float64")?)
+            Held::F64(contiguous::<f64>(&array, "float64")?)
         }
-        (StreamType::Discrete(_), 'i' | 'u') => Held::I64(contiguous::<i64>(&np, &array, "int64")?),
-        (StreamType::Bool, 'b') => Held::Bool(contiguous::<bool>(&np, &array, "bool")?),
+        (StreamType::Discrete(_), 'i' | 'u') => Held::I64(contiguous::<i64>(&array, "int64")?),
+        (StreamType::Bool, 'b') => Held::Bool(contiguous::<bool>(&array, "bool")?),
+        // 0/1 integers, checked by `traj::validate_stream` as the NPZ reader's are.
+        (StreamType::Bool, 'i' | 'u') => Held::I64(contiguous::<i64>(&array, "int64")?),
         _ => return Err(wrong_dtype(py, stream, found())),
     };
     Ok((held, n))
@@ -103,7 +129,7 @@ fn wrong_dtype(py: Python<'_>, stream: &Stream, found: String) -> PyErr {
     let expected = match stream.ty {
         StreamType::Number(_) | StreamType::Vector { .. } => "a float or integer dtype",
         StreamType::Discrete(_) => "an integer dtype (the schema's ids)",
-        StreamType::Bool => "bool",
+        StreamType::Bool => "bool or integer 0/1",
     };
     let e = TrajError::WrongDtype {
         path: label(),
@@ -118,13 +144,14 @@ fn wrong_dtype(py: Python<'_>, stream: &Stream, found: String) -> PyErr {
 /// The array itself when it is already a C-contiguous array of `T`, else a
 /// converted copy.
 fn contiguous<'py, T: Element>(
-    np: &Bound<'py, PyModule>,
     array: &Bound<'py, PyUntypedArray>,
     dtype: &str,
 ) -> PyResult<PyReadonlyArrayDyn<'py, T>> {
     let typed = match array.cast::<PyArrayDyn<T>>() {
         Ok(a) if a.is_c_contiguous() => a.clone(),
-        _ => np
+        _ => array
+            .py()
+            .import("numpy")?
             .call_method1("ascontiguousarray", (array, dtype))?
             .cast_into::<PyArrayDyn<T>>()?,
     };

@@ -10,7 +10,6 @@ use crate::traj::{self, TrajError, Values};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 /// Streaming encoder over `num_envs` environments (made by `Spec.encoder`).
 ///
@@ -148,7 +147,7 @@ impl Encoder {
     fn update(
         &mut self,
         py: Python<'_>,
-        step_streams: &Bound<'_, PyDict>,
+        step_streams: &Bound<'_, PyAny>,
         mask: Option<Vec<bool>>,
     ) -> PyResult<()> {
         let n = self.envs.len();
@@ -165,9 +164,10 @@ impl Encoder {
         let schema = self.program().schema.clone();
         let row_width = self.envs[0].row_width();
         let mut held: Vec<(usize, Held)> = Vec::with_capacity(self.used.len());
+        let step_streams = arrays::mapping(step_streams)?;
         for &s in &self.used {
             let stream = &schema.streams[s];
-            let Some(obj) = step_streams.get_item(&stream.name)? else {
+            let Some(obj) = arrays::get(&step_streams, &stream.name)? else {
                 let e = TrajError::MissingStream {
                     path: arrays::label(),
                     stream: stream.name.clone(),
@@ -302,6 +302,16 @@ fn env_value_error(py: Python<'_>, e: &TrajError) -> PyErr {
             stream,
             *episode,
             format!("`{stream}` id {id} is outside the schema's {n} ids (0..{n})"),
+        ),
+        TrajError::InvalidBool {
+            stream,
+            episode,
+            value,
+            ..
+        } => (
+            stream,
+            *episode,
+            format!("bool stream `{stream}` has value {value} (expected 0 or 1)"),
         ),
         other => return traj_error(py, other),
     };

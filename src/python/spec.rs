@@ -217,16 +217,17 @@ impl Spec {
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
-        streams: &Bound<'py, PyDict>,
+        streams: &Bound<'py, PyAny>,
         episode_lengths: Vec<i64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let lengths = lengths(py, &episode_lengths)?;
         let total: usize = lengths.iter().sum();
         let schema = &self.program().schema;
         let mut held: Vec<(usize, Held<'py>)> = Vec::new();
+        let streams = arrays::mapping(streams)?;
         for &s in self.evaluator.streams() {
             let stream = &schema.streams[s];
-            let Some(obj) = streams.get_item(&stream.name)? else {
+            let Some(obj) = arrays::get(&streams, &stream.name)? else {
                 let e = TrajError::MissingStream {
                     path: arrays::label(),
                     stream: stream.name.clone(),
@@ -323,16 +324,28 @@ impl Spec {
         let path = arrays::label();
         let no_line = |_: usize| None;
         traj::check_lengths(&path, lengths, &no_line).map_err(Failure::Traj)?;
-        let mut columns: Vec<Option<Column>> = vec![None; schema.streams.len()];
         for &(s, v) in values {
             let stream = &schema.streams[s];
             let width = stream.ty.width();
             traj::validate_stream(&path, &stream.name, &stream.ty, v, width, lengths, &no_line)
                 .map_err(Failure::Traj)?;
-            let data = match v {
-                Values::F64(x) => ColumnRef::F64(x),
-                Values::I64(x) => ColumnRef::I64(x),
-                Values::Bool(x) => ColumnRef::Bool(x),
+        }
+        // A bool stream given as 0/1 integers (checked above) becomes bools.
+        let as_bools: Vec<Option<Vec<bool>>> = values
+            .iter()
+            .map(|&(s, v)| match (v, &schema.streams[s].ty) {
+                (Values::I64(x), StreamType::Bool) => Some(x.iter().map(|&b| b == 1).collect()),
+                _ => None,
+            })
+            .collect();
+        let mut columns: Vec<Option<Column>> = vec![None; schema.streams.len()];
+        for (&(s, v), owned) in values.iter().zip(&as_bools) {
+            let width = schema.streams[s].ty.width();
+            let data = match (v, owned) {
+                (_, Some(b)) => ColumnRef::Bool(b),
+                (Values::F64(x), _) => ColumnRef::F64(x),
+                (Values::I64(x), _) => ColumnRef::I64(x),
+                (Values::Bool(x), _) => ColumnRef::Bool(x),
             };
             columns[s] = Some(Column { data, width });
         }

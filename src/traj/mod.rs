@@ -277,6 +277,20 @@ pub fn validate_stream(
                 });
             }
         }
+        // Integer 0/1 for a bool stream, as the NPZ reader takes them.
+        (Values::I64(v), StreamType::Bool) => {
+            if let Some(i) = v.iter().position(|&x| x != 0 && x != 1) {
+                let (episode, step) = locate(i);
+                return Err(TrajError::InvalidBool {
+                    path: path.into(),
+                    stream: name.into(),
+                    episode,
+                    step,
+                    value: v[i].to_string(),
+                    line: line_of(episode),
+                });
+            }
+        }
         (Values::I64(v), StreamType::Discrete(d)) => {
             let n = d.names.len();
             if let Some(i) = v.iter().position(|&x| x < 0 || x as u64 >= n as u64) {
