@@ -2,7 +2,8 @@
 
 Check a spec, evaluate its BDs on NumPy trajectories (exactly as `qsd eval`),
 stream them step by step with the encoder, score populations by diversity,
-and put a spec's BD into Gymnasium's ``info["bd"]`` (``qsd.gym``).
+put a spec's BD into Gymnasium's ``info["bd"]`` (``qsd.gym``), and train a
+QSD-PBT population with the Rust trainer on a Gymnasium env (``qsd.train``).
 
 >>> import numpy as np, qsd
 >>> spec = qsd.check("streams { x: number }\\nbd mean_x = mean(x)\\n")
@@ -12,26 +13,32 @@ and put a spec's BD into Gymnasium's ``info["bd"]`` (``qsd.gym``).
 
 from ._qsd import (
     Encoder,
+    EnvError,
     EvalError,
     InternalError,
     Measure,
     Spec,
     SpecError,
+    TrainError,
     TrajError,
     __version__,
     check,
     score,
 )
+from ._train import train
 
 __all__ = [
     "Encoder",
+    "EnvError",
     "EvalError",
     "InternalError",
     "Measure",
     "Spec",
     "SpecError",
+    "TrainError",
     "TrajError",
     "__version__",
     "check",
     "score",
+    "train",
 ]

@@ -51,6 +51,12 @@ class EvalError(ValueError):
 class InternalError(RuntimeError):
     """A panic in the Rust library, caught at the boundary (a bug in qsd)."""
 
+class TrainError(RuntimeError):
+    """A training run (qsd.train) stopped on an error; str() is what `qsd train` prints."""
+
+class EnvError(TrainError):
+    """An env made by qsd.train's env_fn raised; str() names agent, env and step, __cause__ is the env's exception."""
+
 StreamArrays = Mapping[str, npt.ArrayLike]
 
 class Spec:
@@ -121,3 +127,12 @@ def score(
     plot: Optional[Union[str, os.PathLike[str]]] = None,
 ) -> Any:
     """The dict (a list of dicts for several archives) `qsd score --format json` prints."""
+def _train(
+    config: str,
+    factory: Optional[Any] = None,
+    resume: Optional[str] = None,
+    overwrite: bool = False,
+    progress: bool = False,
+    stop_after: Optional[int] = None,
+) -> Dict[str, Any]:
+    """The binding under qsd.train (qsd/_train.py)."""

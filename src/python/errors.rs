@@ -34,6 +34,21 @@ pyo3::create_exception!(
 );
 pyo3::create_exception!(
     qsd,
+    TrainError,
+    PyRuntimeError,
+    "A training run (`qsd.train`) stopped on an error: a bad config, spec or \
+     env, or a failure while training. `str()` is what `qsd train` prints."
+);
+pyo3::create_exception!(
+    qsd,
+    EnvError,
+    TrainError,
+    "An env made by `qsd.train`'s `env_fn` raised while it was reset or \
+     stepped. `str()` names the agent, the env and its step; `__cause__` is \
+     the exception the env raised."
+);
+pyo3::create_exception!(
+    qsd,
     InternalError,
     PyRuntimeError,
     "A bug in qsd: a panic in the Rust library, caught before it reached Python."

@@ -11,10 +11,11 @@ mod encoder;
 mod errors;
 mod measure;
 mod spec;
+mod train;
 
 use pyo3::prelude::*;
 
-pub use errors::{EvalError, InternalError, SpecError, TrajError};
+pub use errors::{EnvError, EvalError, InternalError, SpecError, TrainError, TrajError};
 
 /// Runs `f` with the GIL released, catching any panic.
 pub(crate) fn guarded<T, F>(py: Python<'_>, f: F) -> PyResult<T>
@@ -52,11 +53,14 @@ fn _qsd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TrajError", py.get_type::<TrajError>())?;
     m.add("EvalError", py.get_type::<EvalError>())?;
     m.add("InternalError", py.get_type::<InternalError>())?;
+    m.add("TrainError", py.get_type::<TrainError>())?;
+    m.add("EnvError", py.get_type::<EnvError>())?;
     m.add_class::<spec::Spec>()?;
     m.add_class::<encoder::Encoder>()?;
     m.add_class::<measure::Measure>()?;
     m.add_function(wrap_pyfunction!(spec::check, m)?)?;
     m.add_function(wrap_pyfunction!(measure::score, m)?)?;
+    m.add_function(wrap_pyfunction!(train::_train, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_inside_guard, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
