@@ -1,25 +1,19 @@
 #!/usr/bin/env bash
 # Opt-in: installs PyTorch into the project venv (.venv, made by
 # scripts/setup.sh) for scripts/td3_torch.py and scripts/bench-td3, the
-# side-by-side TD3 peer. Not run by setup.sh or CI: it downloads ~0.5 GB.
-#   scripts/setup-bench.sh [--with-cuda]
-# The PyPI wheel of torch lists the CUDA runtime (cuda-toolkit, cudnn, nccl,
-# triton: several GB) as dependencies, but its CPU path does not load them,
-# so by default this installs the torch wheel without its dependencies, then
-# its pure-Python ones, and checks that a CPU matmul and a backward pass run.
-# --with-cuda installs torch with everything it lists instead.
+# side-by-side TD3 peer. Not run by setup.sh or CI (it downloads ~3 GB).
+#   scripts/setup-bench.sh
+# PyPI's torch wheel (the CPU-only index is not reachable from every machine)
+# lists the CUDA runtime as dependencies and will not import without it
+# (without them: "ValueError: libcublasLt.so.*[0-9] not found"), so this
+# installs all of it: ~3 GB downloaded, ~5.2 GB in .venv (torch 1.2 GB,
+# nvidia-* 3.0 GB, triton 1.0 GB; measured with torch 2.15.0). Only the CPU
+# path is used. Then it checks that a CPU forward and backward pass run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 py=.venv/bin/python
 [ -x "$py" ] || { echo "no .venv: run scripts/setup.sh first" >&2; exit 1; }
-version="2.15.0"
-if [ "${1:-}" = "--with-cuda" ]; then
-  "$py" -m pip install -q "torch==$version"
-else
-  "$py" -m pip install -q --no-deps "torch==$version"
-  "$py" -m pip install -q filelock "typing-extensions>=4.13.0" "setuptools>=77.0.3" \
-    "sympy>=1.13.3" "networkx>=2.5.1" jinja2 "fsspec>=0.8.5"
-fi
+"$py" -m pip install -q "torch==2.15.0"
 "$py" - <<'EOF'
 import torch
 torch.set_num_threads(1)
