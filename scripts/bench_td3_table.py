@@ -9,6 +9,7 @@ the speed ratios qsd / torch.
 import glob
 import json
 import os
+import re
 import statistics
 import sys
 
@@ -51,7 +52,9 @@ def main():
     out, pop = sys.argv[1], int(sys.argv[2])
     ls_ = int(os.environ.get("LEARNING_STARTS", "1000"))
     rows = [qsd_row(d) for d in sorted(glob.glob(os.path.join(out, "qsd-*"))) if os.path.isdir(d)]
-    rows += [torch_row(p) for p in sorted(glob.glob(os.path.join(out, "torch-*.jsonl")))]
+    # A torch run still going has no summary line yet: left out.
+    rows += [torch_row(p) for p in sorted(glob.glob(os.path.join(out, "torch-*.jsonl")))
+             if '"summary"' in open(p).read()]
     for r in rows:
         r["updates"] = max(r["steps"] - ls_ * r["agents"], 0)
     with open(os.path.join(out, "rows.jsonl"), "w") as f:
@@ -63,7 +66,7 @@ def main():
     for r in rows:
         print(fmt(r))
     q1 = [r for r in rows if r["run"].startswith("qsd-n1-")]
-    t1 = [r for r in rows if r["run"].startswith("torch-s")]
+    t1 = [r for r in rows if re.fullmatch(r"torch-s\d+", r["run"])]
     if q1 and t1:
         qs = statistics.mean(r["env_steps_per_s"] for r in q1)
         ts = statistics.mean(r["env_steps_per_s"] for r in t1)

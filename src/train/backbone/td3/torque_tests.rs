@@ -22,7 +22,16 @@ struct Episode {
 }
 
 fn setup() -> Episode {
-    let env = make("testbed/torque", &EnvOptions::default()).unwrap();
+    setup_with(100)
+}
+
+/// testbed/torque with `t`-step episodes (its `max_episode_steps` option).
+fn setup_with(t: usize) -> Episode {
+    let opts = EnvOptions {
+        max_episode_steps: Some(t),
+        ..EnvOptions::default()
+    };
+    let env = make("testbed/torque", &opts).unwrap();
     let src = std::fs::read_to_string("bd_specs/torque.bd").unwrap();
     let program = crate::lang::check_source(&src)
         .program
@@ -35,7 +44,7 @@ fn setup() -> Episode {
         .expect("torque[0]");
     Episode {
         layout: RowLayout::new(&program.schema),
-        encoder: Encoder::new(program, 100),
+        encoder: Encoder::new(program, t),
         env,
         bds,
         first,
@@ -99,6 +108,17 @@ fn run(
 }
 
 fn agent(ep: &Episode, seed: u64) -> Td3Agent {
+    let cfg = Td3Config {
+        batch_size: 64,
+        buffer_size: 20_000,
+        learning_starts: 500,
+        hidden: vec![64, 64],
+        ..Td3Config::default()
+    };
+    agent_with(ep, seed, &cfg)
+}
+
+fn agent_with(ep: &Episode, seed: u64, cfg: &Td3Config) -> Td3Agent {
     let Space::Box { low, high } = ep.env.action_space() else {
         unreachable!()
     };
@@ -108,16 +128,9 @@ fn agent(ep: &Episode, seed: u64) -> Td3Agent {
         bd: ep.bds,
         low,
         high,
-        hidden: vec![64, 64],
+        hidden: cfg.hidden.clone(),
     };
-    let cfg = Td3Config {
-        batch_size: 64,
-        buffer_size: 20_000,
-        learning_starts: 500,
-        hidden: shape.hidden.clone(),
-        ..Td3Config::default()
-    };
-    Td3Agent::new(&shape, &cfg, seed, 0).unwrap()
+    Td3Agent::new(&shape, cfg, seed, 0).unwrap()
 }
 
 #[test]
@@ -154,5 +167,147 @@ fn a_zero_push_leaves_training_bit_identical() {
             .to_scalar::<f32>()
             .unwrap();
         assert_eq!(d, 0.0, "{na}");
+    }
+}
+
+fn var(name: &str, default: f64) -> f64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Mean over episodes of one BD entry.
+fn mean_entry(bds: &[Vec<f64>], i: usize) -> f64 {
+    bds.iter().map(|b| b[i]).sum::<f64>() / bds.len().max(1) as f64
+}
+
+#[test]
+#[ignore = "experiment: TORQUE_* env vars set the budget"]
+fn torque_push_sweep() {
+    let t = var("TORQUE_T", 100.0) as usize;
+    let steps = var("TORQUE_STEPS", 3000.0) as usize;
+    let lambda = var("TORQUE_LAMBDA", 1.0);
+    let cfg = Td3Config {
+        batch_size: 64,
+        buffer_size: 20_000,
+        learning_starts: var("TORQUE_LS", 500.0) as usize,
+        exploration_noise: var("TORQUE_NOISE", 0.1),
+        learning_rate: var("TORQUE_LR", 3e-4),
+        gamma: var("TORQUE_GAMMA", 0.99),
+        hidden: vec![64, 64],
+        ..Td3Config::default()
+    };
+    for seed in [1u64, 2, 3] {
+        let mut line = format!("T {t} steps {steps} lambda {lambda} seed {seed}:");
+        // TORQUE_NONE_ONLY=1: only the unpushed run.
+        let ws: &[f64] = if var("TORQUE_NONE_ONLY", 0.0) > 0.0 {
+            &[0.0]
+        } else {
+            &[1.0, 0.0, -1.0]
+        };
+        for &w in ws {
+            let mut ep = setup_with(t);
+            let mut a = agent_with(&ep, seed, &cfg);
+            scale_init(&a, var("TORQUE_INIT_SCALE", 1.0));
+            let mut weights = vec![0.0; ep.bds];
+            weights[ep.first] = w;
+            let sig = Signal {
+                weights: &weights,
+                lambda,
+            };
+            run(&mut a, &mut ep, steps, sig, false, seed);
+            let off = Signal {
+                weights: &weights,
+                lambda: 0.0,
+            };
+            let bds = run(&mut a, &mut ep, 5 * t, off, true, 99);
+            let s = slopes(&a, ep.first);
+            line += &format!(
+                " w={w:+}: t0 {:.3} t1 {:.3} t2 {:.3} score {:.3} [{s}] |",
+                mean_entry(&bds, ep.first),
+                mean_entry(&bds, ep.first + 1),
+                mean_entry(&bds, ep.first + 2),
+                mean_entry(&bds, 0)
+            );
+        }
+        eprintln!("{line}");
+    }
+}
+
+/// What the critics and the actor do at the buffer's states: the share of
+/// saturated first-motor actions, tanh' there, Q_R's slope in a0 where the
+/// speed is above / below target, and Q_B's slope of `torque[first]` in a0
+/// (mean, share > 0) at a = π(s).
+fn slopes(agent: &Td3Agent, first: usize) -> String {
+    use super::nets::{q, q_bd};
+    use candle_core::{Var, D};
+    let mut rng = crate::train::nets::rng_for(5, &[]);
+    let b = agent.buffer.sample(2000, &mut rng).unwrap();
+    let n = &agent.learner.nets;
+    let pre = n.actor.forward(&b.obs).unwrap();
+    let a = n.act(&b.obs).unwrap();
+    let a_in = Var::from_tensor(&a.detach()).unwrap();
+    let col = |t: &candle_core::Tensor, i: usize| -> Vec<f32> {
+        t.narrow(D::Minus1, i, 1)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap()
+    };
+    let grad0 = |y: candle_core::Tensor| -> Vec<f32> {
+        let g = y.sum_all().unwrap().backward().unwrap();
+        col(g.get(&a_in).unwrap(), 0)
+    };
+    let gr = grad0(q(&n.critic1, &b.obs, a_in.as_tensor()).unwrap());
+    let qb = q_bd(&n.q_bd, &b.obs, &b.feats, a_in.as_tensor()).unwrap();
+    let gb = grad0(qb.narrow(1, first, 1).unwrap());
+    let (a0, u0, v) = (col(&a, 0), col(&pre, 0), col(&b.obs, 0));
+    let m = |x: &[f32]| x.iter().sum::<f32>() / x.len().max(1) as f32;
+    let sat = a0.iter().filter(|x| x.abs() > 0.99).count() as f32 / a0.len() as f32;
+    let dtanh: Vec<f32> = u0.iter().map(|u| 1.0 - u.tanh().powi(2)).collect();
+    let pick = |hi: bool| -> Vec<f32> {
+        gr.iter()
+            .zip(&v)
+            .filter(|(_, &v)| (v > 1.2) == hi && (v < 0.8 || hi))
+            .map(|(g, _)| *g)
+            .collect()
+    };
+    let (hi, lo) = (pick(true), pick(false));
+    format!(
+        "sat {sat:.2} tanh' {:.3} dQR/da0 v>1.2 {:+.3} (n {}) v<0.8 {:+.3} (n {}) dQB/da0 {:+.4} pos {:.2}",
+        m(&dtanh),
+        m(&hi),
+        hi.len(),
+        m(&lo),
+        lo.len(),
+        m(&gb),
+        gb.iter().filter(|&&g| g > 0.0).count() as f32 / gb.len() as f32
+    )
+}
+
+/// Multiplies every weight matrix of every net (online and target alike,
+/// so targets stay copies) by `k`: `k = 1/sqrt(3)` turns qsd's LeCun
+/// uniform init (variance 1/fan_in) into PyTorch's `nn.Linear` default
+/// (variance 1/(3 fan_in)).
+fn scale_init(agent: &Td3Agent, k: f64) {
+    if k == 1.0 {
+        return;
+    }
+    let n = &agent.learner.nets;
+    for m in [
+        &n.actor,
+        &n.critic1,
+        &n.critic2,
+        &n.q_bd,
+        &n.target_actor,
+        &n.target_critic1,
+        &n.target_critic2,
+        &n.target_q_bd,
+    ] {
+        for (w, _) in &m.layers {
+            w.set(&(w.as_tensor() * k).unwrap()).unwrap();
+        }
     }
 }
