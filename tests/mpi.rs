@@ -404,36 +404,7 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
         .replace("total_steps: 768", "total_steps: 3840");
     std::fs::write(&cfg, text).unwrap();
     let rd = run_dir(d.path());
-    let log = tempfile::NamedTempFile::new().unwrap();
-    let mut job = qsd_train(2, &[cfg.as_os_str()])
-        .stdout(log.reopen().unwrap())
-        .stderr(log.reopen().unwrap())
-        .spawn()
-        .unwrap();
-    // At the first resume point, kill -9 one of the two ranks.
-    let t0 = Instant::now();
-    while !rd.join("state").join("state.json").exists() {
-        assert!(t0.elapsed() < LIMIT, "no resume point written");
-        assert!(job.try_wait().unwrap().is_none(), "the job ended early");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let ranks = ranks_of(job.id());
-    assert_eq!(ranks.len(), 2, "the job's ranks: {ranks:?}");
-    Command::new("kill")
-        .args(["-9", &ranks[1].to_string()])
-        .status()
-        .unwrap();
-    let t1 = Instant::now();
-    let status = loop {
-        if let Some(s) = job.try_wait().unwrap() {
-            break s;
-        }
-        if t1.elapsed() > Duration::from_secs(60) {
-            let _ = job.kill();
-            panic!("the other rank hung after a kill -9");
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = kill_at_first_resume_point(&cfg, &rd);
     assert!(!status.success());
     let before = qsd::score::read(&rd.join("archive.jsonl"))
         .unwrap()
@@ -464,4 +435,135 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
         a == b && ack == bck,
         "resumed on 4 ranks and on one process differ"
     );
+}
+
+/// A TD3 run of `n` agents on `testbed/torque` (replay buffers) named `run`
+/// under `dir/runs`.
+fn td3_config(dir: &Path, n: usize) -> PathBuf {
+    std::fs::write(
+        dir.join("t.bd"),
+        "env testbed/torque\nbd torque = mean(action) in [-1, 1]\n",
+    )
+    .unwrap();
+    let path = dir.join("td3.yaml");
+    std::fs::write(
+        &path,
+        format!(
+            "env: {{ id: testbed/torque, num_envs: 1, max_episode_steps: 50 }}
+bd: t.bd
+diversity: {{ measure: mean_pairwise }}
+backbone: td3
+method: qsd-pbt
+population: {n}
+total_steps: 1000
+seed: 5
+threads: 1
+name: run
+out_dir: {out}
+td3: {{ hidden: [8, 8], batch_size: 16, buffer_size: 1000, learning_starts: 100, round_steps: 50 }}
+lambda: {{ lambda0: 0.5, t0: 1000 }}
+pbt: {{ interval: 200 }}
+archive: {{ every: 200, eval_episodes: 1 }}
+",
+            out = dir.join("runs").display()
+        ),
+    )
+    .unwrap();
+    path
+}
+
+/// Starts `qsd train` on 2 ranks and kill -9s rank 1 once the first resume
+/// point is written; returns the job's exit once it has ended.
+fn kill_at_first_resume_point(cfg: &Path, rd: &Path) -> ExitStatus {
+    let log = tempfile::NamedTempFile::new().unwrap();
+    let mut job = qsd_train(2, &[cfg.as_os_str()])
+        .stdout(log.reopen().unwrap())
+        .stderr(log.reopen().unwrap())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !rd.join("state").join("state.json").exists() {
+        let out = || std::fs::read_to_string(log.path()).unwrap_or_default();
+        assert!(t0.elapsed() < LIMIT, "no resume point written:\n{}", out());
+        assert!(job.try_wait().unwrap().is_none(), "ended early:\n{}", out());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ranks = ranks_of(job.id());
+    assert_eq!(ranks.len(), 2, "the job's ranks: {ranks:?}");
+    Command::new("kill")
+        .args(["-9", &ranks[1].to_string()])
+        .status()
+        .unwrap();
+    let t1 = Instant::now();
+    loop {
+        if let Some(s) = job.try_wait().unwrap() {
+            return s;
+        }
+        if t1.elapsed() > Duration::from_secs(60) {
+            let _ = job.kill();
+            panic!("the other rank hung after a kill -9");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// TD3 agents on every rank keep their replay buffers across `--resume`:
+/// rank 0 writes all of them (the other ranks send theirs at archive
+/// points), and sends them back on resume, so resuming the same state on 2
+/// ranks, on 4 and on one process gives the same archive and checkpoints.
+/// (Before, agents off rank 0 had no buffer file and resume stopped.)
+#[test]
+fn td3_replay_buffers_of_every_rank_persist_and_resume_on_any_layout() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = td3_config(d.path(), 4);
+    let rd = run_dir(d.path());
+    let status = kill_at_first_resume_point(&cfg, &rd);
+    assert!(!status.success());
+    let state: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(rd.join("state").join("state.json")).unwrap())
+            .unwrap();
+    let it = state["iteration"].as_u64().unwrap();
+    let files: Vec<&str> = state["experience"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_str().unwrap())
+        .collect();
+    let want: Vec<String> = (0..4)
+        .map(|j| format!("exp-{it}-a{j}.replay.safetensors"))
+        .collect();
+    assert_eq!(files, want, "one buffer per agent, in agent order");
+    for f in &files {
+        // A replay buffer with rows in it (the agents stepped ≥ 200 times).
+        let buf = std::fs::read(rd.join("state").join(f)).unwrap();
+        let t = safetensors::SafeTensors::deserialize(&buf).unwrap();
+        assert!(t.tensor("meta").is_ok(), "{f}");
+        assert!(buf.len() > 200 * 4, "{f}: {} bytes", buf.len());
+    }
+    let copies: Vec<PathBuf> = ["k4", "k1"].iter().map(|c| d.path().join(c)).collect();
+    for c in &copies {
+        assert!(Command::new("cp")
+            .arg("-r")
+            .arg(&rd)
+            .arg(c)
+            .status()
+            .unwrap()
+            .success());
+    }
+    for (k, dir) in [(2, &rd), (4, &copies[0]), (0, &copies[1])] {
+        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
+        let (status, log) = run(qsd_train(k, &args), LIMIT);
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "resume on {k} ranks:\n{log}"
+        );
+    }
+    let on2 = archive_and_checkpoints(&rd);
+    assert_eq!(on2.1.len(), 4 * 5, "5 archive points × 4 agents");
+    for (c, k) in copies.iter().zip([4, 1]) {
+        assert!(
+            archive_and_checkpoints(c) == on2,
+            "resumed on {k} ranks differs from resumed on 2"
+        );
+    }
 }

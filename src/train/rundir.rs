@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
+pub mod experience;
 mod lock;
 mod prepare;
 mod spec_id;
@@ -218,7 +219,9 @@ pub fn tensors_from_bytes(bytes: &[u8]) -> Result<HashMap<String, Tensor>, Strin
 }
 
 /// Restores agents `first`, `first + 1`, … (`agents`) from a resume state's
-/// tensors `map`.
+/// tensors `map`, and their experience from the files under `dir`'s
+/// `state/` (the run directory, or on a rank other than 0 a temporary one
+/// that holds the files rank 0 sent it).
 pub fn restore(
     dir: &Path,
     state: &State,

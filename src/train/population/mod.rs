@@ -524,7 +524,10 @@ impl<'a> Population<'a> {
             local.push(r.map_err(|x| self.setup.actor_error(x))?);
         }
         let evals = self.ranks.all_gather_evals(&local)?;
-        let Some(all) = self.ranks.gather_agents(&self.agents)? else {
+        let Some(all) = self
+            .ranks
+            .gather_agents(&self.agents, self.state.iteration)?
+        else {
             return Ok(0);
         };
         let (Some(archive), Some(metrics)) = (self.archive.as_mut(), self.metrics.as_mut()) else {
@@ -558,15 +561,18 @@ impl<'a> Population<'a> {
             })
             .collect();
         let tensors: Vec<_> = all.tensors.into_iter().collect();
-        // Rank 0's own agents' experience (TD3's replay buffers); agents on
-        // other ranks keep theirs in memory only (docs/scale.md).
-        let experience = rundir::save_experience(
+        // The experience (TD3's replay buffers): rank 0's own agents write
+        // theirs; the other ranks' came in the gather. In agent order.
+        let mut experience = rundir::save_experience(
             &self.run_dir,
             self.state.iteration,
             &self.agents,
             self.ranks.mine.start,
         )
         .map_err(TrainError::Io)?;
+        let others = all.experience;
+        rundir::experience::write_files(&self.run_dir, &others).map_err(TrainError::Io)?;
+        experience.extend(others.into_iter().map(|(name, _)| name));
         rundir::save_state_tensors(&self.run_dir, tensors, self.state.clone(), experience)
             .map_err(TrainError::Io)?;
         Ok(self.ranks.n())

@@ -9,7 +9,7 @@ use super::TrainError;
 use crate::comm::{tensors, Comm, CommError, Split};
 use crate::train::backbone::{Actor, Backbone, Losses, OptimizerState};
 use crate::train::experience::{Episode, Timing};
-use crate::train::rundir::{self, AgentState, State};
+use crate::train::rundir::{self, experience, AgentState, State};
 use candle_core::Tensor;
 use std::cell::Cell;
 use std::collections::{BTreeMap, HashMap};
@@ -102,7 +102,9 @@ impl<'c> Ranks<'c> {
             )));
         }
         let map = rundir::tensors_from_bytes(&bytes).map_err(at)?;
-        rundir::restore(dir, &state, &map, local, self.mine.start).map_err(at)?;
+        let received = self.send_experience(dir, &state)?;
+        let from = received.as_ref().map_or(dir, |t| t.path());
+        rundir::restore(from, &state, &map, local, self.mine.start).map_err(at)?;
         Ok(state)
     }
 
@@ -275,11 +277,15 @@ impl<'c> Ranks<'c> {
     }
 
     /// Every agent's tensors and scalars on rank 0 (checkpoints and the
-    /// resume state), named as in the resume state (`aJ.NAME`, `aJ.opt.NAME`);
-    /// `None` on the other ranks. `local` are this rank's agents.
+    /// resume state), named as in the resume state (`aJ.NAME`, `aJ.opt.NAME`),
+    /// with the experience files (TD3's replay buffers) of the agents on the
+    /// other ranks, in the same message; `None` on the other ranks. `local`
+    /// are this rank's agents; rank 0 writes its own agents' experience
+    /// itself.
     pub fn gather_agents(
         &self,
         local: &[Box<dyn Backbone>],
+        iteration: u64,
     ) -> Result<Option<Gathered>, TrainError> {
         let mut named = Vec::new();
         let mut scalars = Vec::new();
@@ -287,19 +293,90 @@ impl<'c> Ranks<'c> {
             named.extend(rundir::state_tensors(j, a.as_ref()));
             scalars.push(AgentState::of(a.as_ref(), Default::default()));
         }
-        let note = serde_json::to_string(&scalars).map_err(json_error)?;
-        let bytes = tensors::to_bytes(&named, &note).map_err(TrainError::Internal)?;
+        let mut files = Vec::new();
+        if !self.is_root() {
+            let (packed, names) = experience::pack_agents(local, self.mine.start, iteration)
+                .map_err(TrainError::Io)?;
+            named.extend(packed);
+            files = names;
+        }
+        let note = serde_json::json!({"agents": scalars, "experience": files});
+        let bytes = tensors::to_bytes(&named, &note.to_string()).map_err(TrainError::Internal)?;
         let Some(parts) = self.comm.gather_bytes(bytes).map_err(comm_error)? else {
             return Ok(None);
         };
         let mut out = Gathered::default();
         for p in parts {
-            let (map, note) = tensors::from_bytes(&p).map_err(TrainError::Internal)?;
-            let s: Vec<AgentState> = serde_json::from_str(&note).map_err(json_error)?;
+            let (mut map, note) = tensors::from_bytes(&p).map_err(TrainError::Internal)?;
+            #[derive(serde::Deserialize)]
+            struct Note {
+                agents: Vec<AgentState>,
+                experience: Vec<String>,
+            }
+            let note: Note = serde_json::from_str(&note).map_err(json_error)?;
+            let mut got: HashMap<String, Vec<u8>> = experience::take_files(&mut map)
+                .map_err(TrainError::Internal)?
+                .into_iter()
+                .collect();
+            for name in note.experience {
+                let bytes = got.remove(&name).ok_or_else(|| {
+                    TrainError::Internal(format!("the experience file {name} was not sent"))
+                })?;
+                out.experience.push((name, bytes));
+            }
             out.tensors.extend(map);
-            out.agents.extend(s);
+            out.agents.extend(note.agents);
         }
         Ok(Some(out))
+    }
+
+    /// On `--resume` with several ranks: rank 0 reads the experience files
+    /// of each other rank's agents and sends them to it (one message per
+    /// rank), which puts them in a temporary directory's `state/`. Returns
+    /// that directory on the ranks that got files; `None` on rank 0, on one
+    /// process and when the state lists no files (PPO).
+    fn send_experience(
+        &self,
+        dir: &Path,
+        state: &State,
+    ) -> Result<Option<tempfile::TempDir>, TrainError> {
+        if state.experience.is_empty() || self.split.ranks() == 1 {
+            return Ok(None);
+        }
+        let mut mine = None;
+        for r in 1..self.split.ranks() {
+            let payload = match self.is_root() {
+                true => {
+                    let names: Vec<String> = state
+                        .experience
+                        .iter()
+                        .filter(|f| {
+                            self.split
+                                .agents(r)
+                                .any(|j| experience::belongs_to(f, state.iteration, j))
+                        })
+                        .cloned()
+                        .collect();
+                    let files = experience::pack_files(&dir.join("state"), &names)
+                        .map_err(TrainError::Io)?;
+                    Some(tensors::to_bytes(&files, "").map_err(TrainError::Internal)?)
+                }
+                false => None,
+            };
+            let got = self
+                .comm
+                .transfer_bytes(0, r, payload)
+                .map_err(comm_error)?;
+            if let Some(bytes) = got.filter(|_| self.comm.rank() == r) {
+                let (mut map, _) = tensors::from_bytes(&bytes).map_err(TrainError::Internal)?;
+                let files = experience::take_files(&mut map).map_err(TrainError::Internal)?;
+                let tmp = tempfile::tempdir()
+                    .map_err(|e| TrainError::Io(format!("a temporary directory: {e}")))?;
+                experience::write_files(tmp.path(), &files).map_err(TrainError::Io)?;
+                mine = Some(tmp);
+            }
+        }
+        Ok(mine)
     }
 
     /// PBT's copy of agent `top` into agent `bottom` (parameters, optimizer
@@ -358,6 +435,9 @@ pub struct Gathered {
     pub tensors: HashMap<String, Tensor>,
     /// In agent order (windows empty: the monitor has them).
     pub agents: Vec<AgentState>,
+    /// The experience files of the agents on ranks other than 0 (name,
+    /// bytes), in agent order.
+    pub experience: Vec<(String, Vec<u8>)>,
 }
 
 impl Gathered {
