@@ -271,6 +271,7 @@ fn the_archive_is_byte_identical_on_1_2_and_4_ranks() {
     for (method, extra) in [
         ("qsd-pbt", "guidance: { weight: 1.0, below: 0.99 }\n"),
         ("pbt", ""),
+        ("dvd", "dvd: { probe_states: 64 }\n"),
     ] {
         let mut runs = Vec::new();
         for k in [0, 2, 4] {
@@ -283,10 +284,15 @@ fn the_archive_is_byte_identical_on_1_2_and_4_ranks() {
             );
             let rd = run_dir(d.path());
             let m = metrics(&rd);
-            // The cross-agent parts ran: guided agents, PBT copies.
+            // The cross-agent parts ran: guided agents, PBT copies, DvD's
+            // push on the gathered probes and embeddings.
             let crossed = if method == "pbt" {
                 m.iter()
                     .filter(|v| !v["exploit"].as_array().unwrap().is_empty())
+                    .count()
+            } else if method == "dvd" {
+                m.iter()
+                    .filter(|v| v["dvd"]["log_det"].as_f64().is_some())
                     .count()
             } else {
                 m.iter()

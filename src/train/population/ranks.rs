@@ -45,6 +45,10 @@ fn json_error(e: serde_json::Error) -> TrainError {
 pub struct RoundRow {
     pub episodes: Vec<Episode>,
     pub timing: Timing,
+    /// DvD's picks for the next probe batch (observations, f64 exact for
+    /// f32): they ride on this all-gather rather than one of their own.
+    /// Empty for the other methods.
+    pub probes: Vec<f64>,
 }
 
 impl<'c> Ranks<'c> {
@@ -81,7 +85,13 @@ impl<'c> Ranks<'c> {
 
     /// The resume point, read by rank 0 and broadcast; each rank restores its
     /// own agents (`local`) from it.
-    pub fn resume(&self, dir: &Path, local: &mut [Box<dyn Backbone>]) -> Result<State, TrainError> {
+    /// Returns the state and its tensors (population-level ones, such as
+    /// DvD's probes, are read from them by name).
+    pub fn resume(
+        &self,
+        dir: &Path,
+        local: &mut [Box<dyn Backbone>],
+    ) -> Result<(State, HashMap<String, Tensor>), TrainError> {
         let (json, bytes) = match self.is_root() {
             true => {
                 let (state, bytes) = rundir::read_state(dir).map_err(TrainError::Io)?;
@@ -105,7 +115,7 @@ impl<'c> Ranks<'c> {
         let received = self.send_experience(dir, &state)?;
         let from = received.as_ref().map_or(dir, |t| t.path());
         rundir::restore(from, &state, &map, local, self.mine.start).map_err(at)?;
-        Ok(state)
+        Ok((state, map))
     }
 
     /// (bytes, seconds) this rank spent in exchanges since the last call.
@@ -190,7 +200,8 @@ impl<'c> Ranks<'c> {
 
     /// Every agent's episodes and time split on every rank, in agent order
     /// (one all-gather): row = [env, inference, encoder, learn, episodes,
-    /// then per episode its return, its BD's length and its entries].
+    /// then per episode its return, its BD's length and its entries, then
+    /// DvD's probe picks].
     pub fn all_gather_round(&self, local: &[RoundRow]) -> Result<Vec<RoundRow>, TrainError> {
         let rows: Vec<Vec<f64>> = local
             .iter()
@@ -203,6 +214,7 @@ impl<'c> Ranks<'c> {
                     row.push(e.bd.len() as f64);
                     row.extend(&e.bd);
                 }
+                row.extend(&r.probes);
                 row
             })
             .collect();
@@ -233,12 +245,22 @@ impl<'c> Ranks<'c> {
                     });
                     body = &rest[len as usize..];
                 }
-                if !body.is_empty() {
-                    return Err(bad());
-                }
-                Ok(RoundRow { episodes, timing })
+                Ok(RoundRow {
+                    episodes,
+                    timing,
+                    probes: body.to_vec(),
+                })
             })
             .collect()
+    }
+
+    /// Every agent's row of numbers on every rank, in agent order (one
+    /// all-gather; `local` are this rank's agents'): DvD's probe states and
+    /// embeddings.
+    pub fn all_gather(&self, local: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, TrainError> {
+        self.comm
+            .all_gather_rows(&self.split, local)
+            .map_err(comm_error)
     }
 
     /// Every agent's losses on rank 0 (`metrics.jsonl`), in agent order;
