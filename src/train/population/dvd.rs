@@ -97,7 +97,8 @@ impl DvdState {
     }
 
     /// The next probe batch from every agent's picked observations (all
-    /// N, in agent order; f64 as exchanged, exact for f32).
+    /// N, in agent order, as the round's all-gather brings them:
+    /// `Ranks::all_gather_round`; f64 as exchanged, exact for f32).
     pub fn set_probes(&mut self, gathered: &[Vec<f64>]) {
         let cap = self.settings.probe_states * self.width;
         self.probes = gathered
@@ -149,18 +150,6 @@ impl DvdState {
             .collect::<NetResult<Vec<_>>>()
             .map_err(|e| TrainError::Internal(format!("DvD embedding: {e}")))?;
         ranks.all_gather(&mine)
-    }
-
-    /// The next probe batch from this rank's agents' picked observations
-    /// (`picked`, one row per agent), all-gathered.
-    pub fn take_probes(&mut self, picked: Vec<Vec<f32>>, ranks: &Ranks) -> Result<(), TrainError> {
-        let local: Vec<Vec<f64>> = picked
-            .into_iter()
-            .map(|r| r.into_iter().map(f64::from).collect())
-            .collect();
-        let all = ranks.all_gather(&local)?;
-        self.set_probes(&all);
-        Ok(())
     }
 
     /// This round's push (the probe batch moves into it): `None` before the

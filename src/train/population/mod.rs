@@ -464,12 +464,10 @@ impl<'a> Population<'a> {
     ) -> Result<(Option<Vec<Losses>>, Timing), TrainError> {
         let mut losses = Vec::with_capacity(played.len());
         let mut rows = Vec::with_capacity(played.len());
-        let mut picked = Vec::with_capacity(played.len());
         let first = self.ranks.mine.start;
         for (i, r) in played.into_iter().enumerate() {
             let j = first + i;
             let (ls, eps, tm, probes) = r.map_err(|x| self.setup.actor_error(x))?;
-            picked.push(probes);
             if !ls.all_finite() {
                 let list: Vec<String> = ls.0.iter().map(|(k, v)| format!("{k} {v}")).collect();
                 return Err(TrainError::Diverged(format!(
@@ -483,15 +481,18 @@ impl<'a> Population<'a> {
             rows.push(RoundRow {
                 episodes: eps,
                 timing: tm,
+                probes: probes.into_iter().map(f64::from).collect(),
             });
         }
         let mut timing = Timing::default();
-        for (j, row) in self.ranks.all_gather_round(&rows)?.iter().enumerate() {
+        let all = self.ranks.all_gather_round(&rows)?;
+        for (j, row) in all.iter().enumerate() {
             self.monitor.push(j, &row.episodes);
             timing.add(&row.timing);
         }
         if let Some(d) = self.dvd.as_mut() {
-            d.take_probes(picked, self.ranks)?;
+            let picked: Vec<Vec<f64>> = all.into_iter().map(|r| r.probes).collect();
+            d.set_probes(&picked);
         }
         Ok((self.ranks.gather_losses(&losses)?, timing))
     }
@@ -568,7 +569,10 @@ impl<'a> Population<'a> {
             local.push(r.map_err(|x| self.setup.actor_error(x))?);
         }
         let evals = self.ranks.all_gather_evals(&local)?;
-        let Some(all) = self.ranks.gather_agents(&self.agents)? else {
+        let Some(all) = self
+            .ranks
+            .gather_agents(&self.agents, self.state.iteration)?
+        else {
             return Ok(0);
         };
         let (Some(archive), Some(metrics)) = (self.archive.as_mut(), self.metrics.as_mut()) else {
@@ -612,15 +616,18 @@ impl<'a> Population<'a> {
         {
             tensors.push((dvd::PROBES_TENSOR.to_string(), t));
         }
-        // Rank 0's own agents' experience (TD3's replay buffers); agents on
-        // other ranks keep theirs in memory only (docs/scale.md).
-        let experience = rundir::save_experience(
+        // The experience (TD3's replay buffers): rank 0's own agents write
+        // theirs; the other ranks' came in the gather. In agent order.
+        let mut experience = rundir::save_experience(
             &self.run_dir,
             self.state.iteration,
             &self.agents,
             self.ranks.mine.start,
         )
         .map_err(TrainError::Io)?;
+        let others = all.experience;
+        rundir::experience::write_files(&self.run_dir, &others).map_err(TrainError::Io)?;
+        experience.extend(others.into_iter().map(|(name, _)| name));
         rundir::save_state_tensors(&self.run_dir, tensors, self.state.clone(), experience)
             .map_err(TrainError::Io)?;
         Ok(self.ranks.n())
