@@ -19,6 +19,8 @@
 #   FEATURES  cargo features of the release build (e.g. mujoco).
 #   QSD_BIN   a qsd binary to use instead of building the release one.
 #   SCORE_ARGS extra `qsd score` arguments (e.g. "--task-rmax atari/boxing=100").
+#   SCORE_ALL=1 scores every run directory in OUT, not only this call's (a
+#             method trained later beside earlier runs of the same budget).
 # Runs are niced (nice -n 5) and use `threads: 1` each, JOBS at a time.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -62,6 +64,7 @@ mkdir -p "$out/configs"
 methods="${METHODS:-qsd-pbt independent pbt}"
 start=$(date +%s)
 runs=()
+cfgs=()
 for variant in $methods; do
   method="${variant%%+*}"
   tag=$(printf '%s' "$variant" | tr '+=.' '---')
@@ -84,10 +87,17 @@ for variant in $methods; do
     set_key "$cfg" name "$name"
     rm -rf "${out:?}/$name"
     runs+=("$out/$name")
+    cfgs+=("$cfg")
   done
 done
-ls "$out"/configs/*.yaml | xargs -P "$jobs" -I{} sh -c "nice -n 5 '$bin' train {} --quiet > {}.log 2>&1 || { cat {}.log; exit 1; }"
+# Only this call's configs: OUT may hold other calls' runs (e.g. a method
+# added later), which are kept and not retrained.
+printf '%s\n' "${cfgs[@]}" | xargs -P "$jobs" -I{} sh -c "nice -n 5 '$bin' train {} --quiet > {}.log 2>&1 || { cat {}.log; exit 1; }"
 echo "trained ${#runs[@]} runs of $steps steps/agent in $(( $(date +%s) - start ))s (jobs: $jobs)"
+if [ -n "${SCORE_ALL:-}" ]; then
+  runs=()
+  for d in "$out"/*/; do [ -f "$d/config.yaml" ] && runs+=("${d%/}"); done
+fi
 group=method
 case "$methods" in *+*) group=name ;; esac
 # shellcheck disable=SC2086
