@@ -16,7 +16,8 @@ scripts/test-python.sh
 cargo test --features mujoco --test mujoco --lib "$@"
 # Atari parity against ale-py 0.12.1 (feature `atari`: build.rs compiles ALE
 # 0.12.1 from the sources setup.sh extracted; the first build takes minutes).
-cargo test --features atari --test atari --lib "$@"
+# tests/replay.rs holds the Atari replay test (`atari_recordings_replay_as_recorded`).
+cargo test --features atari --test atari --test replay --lib "$@"
 # A population across MPI ranks (feature `mpi`, OpenMPI from setup.sh): the
 # tests start `mpirun --oversubscribe -n 2` and `-n 4` themselves (as root
 # through OpenMPI's OMPI_ALLOW_RUN_AS_ROOT switches).
