@@ -550,3 +550,164 @@ fn write_rejects_inconsistent_sets() {
     assert!(matches!(e, TrajError::Write { .. }), "{e:?}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+// ---- NPZ: bool streams read straight into their column; members named ----
+
+/// `v` (0/1, or anything for the error cases) as the raw bytes of `descr`.
+fn encode(descr: &str, v: &[i64]) -> Vec<u8> {
+    match descr {
+        "|b1" | "|u1" | "|i1" => v.iter().map(|&x| x as u8).collect(),
+        "<i8" => i64s(v),
+        ">i2" => v.iter().flat_map(|&x| (x as i16).to_be_bytes()).collect(),
+        "<u4" => v.iter().flat_map(|&x| (x as u32).to_le_bytes()).collect(),
+        other => panic!("no encoder for {other}"),
+    }
+}
+
+const BOOL_SPEC: &str = "streams {\n  done: bool\n  reward: number\n}\n\
+    bd d = count(done) / len\nbd g = count(done and reward > 0) / len\n";
+
+#[test]
+fn npz_bool_streams_in_every_dtype_read_and_evaluate_bit_identically() {
+    let lengths_v = [3i64, 4, 2];
+    let done = [0i64, 0, 1, 0, 1, 0, 1, 1, 1];
+    let reward = [1.0, -1.0, 2.0, 1.0, 1.0, -1.0, -2.0, 0.5, -0.5];
+    let expected: Vec<bool> = done.iter().map(|&x| x == 1).collect();
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("b.bd"), BOOL_SPEC).unwrap();
+    // The reference: the same episodes as JSON Lines (true/false), read by
+    // the other reader.
+    let jsonl = dir.path().join("b.jsonl");
+    let mut text = String::new();
+    let mut at = 0;
+    for &l in &lengths_v {
+        let r = at..at + l as usize;
+        let d: Vec<&str> = expected[r.clone()]
+            .iter()
+            .map(|&b| if b { "true" } else { "false" })
+            .collect();
+        let w: Vec<String> = reward[r].iter().map(|x| format!("{x:?}")).collect();
+        text += &format!(
+            "{{\"done\": [{}], \"reward\": [{}]}}\n",
+            d.join(", "),
+            w.join(", ")
+        );
+        at += l as usize;
+    }
+    std::fs::write(&jsonl, text).unwrap();
+    let eval = |traj: &Path| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_qsd"))
+            .current_dir(dir.path())
+            .args(["eval", "b.bd"])
+            .arg(traj)
+            .args(["--format", "json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out.stdout
+    };
+    let reference = eval(&jsonl);
+    let json: serde_json::Value = serde_json::from_slice(&reference).unwrap();
+    assert_eq!(
+        json["episodes"],
+        serde_json::json!([[1.0 / 3.0, 1.0 / 3.0], [0.5, 0.25], [1.0, 0.5]])
+    );
+    for descr in ["|b1", "|u1", "|i1", "<i8", ">i2", "<u4"] {
+        let sub = dir.path().join(descr.replace(['|', '<', '>'], "_"));
+        std::fs::create_dir(&sub).unwrap();
+        let p = raw_npz(
+            &sub,
+            &[
+                lengths(&lengths_v),
+                ("done", descr, vec![9], encode(descr, &done)),
+                ("reward", "<f8", vec![9], f64s(&reward)),
+            ],
+        );
+        let set = traj::read(&p, &schema(), &["done"]).unwrap();
+        assert_eq!(set.columns["done"].data, ColumnData::Bool(expected.clone()));
+        assert_eq!(eval(&p), reference, "dtype {descr}");
+    }
+}
+
+#[test]
+fn npz_bool_stream_with_a_value_other_than_0_or_1_names_episode_and_step() {
+    for descr in ["|u1", ">i2", "<u4"] {
+        let e = npz_err(
+            &[
+                lengths(&[2, 3]),
+                ("done", descr, vec![5], encode(descr, &[0, 1, 1, 0, 7])),
+            ],
+            &["done"],
+        );
+        assert!(
+            matches!(&e, TrajError::InvalidBool { episode: 1, step: 2, value, .. } if value == "7"),
+            "{descr}: {e:?}"
+        );
+    }
+}
+
+/// Every damaged-member error names the member as the archive spells it.
+#[test]
+fn npz_damaged_members_are_named() {
+    let msg = |arrays: &[(&str, &str, Vec<u64>, Vec<u8>)], streams: &[&str]| {
+        let e = npz_err(arrays, streams);
+        let s = e.to_string();
+        let cut = s.find("bad.npz").unwrap();
+        s[cut..].to_string()
+    };
+    // A body shorter than its header says, in a stream and in the lengths.
+    assert_eq!(
+        msg(
+            &[lengths(&[4]), ("reward", "<f8", vec![4], f64s(&[1.0]))],
+            &["reward"]
+        ),
+        "bad.npz: not a valid NPZ file: member `reward.npy`: array data is truncated"
+    );
+    assert_eq!(
+        msg(&[("episode_lengths", "<i8", vec![3], i64s(&[1]))], &[]),
+        "bad.npz: not a valid NPZ file: member `episode_lengths.npy`: array data is truncated"
+    );
+    // An absurd shape, a wrong lengths dtype, a negative length.
+    let s = msg(
+        &[lengths(&[2]), ("reward", "<f8", vec![u64::MAX, 4], vec![])],
+        &["reward"],
+    );
+    assert!(s.contains("`reward.npy`") || s.contains("`reward`"), "{s}");
+    let s = msg(&[("episode_lengths", "<f8", vec![1], f64s(&[1.0]))], &[]);
+    assert!(
+        s.contains("member `episode_lengths.npy`: has dtype <f8"),
+        "{s}"
+    );
+    let s = msg(&[lengths(&[2, -1])], &[]);
+    assert!(
+        s.contains("member `episode_lengths.npy`: episode 1 has negative length -1"),
+        "{s}"
+    );
+    // A member whose `.npy` header is not one.
+    let dir = tempfile::tempdir().unwrap();
+    let p = raw_npz(dir.path(), &[lengths(&[2])]);
+    let mut zip = zip::ZipWriter::new_append(
+        std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&p)
+            .unwrap(),
+    )
+    .unwrap();
+    zip.start_file("reward.npy", zip::write::FileOptions::default())
+        .unwrap();
+    zip.write_all(b"\x93NUMPY\x01\x00\x10\x00{'descr': oops}\n")
+        .unwrap();
+    zip.finish().unwrap();
+    let e = traj::read(&p, &schema(), &["reward"])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bad.npz: not a valid NPZ file: member `reward.npy`: bad .npy header"),
+        "{e}"
+    );
+}

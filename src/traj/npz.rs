@@ -8,6 +8,7 @@ use crate::schema::StreamType;
 use npyz::{DType, Endianness, NpyHeader, Order, TypeChar, TypeStr, WriterBuilder};
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::ops::ControlFlow;
 use std::path::Path;
 
 const FORMAT: &str = "NPZ";
@@ -18,6 +19,13 @@ fn corrupt(path: &Path, message: impl std::fmt::Display) -> TrajError {
         format: FORMAT,
         message: message.to_string(),
     }
+}
+
+/// A damaged member, named as it is in the archive (`member `obs.npy`: ...`),
+/// so the user knows which array to write again. Only a container whose zip
+/// directory cannot be read has no member to name.
+fn corrupt_member(path: &Path, member: &str, message: impl std::fmt::Display) -> TrajError {
+    corrupt(path, format!("member `{member}`: {message}"))
 }
 
 /// Integers or floats, as read before conversion to the column type.
@@ -36,7 +44,7 @@ pub fn read_npy(path: &Path) -> Result<(Vec<usize>, NpyValues), TrajError> {
     let file = File::open(path).map_err(io_err)?;
     let size_hint = file.metadata().map_err(io_err)?.len();
     let mut r = BufReader::new(file);
-    let h = header(path, &mut r, "the array")?;
+    let h = header(path, &mut r, None)?;
     let ts = plain(&h.dtype()).filter(|t| {
         matches!(
             t.type_char(),
@@ -98,7 +106,7 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
         .try_fold(0usize, |a, &l| a.checked_add(l))
         .ok_or_else(|| TrajError::BadEpisodeLengths {
             path: path.into(),
-            message: "episode_lengths overflow".into(),
+            message: format!("member `{LENGTHS}`: the episode lengths overflow when summed"),
         })?;
 
     // Then every header (shape, dtype, the size it claims), still before
@@ -138,7 +146,7 @@ fn check_members(
     if !names.contains(LENGTHS) {
         return Err(TrajError::BadEpisodeLengths {
             path: path.into(),
-            message: "no `episode_lengths` array".into(),
+            message: format!("no `episode_lengths` array (no member `{LENGTHS}`)"),
         });
     }
     match wanted
@@ -160,7 +168,7 @@ fn open_member<'a>(
     member: &str,
 ) -> Result<zip::read::ZipFile<'a>, TrajError> {
     zip.by_name(member)
-        .map_err(|e| corrupt(path, format!("member `{member}`: {e}")))
+        .map_err(|e| corrupt_member(path, member, e))
 }
 
 /// Reads what is left of a member to its end. The zip reader checks a
@@ -169,14 +177,13 @@ fn open_member<'a>(
 fn finish_member(path: &Path, entry: &mut impl Read, member: &str) -> Result<(), TrajError> {
     match io::copy(entry, &mut io::sink()) {
         Ok(_) => Ok(()),
-        Err(e) if e.to_string().contains("checksum") => Err(corrupt(
+        Err(e) if e.to_string().contains("checksum") => Err(corrupt_member(
             path,
-            format!(
-                "member `{member}` fails its CRC-32 check: the file is damaged \
-                 (NumPy refuses it too); write it again"
-            ),
+            member,
+            "fails its CRC-32 check: the file is damaged (NumPy refuses it too); \
+             write it again",
         )),
-        Err(e) => Err(corrupt(path, format!("member `{member}`: {e}"))),
+        Err(e) => Err(corrupt_member(path, member, e)),
     }
 }
 
@@ -194,7 +201,7 @@ fn entry_bound(entry: &zip::read::ZipFile<'_>, file_len: u64) -> u64 {
 /// is allocated from it.
 fn check_claim(
     path: &Path,
-    what: &str,
+    member: &str,
     shape: &[u64],
     item: usize,
     bound: u64,
@@ -204,69 +211,70 @@ fn check_claim(
         .try_fold(item as u64, |acc, &d| acc.checked_mul(d));
     match claimed {
         Some(bytes) if bytes <= bound => Ok(()),
-        Some(bytes) => Err(corrupt(
+        Some(bytes) => Err(corrupt_member(
             path,
+            member,
             format!(
-                "`{what}`: array data is truncated: its header claims shape {shape:?} \
+                "array data is truncated: its header claims shape {shape:?} \
                  ({bytes} bytes), the member holds at most {bound}"
             ),
         )),
-        None => Err(corrupt(
+        None => Err(corrupt_member(
             path,
-            format!("bad .npy header for `{what}`: absurd shape {shape:?}"),
+            member,
+            format!("bad .npy header: absurd shape {shape:?}"),
         )),
     }
 }
 
-/// Parses an entry's `.npy` header. npyz computes the element count with an
-/// unchecked product, which panics on absurd shapes in debug builds; a
-/// corrupt file must be an error, so that panic is caught here.
-fn header(path: &Path, r: &mut impl Read, what: &str) -> Result<NpyHeader, TrajError> {
+/// Parses a `.npy` header: an NPZ `member`'s, or (`None`) that of a plain
+/// `.npy` file. npyz computes the element count with an unchecked product,
+/// which panics on absurd shapes in debug builds; a corrupt file must be an
+/// error, so that panic is caught here.
+fn header(path: &Path, r: &mut impl Read, member: Option<&str>) -> Result<NpyHeader, TrajError> {
     let parsed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         NpyHeader::from_reader(&mut *r)
     }));
-    match parsed {
-        Ok(Ok(h)) => Ok(h),
-        Ok(Err(e)) => Err(corrupt(path, format!("bad .npy header for `{what}`: {e}"))),
-        Err(_) => Err(corrupt(
-            path,
-            format!("bad .npy header for `{what}`: absurd shape"),
-        )),
-    }
+    let message = match parsed {
+        Ok(Ok(h)) => return Ok(h),
+        Ok(Err(e)) => format!("bad .npy header: {e}"),
+        Err(_) => "bad .npy header: absurd shape".to_string(),
+    };
+    Err(match member {
+        Some(m) => corrupt_member(path, m, message),
+        None => corrupt(path, message),
+    })
 }
 
 fn read_lengths(path: &Path, zip: &mut Archive, file_len: u64) -> Result<Vec<usize>, TrajError> {
     let bad = |message: String| TrajError::BadEpisodeLengths {
         path: path.into(),
-        message,
+        message: format!("member `{LENGTHS}`: {message}"),
     };
     let mut entry = open_member(path, zip, LENGTHS)?;
     let size_hint = entry_bound(&entry, file_len);
-    let h = header(path, &mut entry, "episode_lengths")?;
+    let h = header(path, &mut entry, Some(LENGTHS))?;
     if h.shape().len() != 1 {
-        return Err(bad(format!(
-            "`episode_lengths` has shape {:?}, expected (E,)",
-            h.shape()
-        )));
+        return Err(bad(format!("has shape {:?}, expected (E,)", h.shape())));
     }
     let ts = plain(&h.dtype()).filter(|t| matches!(t.type_char(), TypeChar::Int | TypeChar::Uint));
     let Some(ts) = ts else {
         return Err(bad(format!(
-            "`episode_lengths` has dtype {}, expected an integer dtype",
+            "has dtype {}, expected an integer dtype",
             descr(&h.dtype())
         )));
     };
     check_claim(
         path,
-        "episode_lengths",
+        LENGTHS,
         h.shape(),
         ts.size_field() as usize,
         size_hint,
     )?;
-    let Raw::I64(v) =
-        read_raw(&mut entry, &ts, h.len(), size_hint).map_err(|e| corrupt(path, e))?
+    let Raw::I64(v) = read_raw(&mut entry, &ts, h.len(), size_hint)
+        .map_err(|e| corrupt_member(path, LENGTHS, e))?
     else {
-        return Err(bad("`episode_lengths` is not integer".into()));
+        return Err(bad("not an integer array".into()));
     };
     finish_member(path, &mut entry, LENGTHS)?;
     v.iter()
@@ -309,9 +317,10 @@ fn column_head(
     ty: &StreamType,
     total: usize,
 ) -> Result<Head, TrajError> {
-    let mut entry = open_member(path, zip, &member_name(name))?;
+    let member = member_name(name);
+    let mut entry = open_member(path, zip, &member)?;
     let size_hint = entry_bound(&entry, file_len);
-    let h = header(path, &mut entry, name)?;
+    let h = header(path, &mut entry, Some(&member))?;
     let width = ty.width();
     let shape = h.shape();
     let shape_str = format!(
@@ -376,7 +385,7 @@ fn column_head(
     if !kind_ok {
         return Err(wrong_dtype(expected_kinds));
     }
-    check_claim(path, name, shape, ts.size_field() as usize, size_hint)?;
+    check_claim(path, &member, shape, ts.size_field() as usize, size_hint)?;
     Ok(Head {
         ts,
         // Fortran order only differs from C order for 2-D arrays of width > 1.
@@ -398,35 +407,20 @@ fn read_column(
 ) -> Result<Column, TrajError> {
     let member = member_name(name);
     let mut entry = open_member(path, zip, &member)?;
-    header(path, &mut entry, name)?;
+    header(path, &mut entry, Some(&member))?;
     let width = ty.width();
+    if matches!(ty, StreamType::Bool) {
+        let data = read_bool_column(path, &mut entry, name, &member, head, lengths)?;
+        return Ok(Column { width, data });
+    }
     let total = lengths.iter().sum::<usize>();
     let fortran = head.fortran;
     let raw = read_raw(&mut entry, &head.ts, head.n, head.size_hint)
-        .map_err(|e| corrupt(path, format!("`{name}`: {e}")))?;
+        .map_err(|e| corrupt_member(path, &member, e))?;
     finish_member(path, &mut entry, &member)?;
     let data = match (ty, raw) {
         (StreamType::Discrete(_), Raw::I64(v)) => {
             ColumnData::I64(maybe_transpose(v, total, width, fortran))
-        }
-        (StreamType::Bool, Raw::I64(v)) => {
-            if let Some(i) = v.iter().position(|&x| x != 0 && x != 1) {
-                let (episode, step) = locate(lengths, i / width.max(1));
-                return Err(TrajError::InvalidBool {
-                    path: path.into(),
-                    stream: name.into(),
-                    episode,
-                    step,
-                    value: v[i].to_string(),
-                    line: None,
-                });
-            }
-            ColumnData::Bool(
-                maybe_transpose(v, total, width, fortran)
-                    .into_iter()
-                    .map(|x| x == 1)
-                    .collect(),
-            )
         }
         (_, Raw::I64(v)) => ColumnData::F64(
             maybe_transpose(v, total, width, fortran)
@@ -437,6 +431,48 @@ fn read_column(
         (_, Raw::F64(v)) => ColumnData::F64(maybe_transpose(v, total, width, fortran)),
     };
     Ok(Column { width, data })
+}
+
+/// Reads a bool stream (`|b1` or an integer dtype holding 0/1) straight into
+/// its `Vec<bool>`: one byte per step, never a wider buffer. Bool streams
+/// are scalars (width 1), so the storage order does not matter. The first
+/// value other than 0 or 1 stops the read; the rest of the member is still
+/// checked against its CRC first, since a damaged byte is the likelier cause.
+fn read_bool_column(
+    path: &Path,
+    entry: &mut impl Read,
+    name: &str,
+    member: &str,
+    head: &Head,
+    lengths: &[usize],
+) -> Result<ColumnData, TrajError> {
+    let size = head.ts.size_field() as usize;
+    let mut out = Vec::with_capacity(capacity(head.n, head.size_hint, size));
+    let mut bad = None;
+    decode_ints(entry, &head.ts, head.n, |x| match x {
+        0 | 1 => {
+            out.push(x == 1);
+            ControlFlow::Continue(())
+        }
+        _ => {
+            bad = Some((out.len(), x));
+            ControlFlow::Break(())
+        }
+    })
+    .map_err(|e| corrupt_member(path, member, e))?;
+    finish_member(path, entry, member)?;
+    if let Some((i, value)) = bad {
+        let (episode, step) = locate(lengths, i);
+        return Err(TrajError::InvalidBool {
+            path: path.into(),
+            stream: name.into(),
+            episode,
+            step,
+            value: value.to_string(),
+            line: None,
+        });
+    }
+    Ok(ColumnData::Bool(out))
 }
 
 fn maybe_transpose<T: Copy>(v: Vec<T>, rows: usize, width: usize, fortran: bool) -> Vec<T> {
@@ -452,59 +488,95 @@ fn maybe_transpose<T: Copy>(v: Vec<T>, rows: usize, width: usize, fortran: bool)
     out
 }
 
-/// Reads `n` elements of dtype `ts` in 64 KiB chunks, converting each to
-/// f64 (floats) or i64 (integers and bools). `size_hint` (the entry's
-/// uncompressed size) bounds the up-front allocation, so a header that lies
-/// about its shape cannot make us allocate more than the entry holds.
-fn read_raw(r: &mut impl Read, ts: &TypeStr, n: u64, size_hint: u64) -> io::Result<Raw> {
-    let size = ts.size_field() as usize;
-    let big = ts.endianness() == Endianness::Big && size > 1;
-    let cap = n.min(size_hint / size.max(1) as u64) as usize;
-    macro_rules! go {
-        ($out:ident, $conv:expr) => {{
-            let mut $out = Vec::with_capacity(cap);
-            let conv = $conv;
-            read_chunks(r, size, n, |b| $out.push(conv(b)))?;
-            $out
-        }};
-    }
-    fn arr<const N: usize>(b: &[u8], big: bool) -> [u8; N] {
-        let mut a = [0u8; N];
-        a.copy_from_slice(b);
-        if big {
-            a.reverse();
-        }
-        a
-    }
-    Ok(match (ts.type_char(), size) {
-        (TypeChar::Float, 4) => Raw::F64(go!(v, |b: &[u8]| f32::from_le_bytes(arr(b, big)) as f64)),
-        (TypeChar::Float, 8) => Raw::F64(go!(v, |b: &[u8]| f64::from_le_bytes(arr(b, big)))),
-        (TypeChar::Bool, 1) | (TypeChar::Uint, 1) => Raw::I64(go!(v, |b: &[u8]| b[0] as i64)),
-        (TypeChar::Int, 1) => Raw::I64(go!(v, |b: &[u8]| b[0] as i8 as i64)),
-        (TypeChar::Int, 2) => Raw::I64(go!(v, |b: &[u8]| i16::from_le_bytes(arr(b, big)) as i64)),
-        (TypeChar::Uint, 2) => Raw::I64(go!(v, |b: &[u8]| u16::from_le_bytes(arr(b, big)) as i64)),
-        (TypeChar::Int, 4) => Raw::I64(go!(v, |b: &[u8]| i32::from_le_bytes(arr(b, big)) as i64)),
-        (TypeChar::Uint, 4) => Raw::I64(go!(v, |b: &[u8]| u32::from_le_bytes(arr(b, big)) as i64)),
-        (TypeChar::Int, 8) => Raw::I64(go!(v, |b: &[u8]| i64::from_le_bytes(arr(b, big)))),
-        // Ids past i64::MAX saturate; they are out of every schema's range anyway.
-        (TypeChar::Uint, 8) => Raw::I64(go!(v, |b: &[u8]| i64::try_from(u64::from_le_bytes(arr(
-            b, big
-        )))
-        .unwrap_or(i64::MAX))),
-        _ => {
-            return Err(io::Error::new(
-                io::ErrorKind::InvalidData,
-                format!("unsupported dtype {}", ts),
-            ));
-        }
-    })
+/// The up-front allocation for `n` elements of `size` bytes: `size_hint`
+/// (the entry's uncompressed size) bounds it, so a header that lies about
+/// its shape cannot make us allocate more than the entry holds.
+fn capacity(n: u64, size_hint: u64, size: usize) -> usize {
+    n.min(size_hint / size.max(1) as u64) as usize
 }
 
+/// Reads `n` elements of dtype `ts` in 64 KiB chunks, converting each to
+/// f64 (floats) or i64 (integers and bools).
+fn read_raw(r: &mut impl Read, ts: &TypeStr, n: u64, size_hint: u64) -> io::Result<Raw> {
+    let size = ts.size_field() as usize;
+    if ts.type_char() == TypeChar::Float {
+        let big = ts.endianness() == Endianness::Big;
+        let mut v = Vec::with_capacity(capacity(n, size_hint, size));
+        let mut push = |x| {
+            v.push(x);
+            ControlFlow::Continue(())
+        };
+        match size {
+            4 => read_chunks(r, 4, n, |b| push(f32::from_le_bytes(arr(b, big)) as f64))?,
+            8 => read_chunks(r, 8, n, |b| push(f64::from_le_bytes(arr(b, big))))?,
+            _ => return Err(unsupported(ts)),
+        }
+        return Ok(Raw::F64(v));
+    }
+    let mut v = Vec::with_capacity(capacity(n, size_hint, size));
+    decode_ints(r, ts, n, |x| {
+        v.push(x);
+        ControlFlow::Continue(())
+    })?;
+    Ok(Raw::I64(v))
+}
+
+fn unsupported(ts: &TypeStr) -> io::Error {
+    io::Error::new(
+        io::ErrorKind::InvalidData,
+        format!("unsupported dtype {ts}"),
+    )
+}
+
+/// The `N` bytes of one element in little-endian order.
+fn arr<const N: usize>(b: &[u8], big: bool) -> [u8; N] {
+    let mut a = [0u8; N];
+    a.copy_from_slice(b);
+    if big {
+        a.reverse();
+    }
+    a
+}
+
+/// Decodes `n` elements of an integer or bool dtype, handing each to `each`
+/// as an i64 until it breaks.
+fn decode_ints(
+    r: &mut impl Read,
+    ts: &TypeStr,
+    n: u64,
+    mut each: impl FnMut(i64) -> ControlFlow<()>,
+) -> io::Result<()> {
+    let big = ts.endianness() == Endianness::Big;
+    // A macro, not a closure taking a `fn`: each arm gets its own loop with
+    // the conversion inlined, instead of an indirect call per element.
+    macro_rules! go {
+        ($size:expr, $conv:expr) => {
+            read_chunks(r, $size, n, |b| each(($conv)(b, big)))
+        };
+    }
+    match (ts.type_char(), ts.size_field()) {
+        (TypeChar::Bool, 1) | (TypeChar::Uint, 1) => go!(1, |b: &[u8], _| b[0] as i64),
+        (TypeChar::Int, 1) => go!(1, |b: &[u8], _| b[0] as i8 as i64),
+        (TypeChar::Int, 2) => go!(2, |b, big| i16::from_le_bytes(arr(b, big)) as i64),
+        (TypeChar::Uint, 2) => go!(2, |b, big| u16::from_le_bytes(arr(b, big)) as i64),
+        (TypeChar::Int, 4) => go!(4, |b, big| i32::from_le_bytes(arr(b, big)) as i64),
+        (TypeChar::Uint, 4) => go!(4, |b, big| u32::from_le_bytes(arr(b, big)) as i64),
+        (TypeChar::Int, 8) => go!(8, |b, big| i64::from_le_bytes(arr(b, big))),
+        // Ids past i64::MAX saturate; they are out of every schema's range anyway.
+        (TypeChar::Uint, 8) => go!(8, |b, big| {
+            i64::try_from(u64::from_le_bytes(arr(b, big))).unwrap_or(i64::MAX)
+        }),
+        _ => Err(unsupported(ts)),
+    }
+}
+
+/// Hands `n` elements of `size` bytes to `each`, read in 64 KiB chunks,
+/// until `each` breaks (the rest is left unread).
 fn read_chunks(
     r: &mut impl Read,
     size: usize,
     n: u64,
-    mut each: impl FnMut(&[u8]),
+    mut each: impl FnMut(&[u8]) -> ControlFlow<()>,
 ) -> io::Result<()> {
     const CHUNK: usize = 64 * 1024;
     let per = (CHUNK / size).max(1);
@@ -520,7 +592,11 @@ fn read_chunks(
                 e
             }
         })?;
-        bytes.chunks_exact(size).for_each(&mut each);
+        for b in bytes.chunks_exact(size) {
+            if each(b).is_break() {
+                return Ok(());
+            }
+        }
         left -= k as u64;
     }
     Ok(())
