@@ -41,16 +41,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> ExitCode {
-    match cross_eval(&args) {
-        Ok(summary) => {
-            println!("{summary}");
-            ExitCode::SUCCESS
-        }
-        Err((code, msg)) => {
-            eprintln!("error: {msg}");
-            ExitCode::from(code)
-        }
-    }
+    super::play::exit(cross_eval(&args))
 }
 
 fn cross_eval(args: &Args) -> Result<String, Fail> {

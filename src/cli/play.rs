@@ -11,6 +11,21 @@ use rand::rngs::ChaCha8Rng;
 /// An exit code and a message.
 pub(super) type Fail = (u8, String);
 
+/// How `qsd rollout` and `qsd cross-eval` end: the summary on stdout and
+/// exit 0, or `error: MESSAGE` on stderr and the failure's exit code.
+pub(super) fn exit(result: Result<String, Fail>) -> std::process::ExitCode {
+    match result {
+        Ok(summary) => {
+            println!("{summary}");
+            std::process::ExitCode::SUCCESS
+        }
+        Err((code, msg)) => {
+            eprintln!("error: {msg}");
+            std::process::ExitCode::from(code)
+        }
+    }
+}
+
 /// Where the next action comes from.
 pub(super) enum Source {
     File(Vec<Action>),

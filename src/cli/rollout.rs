@@ -59,16 +59,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> ExitCode {
-    match rollout(&args) {
-        Ok(summary) => {
-            println!("{summary}");
-            ExitCode::SUCCESS
-        }
-        Err((code, msg)) => {
-            eprintln!("error: {msg}");
-            ExitCode::from(code)
-        }
-    }
+    super::play::exit(rollout(&args))
 }
 
 use super::play::{Fail, Source};
