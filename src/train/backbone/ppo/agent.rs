@@ -332,7 +332,7 @@ impl Agent {
         }
     }
 
-    /// [`Agent::embedding`] on `n` states, detached, flattened.
+    /// `Agent::embedding` on `n` states, detached, flattened.
     pub fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
         self.embedding(&tensor(obs.to_vec(), n, self.dims.obs)?)?
             .flatten_all()?
