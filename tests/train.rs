@@ -1,45 +1,24 @@
 //! End-to-end runs of the trainer on tiny configs: determinism, resume after
 //! an interruption, and clear errors.
 
+#[path = "common/runs.rs"]
+mod runs;
+
 use qsd::train::{self, Options};
+use runs::run;
 use std::path::Path;
 
+/// The tunnel PPO run of `runs::ppo_config` with the λ schedule and PBT interval these tests use.
 fn config(dir: &Path, method: &str, spec: &str) -> String {
-    std::fs::write(dir.join("t.bd"), spec).unwrap();
-    format!(
-        "env: {{ id: testbed/tunnel, num_envs: 2 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-method: {method}
-population: 3
-total_steps: 768
-seed: 3
-threads: 2
-out_dir: {out}
-ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
-network: {{ hidden: [8] }}
-lambda: {{ lambda0: 0.5, t0: 1000 }}
-pbt: {{ interval: 256 }}
-archive: {{ every: 256, eval_episodes: 1 }}
-",
-        out = dir.join("runs").display()
+    runs::ppo_config(
+        dir,
+        method,
+        spec,
+        "lambda: { lambda0: 0.5, t0: 1000 }\npbt: { interval: 256 }\n",
     )
 }
 
-const SPEC: &str =
-    "env testbed/tunnel\nbd direction = count(action has RIGHT) / len\nbd row = mean(y) / 4\n";
-
-fn run(
-    dir: &Path,
-    name: &str,
-    src: &str,
-    opts: &Options,
-) -> Result<train::Summary, train::TrainError> {
-    let path = dir.join(format!("{name}.yaml"));
-    std::fs::write(&path, src).unwrap();
-    let loaded = train::load(&path).unwrap();
-    train::train(&loaded, opts)
-}
+const SPEC: &str = runs::TUNNEL_SPEC;
 
 #[test]
 fn same_seed_same_archive() {

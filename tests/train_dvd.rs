@@ -4,67 +4,15 @@
 //! `independent`, and located config errors.
 
 use qsd::env::{Action, EnvOptions};
+#[path = "common/runs.rs"]
+mod runs;
+
 use qsd::train::{self, Options};
+use runs::{archive, run, td3_config};
 use std::path::Path;
 
-const TUNNEL_SPEC: &str =
-    "env testbed/tunnel\nbd direction = count(action has RIGHT) / len\nbd row = mean(y) / 4\n";
-const TORQUE_SPEC: &str = "env testbed/torque\nbd torque = mean(action) in [-1, 1]\n";
-
 fn ppo_config(dir: &Path, method: &str, extra: &str) -> String {
-    std::fs::write(dir.join("t.bd"), TUNNEL_SPEC).unwrap();
-    format!(
-        "env: {{ id: testbed/tunnel, num_envs: 2 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-method: {method}
-population: 3
-total_steps: 768
-seed: 3
-threads: 2
-out_dir: {out}
-ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
-network: {{ hidden: [8] }}
-archive: {{ every: 256, eval_episodes: 1 }}
-{extra}",
-        out = dir.join("runs").display()
-    )
-}
-
-fn td3_config(dir: &Path, method: &str, extra: &str) -> String {
-    std::fs::write(dir.join("t.bd"), TORQUE_SPEC).unwrap();
-    format!(
-        "env: {{ id: testbed/torque, num_envs: 2, max_episode_steps: 50 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-backbone: td3
-method: {method}
-population: 2
-total_steps: 600
-seed: 5
-threads: 2
-out_dir: {out}
-td3: {{ hidden: [16, 16], batch_size: 32, buffer_size: 1000, learning_starts: 200, round_steps: 50 }}
-archive: {{ every: 200, eval_episodes: 1 }}
-{extra}",
-        out = dir.join("runs").display()
-    )
-}
-
-fn run(
-    dir: &Path,
-    name: &str,
-    src: &str,
-    opts: &Options,
-) -> Result<train::Summary, train::TrainError> {
-    let path = dir.join(format!("{name}.yaml"));
-    std::fs::write(&path, src).unwrap();
-    let loaded = train::load(&path).unwrap();
-    train::train(&loaded, opts)
-}
-
-fn archive(s: &train::Summary) -> String {
-    std::fs::read_to_string(s.run_dir.join("archive.jsonl")).unwrap()
+    runs::ppo_config(dir, method, runs::TUNNEL_SPEC, extra)
 }
 
 /// `metrics.jsonl`'s `dvd.log_det` per update (None before the first

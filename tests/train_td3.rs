@@ -1,47 +1,20 @@
 //! End-to-end TD3 runs (`backbone: td3`) on `testbed/torque`: a valid
 //! archive, determinism, PBT, resume, and located config errors.
 
-use qsd::train::{self, Options};
+#[path = "common/runs.rs"]
+mod runs;
+
+use qsd::train::Options;
+use runs::{archive, run};
 use std::path::Path;
 
-const SPEC: &str = "env testbed/torque\nbd torque = mean(action) in [-1, 1]\n";
-
+/// The TD3 run of `runs::td3_config` with the λ schedule and PBT interval these tests use.
 fn config(dir: &Path, method: &str, extra: &str) -> String {
-    std::fs::write(dir.join("t.bd"), SPEC).unwrap();
-    format!(
-        "env: {{ id: testbed/torque, num_envs: 2, max_episode_steps: 50 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-backbone: td3
-method: {method}
-population: 2
-total_steps: 600
-seed: 5
-threads: 2
-out_dir: {out}
-td3: {{ hidden: [16, 16], batch_size: 32, buffer_size: 1000, learning_starts: 200, round_steps: 50 }}
-lambda: {{ lambda0: 0.5, t0: 1000 }}
-pbt: {{ interval: 200 }}
-archive: {{ every: 200, eval_episodes: 1 }}
-{extra}",
-        out = dir.join("runs").display()
+    runs::td3_config(
+        dir,
+        method,
+        &format!("lambda: {{ lambda0: 0.5, t0: 1000 }}\npbt: {{ interval: 200 }}\n{extra}"),
     )
-}
-
-fn run(
-    dir: &Path,
-    name: &str,
-    src: &str,
-    opts: &Options,
-) -> Result<train::Summary, train::TrainError> {
-    let path = dir.join(format!("{name}.yaml"));
-    std::fs::write(&path, src).unwrap();
-    let loaded = train::load(&path).unwrap();
-    train::train(&loaded, opts)
-}
-
-fn archive(s: &train::Summary) -> String {
-    std::fs::read_to_string(s.run_dir.join("archive.jsonl")).unwrap()
 }
 
 #[test]
