@@ -226,13 +226,18 @@ fn depends_on(program: &Program, root: Id, target: Id) -> bool {
 fn run(plan: &Plan, state: &mut State, batch: &Batch, start: usize, len: usize) {
     state.reset(plan);
     let mut done = 0;
+    let mut ids: Vec<(Id, &[i64])> = Vec::with_capacity(plan.streams.len());
     while done < len {
         let n = plan.chunk.min(len - done);
+        ids.clear();
         for (&s, &id) in plan.streams.iter().zip(&plan.stream_nodes) {
             let col = batch.columns[s].expect("checked before evaluation");
             load(&mut state.bufs[id.index()], col, start + done, n);
+            if let (ColumnRef::I64(xs), 1) = (col.data, col.width) {
+                ids.push((id, &xs[start + done..start + done + n]));
+            }
         }
-        state.run_chunk(plan, n);
+        state.run_chunk(plan, n, &ids);
         done += n;
     }
 }

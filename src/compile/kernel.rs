@@ -81,7 +81,11 @@ impl State {
 
     /// Evaluates the step nodes for the `n` steps whose streams the caller
     /// has loaded into the stream buffers, and folds them into the accumulators.
-    pub fn run_chunk(&mut self, plan: &Plan, n: usize) {
+    ///
+    /// `ids` holds the chunk of each integer-id stream as read (one column
+    /// entry a step): a fused count bins those directly instead of their f64
+    /// copies in the stream buffers, which is the same bin for every i64.
+    pub fn run_chunk(&mut self, plan: &Plan, n: usize, ids: &[(Id, &[i64])]) {
         for &id in &plan.step_nodes {
             let mut out = std::mem::take(&mut self.bufs[id.index()]);
             self.step_node(plan, id, &mut out, n);
@@ -90,7 +94,8 @@ impl State {
         let batched = n > 1 && !plan.hists.is_empty();
         if batched {
             for h in &plan.hists {
-                self.histogram(plan, h, n);
+                let raw = ids.iter().find(|(id, _)| *id == h.stream);
+                self.histogram(plan, h, n, raw.map(|(_, xs)| &xs[..n]));
             }
         }
         for a in &plan.accs {
@@ -111,25 +116,38 @@ impl State {
         self.t += n;
     }
 
-    /// Adds a chunk's fused counts of one column from a histogram of its ids.
-    fn histogram(&mut self, plan: &Plan, h: &super::plan::HistPlan, n: usize) {
+    /// Adds a chunk's fused counts of one column from a histogram of its ids,
+    /// read from `raw` (the column's i64 ids) when given, else from the f64
+    /// stream buffer. Both give id `x` its bin when `0 ≤ x < bins`, else the
+    /// overflow bin: an i64 converts to an f64 of the same integer part.
+    fn histogram(&mut self, plan: &Plan, h: &super::plan::HistPlan, n: usize, raw: Option<&[i64]>) {
         let hist = &mut self.hist[..h.bins + 1];
         hist.fill(0);
-        let xs = &self.bufs[h.stream.index()][..n];
-        let bin = |x: f64| {
-            if x >= 0.0 && (x as usize) < h.bins {
-                x as usize
-            } else {
-                h.bins
+        let filter = h
+            .filter
+            .map(|f| (&self.bufs[f.index()], plan.shape(f).step_stride));
+        match raw {
+            Some(xs) => {
+                let bins = h.bins as u64;
+                let bin = |x: i64| {
+                    if (x as u64) < bins {
+                        x as usize
+                    } else {
+                        h.bins
+                    }
+                };
+                count_into(hist, xs.iter().map(|&x| bin(x)), filter);
             }
-        };
-        match h.filter {
-            None => xs.iter().for_each(|&x| hist[bin(x)] += 1),
-            Some(f) => {
-                let (fs, stride) = (&self.bufs[f.index()], plan.shape(f).step_stride);
-                for (i, &x) in xs.iter().enumerate() {
-                    hist[bin(x)] += u32::from(fs[i * stride] != 0.0);
-                }
+            None => {
+                let bin = |x: f64| {
+                    if x >= 0.0 && (x as usize) < h.bins {
+                        x as usize
+                    } else {
+                        h.bins
+                    }
+                };
+                let xs = &self.bufs[h.stream.index()][..n];
+                count_into(hist, xs.iter().map(|&x| bin(x)), filter);
             }
         }
         for (state, ids) in &h.members {
@@ -233,6 +251,23 @@ enum Sel<'a> {
 }
 
 /// Folds `n` steps into one accumulator's state.
+/// Adds one to each step's bin, or the step's filter value (0 or 1) when
+/// there is a filter.
+fn count_into(
+    hist: &mut [u32],
+    bins: impl Iterator<Item = usize>,
+    filter: Option<(&Vec<f64>, usize)>,
+) {
+    match filter {
+        None => bins.for_each(|b| hist[b] += 1),
+        Some((fs, stride)) => {
+            for (i, b) in bins.enumerate() {
+                hist[b] += u32::from(fs[i * stride] != 0.0);
+            }
+        }
+    }
+}
+
 fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t0: usize) {
     let w = a.width;
     let sel = match a.filter {
