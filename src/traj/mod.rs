@@ -246,20 +246,6 @@ fn validate_values(
     validate_stream(path, name, ty, values, col.width, lengths, line_of)
 }
 
-/// The index of the first value for which `bad` holds. Scans blocks with a
-/// branch-free OR (which the compiler vectorizes) and looks for the index
-/// only inside the first bad block: the happy path is one pass of compares.
-fn first_bad<T: Copy>(v: &[T], bad: impl Fn(T) -> bool) -> Option<usize> {
-    const BLOCK: usize = 1024;
-    let b = v
-        .chunks(BLOCK)
-        .position(|block| block.iter().fold(false, |any, &x| any | bad(x)))?;
-    v[b * BLOCK..]
-        .iter()
-        .position(|&x| bad(x))
-        .map(|i| b * BLOCK + i)
-}
-
 /// Checks values the storage format cannot rule out: finiteness of numbers
 /// and the range of discrete ids, naming the episode and step of the first
 /// offender. `line_of` maps an episode to its JSON Lines line, if any.
@@ -278,7 +264,7 @@ pub fn validate_stream(
     let locate = |flat: usize| locate(lengths, flat / w);
     match (values, ty) {
         (Values::F64(v), StreamType::Number(_) | StreamType::Vector { .. }) => {
-            if let Some(i) = first_bad(v, |x: f64| !x.is_finite()) {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
                 let (episode, step) = locate(i);
                 return Err(TrajError::NonFinite {
                     path: path.into(),
@@ -293,7 +279,7 @@ pub fn validate_stream(
         }
         // Integer 0/1 for a bool stream, as the NPZ reader takes them.
         (Values::I64(v), StreamType::Bool) => {
-            if let Some(i) = first_bad(v, |x: i64| x as u64 > 1) {
+            if let Some(i) = v.iter().position(|&x| x != 0 && x != 1) {
                 let (episode, step) = locate(i);
                 return Err(TrajError::InvalidBool {
                     path: path.into(),
@@ -307,7 +293,7 @@ pub fn validate_stream(
         }
         (Values::I64(v), StreamType::Discrete(d)) => {
             let n = d.names.len();
-            if let Some(i) = first_bad(v, |x: i64| x as u64 >= n as u64) {
+            if let Some(i) = v.iter().position(|&x| x < 0 || x as u64 >= n as u64) {
                 let (episode, step) = locate(i);
                 return Err(TrajError::IdOutOfRange {
                     path: path.into(),
