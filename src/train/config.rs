@@ -648,9 +648,11 @@ pub fn key_location(src: &str, key: &[&str]) -> Option<Location> {
 mod tests {
     use super::*;
 
-    const OK: &str = "env: { id: testbed/tunnel }\nbd: t.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 1000\n";
+    /// The smallest valid config; tests append sections to it.
+    pub(super) const OK: &str = "env: { id: testbed/tunnel }\nbd: t.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 1000\n";
 
-    fn err(src: &str) -> String {
+    /// The rendered error of a config that must not parse.
+    pub(super) fn err(src: &str) -> String {
         parse(src, "c.yaml", PathBuf::from("."))
             .unwrap_err()
             .to_string()

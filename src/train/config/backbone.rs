@@ -120,15 +120,8 @@ pub(super) fn check_moved_keys(src: &str, file: &str) -> Result<(), ConfigError>
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::{err, OK};
     use super::super::*;
-
-    const OK: &str = "env: { id: testbed/tunnel }\nbd: t.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 1000\n";
-
-    fn err(src: &str) -> String {
-        parse(src, "c.yaml", PathBuf::from("."))
-            .unwrap_err()
-            .to_string()
-    }
 
     #[test]
     fn bd_estimator_keys_moved_out_of_ppo_are_located_errors() {

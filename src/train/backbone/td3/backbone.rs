@@ -81,6 +81,11 @@ fn act_with(nets: &Td3Nets, obs: &[f32], n: usize) -> Result<Vec<f32>> {
     nets.act(&x)?.to_dtype(DType::F32)?.flatten_all()?.to_vec1()
 }
 
+/// The deterministic actor's actions on `n` observations.
+fn actions_of(nets: &Td3Nets, obs: &[f32], n: usize) -> Result<Vec<Action>> {
+    Ok(to_actions(&act_with(nets, obs, n)?, nets.shape.act()))
+}
+
 fn to_actions(flat: &[f32], width: usize) -> Vec<Action> {
     flat.chunks(width)
         .map(|a| Action::Continuous(a.iter().map(|&x| x as f64).collect()))
@@ -97,10 +102,7 @@ impl Actor for Td3Policy {
         _rng: &mut ChaCha8Rng,
         _greedy: bool,
     ) -> Result<Vec<Action>> {
-        Ok(to_actions(
-            &act_with(&self.nets, obs, n)?,
-            self.nets.shape.act(),
-        ))
+        actions_of(&self.nets, obs, n)
     }
 
     fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
@@ -116,10 +118,7 @@ impl Actor for Td3Agent {
         _rng: &mut ChaCha8Rng,
         _greedy: bool,
     ) -> Result<Vec<Action>> {
-        Ok(to_actions(
-            &act_with(&self.learner.nets, obs, n)?,
-            self.shape().act(),
-        ))
+        actions_of(&self.learner.nets, obs, n)
     }
 
     fn guide_targets(&self, obs: &[f32], n: usize) -> Result<Vec<f32>> {
