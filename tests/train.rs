@@ -5,7 +5,7 @@
 mod runs;
 
 use qsd::train::{self, Options};
-use runs::run;
+use runs::{resuming, run};
 use std::path::Path;
 
 /// The tunnel PPO run of `runs::ppo_config` with the λ schedule and PBT interval these tests use.
@@ -76,16 +76,7 @@ fn resume_after_interruption_gives_a_valid_run() {
         // A fresh start on the same directory is refused.
         let again = run(d.path(), "r", &src, &Options::default()).unwrap_err();
         assert!(again.to_string().contains("--resume"), "{again}");
-        let resumed = run(
-            d.path(),
-            "r",
-            &src,
-            &Options {
-                resume: Some(first.run_dir.clone()),
-                ..Options::default()
-            },
-        )
-        .unwrap();
+        let resumed = run(d.path(), "r", &src, &resuming(&first.run_dir)).unwrap();
         assert!(resumed.finished);
         assert_eq!(resumed.steps, 768);
         // Resumed from the checkpoint at 256: 4 more updates.

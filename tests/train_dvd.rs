@@ -8,7 +8,7 @@ use qsd::env::{Action, EnvOptions};
 mod runs;
 
 use qsd::train::{self, Options};
-use runs::{archive, run, td3_config};
+use runs::{archive, resuming, run, td3_config};
 use std::path::Path;
 
 fn ppo_config(dir: &Path, method: &str, extra: &str) -> String {
@@ -117,16 +117,7 @@ fn a_dvd_run_resumes_with_its_probe_batch() {
     let probes = st.tensor("dvd.probes").unwrap();
     // 512 probe states (PPO's default) of the tunnel's observation.
     assert_eq!(probes.shape()[0], 512);
-    let resumed = run(
-        d.path(),
-        "r",
-        &src,
-        &Options {
-            resume: Some(first.run_dir.clone()),
-            ..Options::default()
-        },
-    )
-    .unwrap();
+    let resumed = run(d.path(), "r", &src, &resuming(&first.run_dir)).unwrap();
     assert!(resumed.finished);
     assert_eq!(resumed.updates, 4);
     let ld = log_dets(&resumed);

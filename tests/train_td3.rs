@@ -5,7 +5,7 @@
 mod runs;
 
 use qsd::train::Options;
-use runs::{archive, run};
+use runs::{archive, resuming, run};
 use std::path::Path;
 
 /// The TD3 run of `runs::td3_config` with the λ schedule and PBT interval these tests use.
@@ -55,10 +55,7 @@ fn td3_resumes_with_its_replay_buffers() {
         .filter(|n| n.ends_with(".replay.safetensors"))
         .collect();
     assert_eq!(replays.len(), 2, "one buffer per agent: {replays:?}");
-    let resume = Options {
-        resume: Some(first.run_dir.clone()),
-        ..Options::default()
-    };
+    let resume = resuming(&first.run_dir);
     // A torn buffer: a clear error that names it, nothing trained.
     let victim = sdir.join(&replays[0]);
     let bytes = std::fs::read(&victim).unwrap();

@@ -73,6 +73,14 @@ pub fn run(
     train::train(&loaded, opts)
 }
 
+/// Options that resume the run in `run_dir`.
+pub fn resuming(run_dir: &Path) -> Options {
+    Options {
+        resume: Some(run_dir.to_path_buf()),
+        ..Options::default()
+    }
+}
+
 /// The run's `archive.jsonl`.
 pub fn archive(s: &train::Summary) -> String {
     std::fs::read_to_string(s.run_dir.join("archive.jsonl")).unwrap()
