@@ -14,6 +14,7 @@
 pub mod backbone;
 pub mod config;
 pub mod experience;
+pub mod fused;
 pub mod limits;
 pub mod nets;
 pub mod policy;

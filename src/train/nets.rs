@@ -83,6 +83,26 @@ impl Mlp {
         Ok(h)
     }
 
+    /// The same function as [`Mlp::forward`] through the fused layer of
+    /// [`crate::train::fused`] (equal up to float rounding; several times
+    /// cheaper to differentiate). `frozen` detaches the weights, so a
+    /// gradient reaches the input only.
+    pub fn forward_fused(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
+        use crate::train::fused::{dense, Act};
+        let mut h = x.clone();
+        for (k, (w, b)) in self.layers.iter().enumerate() {
+            let act = match k + 1 < self.layers.len() {
+                true => Act::from(self.act),
+                false => Act::Linear,
+            };
+            h = match frozen {
+                true => dense(&h, &w.as_detached_tensor(), &b.as_detached_tensor(), act)?,
+                false => dense(&h, w.as_tensor(), b.as_tensor(), act)?,
+            };
+        }
+        Ok(h)
+    }
+
     pub fn vars(&self) -> Vec<Var> {
         self.layers
             .iter()
@@ -381,7 +401,8 @@ impl Adam {
         Ok(())
     }
 
-    /// One step on `loss`; returns the gradient norm before clipping.
+    /// One step on `loss`; returns the gradient norm before clipping when
+    /// clipping (`max_grad_norm > 0`), else NaN (the norm is not computed).
     pub fn step(&mut self, loss: &Tensor, max_grad_norm: f64) -> Result<f64> {
         let grads = loss.backward()?;
         // A variable's gradient comes out of candle's backward still linked to
@@ -393,32 +414,37 @@ impl Adam {
             .iter()
             .map(|v| grads.get(v).map(Tensor::detach))
             .collect();
-        let mut sq = 0.0f64;
-        for g in gs.iter().flatten() {
-            sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
+        let mut norm = f64::NAN;
+        let mut scale = 1.0;
+        if max_grad_norm > 0.0 {
+            let mut sq = 0.0f64;
+            for g in gs.iter().flatten() {
+                sq += g
+                    .sqr()?
+                    .sum_all()?
+                    .to_dtype(DType::F64)?
+                    .to_scalar::<f64>()?;
+            }
+            norm = sq.sqrt();
+            if norm > max_grad_norm {
+                scale = max_grad_norm / (norm + 1e-6);
+            }
         }
-        let norm = sq.sqrt();
-        let scale = if max_grad_norm > 0.0 && norm > max_grad_norm {
-            max_grad_norm / (norm + 1e-6)
-        } else {
-            1.0
-        };
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
-        let c1 = 1.0 / (1.0 - b1.powi(self.t as i32));
-        let c2 = 1.0 / (1.0 - b2.powi(self.t as i32));
+        let coefs = crate::train::fused::step::AdamCoefs {
+            beta1: b1,
+            beta2: b2,
+            c1: 1.0 / (1.0 - b1.powi(self.t as i32)),
+            c2: 1.0 / (1.0 - b2.powi(self.t as i32)),
+            lr: self.lr,
+            eps: self.eps,
+            scale,
+        };
         for (k, g) in gs.into_iter().enumerate() {
             let Some(g) = g else { continue };
-            let g = if scale != 1.0 {
-                g.affine(scale, 0.0)?
-            } else {
-                g
-            };
-            let m = ((&self.m[k] * b1)? + (&g * (1.0 - b1))?)?;
-            let v = ((&self.v[k] * b2)? + (g.sqr()? * (1.0 - b2))?)?;
-            let denom = ((&v * c2)?.sqrt()? + self.eps)?;
-            let upd = ((&m * (c1 * self.lr))? / denom)?;
-            self.vars[k].set(&self.vars[k].as_tensor().sub(&upd)?)?;
+            let (m, v) =
+                crate::train::fused::step::adam(&self.vars[k], &g, &self.m[k], &self.v[k], coefs)?;
             self.m[k] = m;
             self.v[k] = v;
         }

@@ -289,6 +289,7 @@ pub fn build(
         crate::train::config::Backbone::Td3 => Box::new(td3::Td3::new(
             &cfg.td3.clone().unwrap_or_default(),
             dims,
+            cfg.method == crate::train::config::Method::QsdPbt,
             rng,
         )?),
     })

@@ -32,7 +32,9 @@ pub struct Td3 {
 }
 
 impl Td3 {
-    pub fn new(cfg: &Td3Config, dims: Dims, rng: &mut ChaCha8Rng) -> Result<Td3> {
+    /// `train_q_bd`: whether the run's method pushes with Q_B (only then
+    /// does Q_B train; [`super::update::Hyper::train_q_bd`]).
+    pub fn new(cfg: &Td3Config, dims: Dims, train_q_bd: bool, rng: &mut ChaCha8Rng) -> Result<Td3> {
         let ActSpace::Continuous { low, high } = dims.space else {
             candle_core::bail!("TD3 needs continuous actions");
         };
@@ -47,8 +49,10 @@ impl Td3 {
         // The agent's streams are named by a seed drawn from the loop's
         // stream for it (so agents differ and the run stays seeded).
         let seed = rng.next_u64();
+        let mut agent = Td3Agent::new(&shape, cfg, seed, 0)?;
+        agent.learner.hyper.train_q_bd = train_q_bd;
         Ok(Td3 {
-            agent: Td3Agent::new(&shape, cfg, seed, 0)?,
+            agent,
             last_actor: f64::NAN,
         })
     }
@@ -212,7 +216,8 @@ impl Backbone for Td3 {
         if let Some(x) = l.actor {
             self.last_actor = x;
         }
-        let mut losses = vec![("critic", l.critic), ("q_bd", l.q_bd)];
+        let mut losses = vec![("critic", l.critic)];
+        losses.extend(l.q_bd.map(|q| ("q_bd", q)));
         // Before the first (delayed) actor step there is no actor loss to
         // report; a NaN here would read as divergence.
         if !self.last_actor.is_nan() {
@@ -348,7 +353,7 @@ mod tests {
             gradient_steps,
             ..Td3Config::default()
         };
-        Td3::new(&cfg, dims, &mut rng_for(seed, &[])).unwrap()
+        Td3::new(&cfg, dims, true, &mut rng_for(seed, &[])).unwrap()
     }
 
     /// One vector step of 2 envs through the seam (the second env's

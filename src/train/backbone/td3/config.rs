@@ -74,6 +74,7 @@ impl Td3Config {
             noise_clip: self.noise_clip,
             policy_delay: self.policy_delay,
             normalize: self.normalize_terms,
+            train_q_bd: true,
         }
     }
 }

@@ -47,6 +47,7 @@ fn the_dvd_term_adds_minus_factor_times_the_log_det_gradient() {
         noise_clip: 0.5,
         policy_delay: 1,
         normalize: true,
+        train_q_bd: true,
     };
     let mut learner = Learner::new(
         Td3Nets::new(&sh, DType::F64, &mut rng_for(10, &[])).unwrap(),

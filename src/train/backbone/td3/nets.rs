@@ -186,24 +186,36 @@ impl Td3Nets {
         Ok(())
     }
 
-    /// Polyak averaging, target ← τ·online + (1 − τ)·target, by name.
-    pub fn update_targets(&self, tau: f64) -> Result<()> {
+    /// Polyak averaging, target ← τ·online + (1 − τ)·target, by name, of
+    /// the networks in `nets` (a network that does not train keeps its
+    /// target as it is).
+    pub fn update_targets(&self, tau: f64, nets: &[&str]) -> Result<()> {
         let data = self.vars.data().lock().expect("the VarMap lock");
         for (name, online) in data.iter().filter(|(n, _)| !n.starts_with(TARGET)) {
+            if !nets.iter().any(|p| name.split('.').next() == Some(p)) {
+                continue;
+            }
             let target = &data[&format!("{TARGET}.{name}")];
-            let mixed = ((online.as_tensor() * tau)? + (target.as_tensor() * (1.0 - tau))?)?;
-            target.set(&mixed)?;
+            crate::train::fused::step::polyak(target, online.as_tensor(), tau)?;
         }
         Ok(())
     }
 
     /// π(s) = tanh(MLP(s)) · scale + offset: `[B, obs]` → `[B, A]` in bounds.
     pub fn act(&self, obs: &Tensor) -> Result<Tensor> {
-        squash(&self.actor.forward(obs)?, &self.scale, &self.offset)
+        squash(
+            &self.actor.forward_fused(obs, false)?,
+            &self.scale,
+            &self.offset,
+        )
     }
 
     pub fn target_act(&self, obs: &Tensor) -> Result<Tensor> {
-        squash(&self.target_actor.forward(obs)?, &self.scale, &self.offset)
+        squash(
+            &self.target_actor.forward_fused(obs, false)?,
+            &self.scale,
+            &self.offset,
+        )
     }
 
     /// Clamps actions to the bounds.
@@ -219,31 +231,19 @@ fn squash(h: &Tensor, scale: &Tensor, offset: &Tensor) -> Result<Tensor> {
 
 /// Q(s, a) of a critic: `[B, obs]`, `[B, A]` → `[B, 1]`.
 pub fn q(net: &Mlp, obs: &Tensor, a: &Tensor) -> Result<Tensor> {
-    net.forward(&Tensor::cat(&[obs, a], 1)?)
+    net.forward_fused(&Tensor::cat(&[obs, a], 1)?, false)
 }
 
 /// Q_B(s, f, a): `[B, obs]`, `[B, F]`, `[B, A]` → `[B, L]`.
 pub fn q_bd(net: &Mlp, obs: &Tensor, feats: &Tensor, a: &Tensor) -> Result<Tensor> {
-    net.forward(&Tensor::cat(&[obs, feats, a], 1)?)
+    net.forward_fused(&Tensor::cat(&[obs, feats, a], 1)?, false)
 }
 
 /// `net`'s forward pass with its weights detached: gradients flow to the
 /// input only (the actor's update differentiates the critics with respect
 /// to the action, never their weights, so it skips their weight gradients).
 pub fn forward_frozen(net: &Mlp, x: &Tensor) -> Result<Tensor> {
-    let mut h = x.clone();
-    for (k, (w, b)) in net.layers.iter().enumerate() {
-        h = h
-            .matmul(&w.as_detached_tensor())?
-            .broadcast_add(&b.as_detached_tensor())?;
-        if k + 1 < net.layers.len() {
-            h = match net.act {
-                Activation::Tanh => h.tanh()?,
-                Activation::Relu => h.relu()?,
-            };
-        }
-    }
-    Ok(h)
+    net.forward_fused(x, true)
 }
 
 /// A deep copy (fresh storage).

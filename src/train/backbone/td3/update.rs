@@ -32,7 +32,7 @@
 //! whose gradient in the actor's parameters is that of `L` by the chain
 //! rule (tested against central finite differences).
 
-use super::nets::{forward_frozen, q, q_bd, Td3Nets};
+use super::nets::{forward_frozen, q, q_bd, Td3Nets, NETS};
 use super::optim::NamedAdam;
 use super::replay::Batch;
 use crate::train::nets::{normal, Result};
@@ -49,6 +49,10 @@ pub struct Hyper {
     pub policy_delay: usize,
     /// Scale each actor term by its action-gradient RMS (module docs).
     pub normalize: bool,
+    /// Train Q_B. Only a method that pushes with it (`qsd-pbt`) needs it;
+    /// for the others it would be ~a third of every update for nothing, so
+    /// it keeps its initial weights (its target too).
+    pub train_q_bd: bool,
 }
 
 /// Agent j's diversity signal for a round: its row of ∂f/∂B̂ and λ_j.
@@ -76,7 +80,8 @@ pub struct Guide {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Losses {
     pub critic: f64,
-    pub q_bd: f64,
+    /// Q_B's loss, when it trains.
+    pub q_bd: Option<f64>,
     /// The actor's loss, on the steps that updated it.
     pub actor: Option<f64>,
 }
@@ -171,8 +176,8 @@ impl Learner {
         self.nets.clamp(&(self.nets.target_act(next_obs)? + noise)?)
     }
 
-    /// (y_R `[B, 1]`, y_B `[B, L]`), detached.
-    pub fn targets(&self, b: &Batch, eps: &Tensor) -> Result<(Tensor, Tensor)> {
+    /// (y_R `[B, 1]`, y_B `[B, L]` when Q_B trains), detached.
+    pub fn targets(&self, b: &Batch, eps: &Tensor) -> Result<(Tensor, Option<Tensor>)> {
         let n = &self.nets;
         let a_next = self.target_action(&b.next_obs, eps)?;
         let q1 = q(&n.target_critic1, &b.next_obs, &a_next)?;
@@ -183,22 +188,31 @@ impl Learner {
             self.hyper.gamma,
             &q1.minimum(&q2)?,
         )?;
+        if !self.hyper.train_q_bd {
+            return Ok((y_r.detach(), None));
+        }
         let qb_next = q_bd(&n.target_q_bd, &b.next_obs, &b.next_feats, &a_next)?;
         let y_b = bd_target(&b.ended, &b.final_bd, &qb_next)?;
-        Ok((y_r.detach(), y_b.detach()))
+        Ok((y_r.detach(), Some(y_b.detach())))
     }
 
-    /// One step of the critics and Q_B; returns (Q_R loss, Q_B loss).
-    pub fn critic_step(&mut self, b: &Batch, eps: &Tensor) -> Result<(f64, f64)> {
+    /// One step of the critics and (when it trains) Q_B; returns (Q_R loss,
+    /// Q_B loss).
+    pub fn critic_step(&mut self, b: &Batch, eps: &Tensor) -> Result<(f64, Option<f64>)> {
         let (y_r, y_b) = self.targets(b, eps)?;
         let n = &self.nets;
         let l1 = mse(&q(&n.critic1, &b.obs, &b.action)?, &y_r)?;
         let l2 = mse(&q(&n.critic2, &b.obs, &b.action)?, &y_r)?;
-        let lb = mse(&q_bd(&n.q_bd, &b.obs, &b.feats, &b.action)?, &y_b)?;
-        let l_r = (l1 + l2)?;
-        let values = (scalar(&l_r)?, scalar(&lb)?);
-        self.critic_opt.step(&(l_r + lb)?)?;
-        Ok(values)
+        let mut loss = (l1 + l2)?;
+        let critic = scalar(&loss)?;
+        let mut q_bd_loss = None;
+        if let Some(y_b) = y_b {
+            let lb = mse(&q_bd(&n.q_bd, &b.obs, &b.feats, &b.action)?, &y_b)?;
+            q_bd_loss = Some(scalar(&lb)?);
+            loss = (loss + lb)?;
+        }
+        self.critic_opt.step(&loss)?;
+        Ok((critic, q_bd_loss))
     }
 
     /// The actor's loss on `obs` / `feats` (module docs).
@@ -276,7 +290,11 @@ impl Learner {
             let l = self.actor_loss(&b.obs, &b.feats, signal, guide)?;
             self.actor_opt.step(&l.loss)?;
             actor = Some(l.value);
-            self.nets.update_targets(self.hyper.tau)?;
+            let trained: Vec<&str> = NETS
+                .into_iter()
+                .filter(|&n| n != "q_bd" || self.hyper.train_q_bd)
+                .collect();
+            self.nets.update_targets(self.hyper.tau, &trained)?;
         }
         Ok(Losses {
             critic,

@@ -41,6 +41,7 @@ fn hyper(normalize: bool) -> Hyper {
         noise_clip: 0.5,
         policy_delay: 2,
         normalize,
+        train_q_bd: true,
     }
 }
 
@@ -120,7 +121,12 @@ fn td3_targets_on_a_hand_computed_batch() {
     );
     // Q_B: bootstrapped [s' + a', f' + a'] where the episode runs on,
     // exactly the final BD where it ended (truncated or terminated).
-    let yb = y_b.to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap();
+    let yb = y_b
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap()
+        .to_vec2::<f64>()
+        .unwrap();
     close(&yb[0], &[0.4, 10.4], 1e-6);
     assert_eq!(yb[1], [7.0, -7.0]);
     assert_eq!(yb[2], [8.0, -8.0]);
@@ -346,4 +352,65 @@ fn without_a_push_q_bd_does_not_touch_the_actor() {
         lambda: 1.0,
     };
     assert!(rel_diff(&actor_grads(&l, &obs, &feats, push, None), &base) > 0.1);
+}
+
+#[test]
+fn an_untrained_q_bd_stays_put_and_changes_nothing_else() {
+    let run = |train_q_bd: bool| {
+        let (mut l, _, obs, feats) = fd_setup(true);
+        l.hyper.train_q_bd = train_q_bd;
+        let b = Batch {
+            obs: obs.clone(),
+            feats: feats.clone(),
+            action: t(
+                &[0.1, 0.2, -0.3, 0.4, 0.5, -0.6, 0.7, 0.8, -0.9, 1.0],
+                (5, 2),
+                DType::F64,
+            ),
+            reward: t(&[1.0, 0.5, -1.0, 2.0, 0.0], (5, 1), DType::F64),
+            terminated: t(&[0.0, 0.0, 1.0, 0.0, 0.0], (5, 1), DType::F64),
+            ended: t(&[0.0, 1.0, 1.0, 0.0, 0.0], (5, 1), DType::F64),
+            next_obs: obs.affine(0.5, 0.1).unwrap(),
+            next_feats: feats.affine(2.0, 0.0).unwrap(),
+            final_bd: t(&[0.3; 10], (5, 2), DType::F64),
+        };
+        let sig = Signal {
+            weights: &[0.0, 0.0],
+            lambda: 0.0,
+        };
+        let mut rng = rng_for(8, &[]);
+        let losses: Vec<_> = (0..4)
+            .map(|_| l.update(&b, &mut rng, sig, None).unwrap())
+            .collect();
+        (l, losses)
+    };
+    let (trained, with) = run(true);
+    let (untrained, without) = run(false);
+    let value = |l: &Learner, name: &str| col(&l.nets.var(name).unwrap().as_detached_tensor());
+    for name in ["q_bd.0.w", "q_bd.1.b", "target.q_bd.0.w"] {
+        let fresh = Td3Nets::new(&untrained.nets.shape, DType::F64, &mut rng_for(3, &[])).unwrap();
+        assert_eq!(
+            value(&untrained, name),
+            col(&fresh.var(name).unwrap().as_detached_tensor()),
+            "{name}"
+        );
+        assert_ne!(
+            value(&trained, name),
+            value(&untrained, name),
+            "{name} trains when asked"
+        );
+    }
+    for name in [
+        "critic1.0.w",
+        "critic2.1.w",
+        "actor.0.w",
+        "target.actor.1.b",
+        "target.critic1.0.w",
+    ] {
+        assert_eq!(value(&trained, name), value(&untrained, name), "{name}");
+    }
+    for (a, b) in with.iter().zip(&without) {
+        assert_eq!((a.critic, a.actor), (b.critic, b.actor));
+        assert!(a.q_bd.is_some() && b.q_bd.is_none());
+    }
 }
