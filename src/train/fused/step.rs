@@ -35,7 +35,7 @@ pub fn adam(w: &Var, g: &Tensor, m: &Tensor, v: &Tensor, k: AdamCoefs) -> Result
     }
 }
 
-fn adam_typed<T: WithDType>(
+fn adam_typed<T: Float>(
     w: &Var,
     g: &Tensor,
     m: &Tensor,
@@ -47,33 +47,28 @@ fn adam_typed<T: WithDType>(
         candle_core::bail!("fused Adam: a gradient or moment of the wrong size");
     }
     // candle's `x * c` is `affine(c, 0)`, i.e. `x * T(c) + T(0)`; the `+ 0`
-    // is kept (it turns −0 into +0, as candle's did).
+    // is kept (it turns −0 into +0, as candle's did). Scaling g by 1 when
+    // not clipping changes no bit of the result: g enters only through
+    // `g * (1 − β1) + 0` and `g² * (1 − β2) + 0`, where ±0 give +0 alike.
     let c = T::from_f64;
     let (zero, one) = (c(0.0), c(1.0));
     let (b1, nb1, b2, nb2) = (c(k.beta1), c(1.0 - k.beta1), c(k.beta2), c(1.0 - k.beta2));
     let (c2, step, eps, scale) = (c(k.c2), c(k.c1 * k.lr), c(k.eps), c(k.scale));
-    let clip = k.scale != 1.0;
-    let mut m_new = Vec::with_capacity(n);
-    let mut v_new = Vec::with_capacity(n);
-    let mut w_new = Vec::with_capacity(n);
+    let mut m_new = with_slice::<T, _>(m, |m| Ok(m.to_vec()))?;
+    let mut v_new = with_slice::<T, _>(v, |v| Ok(v.to_vec()))?;
+    let mut w_new = with_slice::<T, _>(w.as_tensor(), |w| Ok(w.to_vec()))?;
+    // One loop of selects and arithmetic over four slices: it vectorizes
+    // (sqrt and division included), which is what makes it cheap.
     with_slice::<T, _>(g, |g| {
-        with_slice::<T, _>(m, |m| {
-            with_slice::<T, _>(v, |v| {
-                with_slice::<T, _>(w.as_tensor(), |w| {
-                    for i in 0..n {
-                        let g = if clip { g[i] * scale + zero } else { g[i] };
-                        let mi = (m[i] * b1 + zero) + (g * nb1 + zero);
-                        let vi = (v[i] * b2 + zero) + ((g * g) * nb2 + zero);
-                        let denom = sqrt(vi * c2 + zero) * one + eps;
-                        let upd = (mi * step + zero) / denom;
-                        m_new.push(mi);
-                        v_new.push(vi);
-                        w_new.push(w[i] - upd);
-                    }
-                    Ok(())
-                })
-            })
-        })
+        let moments = m_new.iter_mut().zip(v_new.iter_mut());
+        for (((m, v), w), &g) in moments.zip(w_new.iter_mut()).zip(g) {
+            let g = g * scale + zero;
+            *m = (*m * b1 + zero) + (g * nb1 + zero);
+            *v = (*v * b2 + zero) + ((g * g) * nb2 + zero);
+            let denom = (*v * c2 + zero).sqrt() * one + eps;
+            *w -= (*m * step + zero) / denom;
+        }
+        Ok(())
     })?;
     let shape = w.shape().clone();
     w.set(&Tensor::from_vec(w_new, shape.clone(), w.device())?)?;
@@ -83,11 +78,21 @@ fn adam_typed<T: WithDType>(
     ))
 }
 
-/// `sqrt` in T (f32's own, not through f64: the same as candle's).
-fn sqrt<T: WithDType>(x: T) -> T {
-    match T::DTYPE {
-        DType::F32 => T::from_f64((x.to_f64() as f32).sqrt() as f64),
-        _ => T::from_f64(x.to_f64().sqrt()),
+/// The float types the kernels run in, with their own `sqrt` (f32's is
+/// the one candle's `sqrt` op calls, so results stay bit-identical).
+trait Float: WithDType {
+    fn sqrt(self) -> Self;
+}
+
+impl Float for f32 {
+    fn sqrt(self) -> f32 {
+        f32::sqrt(self)
+    }
+}
+
+impl Float for f64 {
+    fn sqrt(self) -> f64 {
+        f64::sqrt(self)
     }
 }
 
