@@ -15,7 +15,7 @@
 //! The matrix products are the `gemm` crate's, the one candle's own CPU
 //! matmul calls, with the same thread rule (`RAYON_NUM_THREADS`).
 
-use super::{with_view, Result, View};
+use super::{with_slice, with_view, Result, View};
 use crate::train::config::Activation;
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 
@@ -179,22 +179,22 @@ fn forward<T: WithDType>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(V
 /// ∂L/∂z from ∂L/∂y and the output y (each activation's derivative is a
 /// function of its output: relu' = [y > 0], tanh' = 1 − y²).
 fn pre_activation_grad<T: WithDType>(act: Act, y: &Tensor, dy: &Tensor) -> Result<Vec<T>> {
-    let mut dz = with_view::<T, _>(dy, |v| Ok(v.to_vec()))?;
     if act == Act::Linear {
-        return Ok(dz);
+        return with_view::<T, _>(dy, |v| Ok(v.to_vec()));
     }
-    with_view::<T, _>(y, |y| {
-        let y = y.to_vec();
-        let (zero, one) = (T::from_f64(0.0), T::from_f64(1.0));
-        // Selects and products, no branches: these loops vectorize.
-        match act {
-            Act::Relu => dz
-                .iter_mut()
-                .zip(&y)
-                .for_each(|(g, &y)| *g = if y > zero { *g } else { zero }),
-            _ => dz.iter_mut().zip(&y).for_each(|(g, &y)| *g *= one - y * y),
-        }
-        Ok(dz)
+    // One pass reading dy and y in place (both are contiguous in practice),
+    // selects and products only, so it vectorizes.
+    let (zero, one) = (T::from_f64(0.0), T::from_f64(1.0));
+    with_slice::<T, _>(dy, |dy| {
+        with_slice::<T, _>(y, |y| {
+            let pairs = dy.iter().zip(y);
+            Ok(match act {
+                Act::Relu => pairs
+                    .map(|(&g, &y)| if y > zero { g } else { zero })
+                    .collect(),
+                _ => pairs.map(|(&g, &y)| g * (one - y * y)).collect(),
+            })
+        })
     })
 }
 

@@ -1,7 +1,8 @@
 //! TD3 on `testbed/torque` through the real encoder and env: without a
-//! push, Q_B never reaches the actor. (Whether a push raises a BD there is
-//! measured, not asserted: see docs/training.md, "TD3"; `reach_tests`
-//! shows eq. 8 moving a BD on a task whose critics the budget resolves.)
+//! push, Q_B never reaches the actor (training is bit-identical to the
+//! quality-only one), and pushing the BD `torque[0]` up through eq. 8
+//! raises it above the same agent pushed down (docs/training.md, "TD3").
+//! `reach_tests` shows eq. 8 on a task with an immediate action effect.
 
 use super::agent::Td3Agent;
 use super::config::Td3Config;
@@ -167,6 +168,52 @@ fn a_zero_push_leaves_training_bit_identical() {
             .to_scalar::<f32>()
             .unwrap();
         assert_eq!(d, 0.0, "{na}");
+    }
+}
+
+/// The push test's agent: 64-64 nets, batch 64, Table 9's other values.
+fn push_config() -> Td3Config {
+    Td3Config {
+        batch_size: 64,
+        buffer_size: 20_000,
+        learning_starts: 500,
+        hidden: vec![64, 64],
+        ..Td3Config::default()
+    }
+}
+
+/// Trains a fresh agent for `steps` with the push `w` on `torque[0]` (λ = 1)
+/// and returns the mean `torque[0]` of 5 greedy episodes afterwards.
+fn pushed_torque0(seed: u64, steps: usize, w: f64) -> f64 {
+    let mut ep = setup_with(100);
+    let mut a = agent_with(&ep, seed, &push_config());
+    let mut weights = vec![0.0; ep.bds];
+    weights[ep.first] = w;
+    let push = Signal {
+        weights: &weights,
+        lambda: 1.0,
+    };
+    run(&mut a, &mut ep, steps, push, false, seed);
+    let off = Signal {
+        weights: &weights,
+        lambda: 0.0,
+    };
+    let bds = run(&mut a, &mut ep, 500, off, true, 99);
+    mean_entry(&bds, ep.first)
+}
+
+/// 20 000 TD3 steps per run, 6 runs: ~2 min in a release build (CI runs it
+/// with `--release`); below ~10⁴ steps TD3 does not learn this task yet (every
+/// motor saturates at +1, docs/training.md), so no push can show.
+#[test]
+#[ignore = "6 TD3 runs of 20k steps: run with --release -- --ignored (CI does)"]
+fn pushing_torque0_up_through_eq8_raises_it() {
+    for seed in [1u64, 2, 3] {
+        let up = pushed_torque0(seed, 20_000, 1.0);
+        let down = pushed_torque0(seed, 20_000, -1.0);
+        eprintln!("seed {seed}: torque[0] pushed up {up:.3}, down {down:.3}");
+        assert!(up > 0.9, "seed {seed}: pushed up, torque[0] = {up:.3}");
+        assert!(up - down > 0.3, "seed {seed}: up {up:.3} vs down {down:.3}");
     }
 }
 
