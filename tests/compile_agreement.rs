@@ -3,7 +3,8 @@
 //! the exact evaluator computes.
 
 use proptest::prelude::*;
-use qsd::compile::{Batch, Column, ColumnRef, Encoder, Evaluator};
+use qsd::compile::{Batch, CheckedError, Column, ColumnRef, Encoder, Evaluator};
+use qsd::traj::{validate_stream, Values};
 
 const SCHEMA: &str = "streams {
   a: number in [-5, 5]
@@ -239,6 +240,123 @@ proptest! {
         let all = evaluator.evaluate(&batch);
         if let Ok(rows) = all {
             prop_assert_eq!(rows.len(), lens.len());
+        }
+    }
+}
+
+/// The columns of a generated trajectory, `flag` as 0/1 integers when
+/// `flag_ids` is given (a bool stream as the NPZ reader and Python take it).
+fn columns<'a>(traj: &'a Traj, flag_ids: Option<&'a [i64]>) -> Vec<Option<Column<'a>>> {
+    let (_, a, b, v, act, flag) = traj;
+    let flag = match flag_ids {
+        Some(ids) => ColumnRef::I64(ids),
+        None => ColumnRef::Bool(flag),
+    };
+    vec![
+        Some(Column {
+            data: ColumnRef::F64(a),
+            width: 1,
+        }),
+        Some(Column {
+            data: ColumnRef::F64(b),
+            width: 1,
+        }),
+        Some(Column {
+            data: ColumnRef::F64(v),
+            width: 3,
+        }),
+        Some(Column {
+            data: ColumnRef::I64(act),
+            width: 1,
+        }),
+        Some(Column {
+            data: flag,
+            width: 1,
+        }),
+    ]
+}
+
+fn valid_program(src: &str) -> qsd::ir::Program {
+    let checked = qsd::lang::check_source(src);
+    assert!(
+        !checked.diagnostics.iter().any(|d| d.is_error()),
+        "generated spec must be valid:\n{src}"
+    );
+    checked.program.unwrap()
+}
+
+/// A schema stream and a value to corrupt it with: a non-finite number, or
+/// an integer that is no `act` id (`2` becomes `4`) and no bool (`4` becomes `2`).
+fn bad_value() -> impl Strategy<Value = (usize, f64, i64)> {
+    (
+        0usize..5,
+        prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]),
+        prop::sample::select(vec![-1i64, 4, 2, i64::MAX, i64::MIN, 1 << 53]),
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    /// On good input the checked evaluation is the trusted one, bit for bit
+    /// (errors included), with `flag` as bools or as 0/1 integers.
+    #[test]
+    fn checked_evaluation_equals_evaluation_on_good_input(src in spec(), traj in trajectories()) {
+        let evaluator = Evaluator::new(valid_program(&src));
+        let flag_ids: Vec<i64> = traj.5.iter().map(|&f| i64::from(f)).collect();
+        let plain = Batch { episode_lengths: &traj.0, columns: columns(&traj, None) };
+        let expected = evaluator.evaluate(&plain);
+        for flags in [None, Some(flag_ids.as_slice())] {
+            let batch = Batch { episode_lengths: &traj.0, columns: columns(&traj, flags) };
+            let checked = evaluator.evaluate_checked(&batch);
+            match (&expected, &checked) {
+                (Ok(x), Ok(y)) => {
+                    let bits = |r: &Vec<Vec<f64>>| r.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    prop_assert_eq!(bits(x), bits(y), "{}", src);
+                }
+                (Err(x), Err(CheckedError::Eval(y))) => prop_assert_eq!(x, y),
+                _ => prop_assert!(false, "evaluate {expected:?} vs evaluate_checked {checked:?}\n{src}"),
+            }
+        }
+    }
+
+    /// One bad value anywhere in a stream the plan reads is found, in that
+    /// stream, and `validate_stream` (the file readers' check) agrees; in a
+    /// stream the plan does not read it is ignored, as `qsd eval` ignores a
+    /// file's other streams.
+    #[test]
+    fn checked_evaluation_finds_a_bad_value_in_a_stream_it_reads(
+        src in spec(), mut traj in trajectories(), (stream, bad_f, bad_i) in bad_value(), at in any::<prop::sample::Index>(),
+    ) {
+        let program = valid_program(&src);
+        let evaluator = Evaluator::new(program.clone());
+        let clean = evaluator.evaluate(&Batch { episode_lengths: &traj.0, columns: columns(&traj, None) });
+        let mut flag_ids: Vec<i64> = traj.5.iter().map(|&f| i64::from(f)).collect();
+        match stream {
+            0 => { let i = at.index(traj.1.len()); traj.1[i] = bad_f }
+            1 => { let i = at.index(traj.2.len()); traj.2[i] = bad_f }
+            2 => { let i = at.index(traj.3.len()); traj.3[i] = bad_f }
+            3 => { let i = at.index(traj.4.len()); traj.4[i] = if bad_i == 2 { 4 } else { bad_i } }
+            _ => { let i = at.index(flag_ids.len()); flag_ids[i] = if bad_i == 4 { 2 } else { bad_i } }
+        }
+        let batch = Batch { episode_lengths: &traj.0, columns: columns(&traj, Some(&flag_ids)) };
+        let checked = evaluator.evaluate_checked(&batch);
+        if evaluator.streams().contains(&stream) {
+            prop_assert_eq!(&checked, &Err(CheckedError::Invalid { stream }), "{}", src);
+            let s = &program.schema.streams[stream];
+            let values = match batch.columns[stream].unwrap().data {
+                ColumnRef::F64(x) => Values::F64(x),
+                ColumnRef::I64(x) => Values::I64(x),
+                ColumnRef::Bool(x) => Values::Bool(x),
+            };
+            let located = validate_stream("t".as_ref(), &s.name, &s.ty, values, s.ty.width(), &traj.0, &|_| None);
+            prop_assert!(located.is_err(), "validate_stream accepts what the evaluator refused\n{src}");
+        } else {
+            match (&clean, &checked) {
+                (Ok(x), Ok(y)) => prop_assert_eq!(x, y),
+                (Err(x), Err(CheckedError::Eval(y))) => prop_assert_eq!(x, y),
+                _ => prop_assert!(false, "{clean:?} vs {checked:?}\n{src}"),
+            }
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The exact evaluator: whole trajectories in (columnar), BD vectors out,
 //! episodes in parallel.
 
+use super::check::{load, load_checked, Check};
 use super::kernel::{Fault, State};
 use super::plan::{Plan, CHUNK};
 use super::EvalError;
@@ -60,7 +61,60 @@ impl Evaluator {
 
     /// Evaluates every episode; row `e` of the result is episode `e`'s BD
     /// vector. On failure, the error is the lowest-index failing episode's.
+    /// The values are trusted: see [`Evaluator::evaluate_checked`].
     pub fn evaluate(&self, batch: &Batch) -> Result<Vec<Vec<f64>>, EvalError> {
+        let starts = self.starts(batch)?;
+        let results: Vec<Result<Vec<f64>, EvalError>> = (0..starts.len())
+            .into_par_iter()
+            .map_init(
+                || State::new(&self.plan),
+                |state, e| self.episode(state, batch, e, starts[e], batch.episode_lengths[e]),
+            )
+            .collect();
+        results.into_iter().collect()
+    }
+
+    /// [`Evaluator::evaluate`] on untrusted values: every value of the
+    /// streams the plan reads is checked as `traj::validate_stream` checks a
+    /// file's (finite numbers, ids in range, integer bools 0/1) while it is
+    /// loaded, in the same pass. A failed check wins over any BD error, and
+    /// names the first failing stream in the order of [`Evaluator::streams`]
+    /// (where `validate_stream` locates the value).
+    pub fn evaluate_checked(&self, batch: &Batch) -> Result<Vec<Vec<f64>>, CheckedError> {
+        let starts = self.starts(batch).map_err(CheckedError::Eval)?;
+        let checks = self.checks(batch);
+        let results: Vec<Result<Vec<f64>, Stop>> = (0..starts.len())
+            .into_par_iter()
+            .map_init(
+                || State::new(&self.plan),
+                |state, e| {
+                    let (start, len) = (starts[e], batch.episode_lengths[e]);
+                    self.episode_checked(state, batch, e, start, len, &checks)
+                },
+            )
+            .collect();
+        let invalid = results.iter().filter_map(|r| match r {
+            Err(Stop::Invalid(at)) => Some(*at),
+            _ => None,
+        });
+        if let Some(at) = invalid.min() {
+            return Err(CheckedError::Invalid {
+                stream: self.plan.streams[at],
+            });
+        }
+        let rows = results.into_iter().map(|r| {
+            r.map_err(|stop| match stop {
+                Stop::Eval(e) => CheckedError::Eval(e),
+                Stop::Invalid(at) => CheckedError::Invalid {
+                    stream: self.plan.streams[at],
+                },
+            })
+        });
+        rows.collect()
+    }
+
+    /// Checks the batch's shape against the plan; the first row of every episode.
+    fn starts(&self, batch: &Batch) -> Result<Vec<usize>, EvalError> {
         if batch.episode_lengths.is_empty() {
             // No BD values, and no mean of them (it would print as -0).
             return Err(EvalError {
@@ -101,14 +155,20 @@ impl Evaluator {
             starts.push(at);
             at += len;
         }
-        let results: Vec<Result<Vec<f64>, EvalError>> = (0..starts.len())
-            .into_par_iter()
-            .map_init(
-                || State::new(&self.plan),
-                |state, e| self.episode(state, batch, e, starts[e], batch.episode_lengths[e]),
-            )
-            .collect();
-        results.into_iter().collect()
+        Ok(starts)
+    }
+
+    /// The check of each plan stream's column (present: see `starts`).
+    fn checks(&self, batch: &Batch) -> Vec<Check> {
+        let schema = &self.plan.program.schema;
+        self.plan
+            .streams
+            .iter()
+            .map(|&s| match &batch.columns[s] {
+                Some(col) => Check::of(col.data, &schema.streams[s].ty),
+                None => Check::None,
+            })
+            .collect()
     }
 
     /// Evaluates one episode: rows `start .. start + len` of the batch.
@@ -121,9 +181,40 @@ impl Evaluator {
         len: usize,
     ) -> Result<Vec<f64>, EvalError> {
         if len == 0 {
-            return Err(EvalError::input(format!("episode {e} is empty (length 0)")).episode(e));
+            return Err(empty(e));
         }
-        run(&self.plan, state, batch, start, len);
+        run(&self.plan, state, batch, start, len, None);
+        self.finish(state, batch, e, start, len)
+    }
+
+    /// [`Evaluator::episode`] checking the values as they load.
+    fn episode_checked(
+        &self,
+        state: &mut State,
+        batch: &Batch,
+        e: usize,
+        start: usize,
+        len: usize,
+        checks: &[Check],
+    ) -> Result<Vec<f64>, Stop> {
+        if len == 0 {
+            return Err(Stop::Eval(empty(e)));
+        }
+        if let Some(at) = run(&self.plan, state, batch, start, len, Some(checks)) {
+            return Err(Stop::Invalid(at));
+        }
+        self.finish(state, batch, e, start, len).map_err(Stop::Eval)
+    }
+
+    /// The BD vector of an episode whose steps have all been run.
+    fn finish(
+        &self,
+        state: &mut State,
+        batch: &Batch,
+        e: usize,
+        start: usize,
+        len: usize,
+    ) -> Result<Vec<f64>, EvalError> {
         if let Err(Fault::NoSteps(id)) = state.finalize(&self.plan) {
             return Err(no_steps(&self.plan.program, id, e));
         }
@@ -142,7 +233,7 @@ impl Evaluator {
         let program = &self.plan.program;
         let plan = Plan::new(program.clone(), len);
         let mut state = State::new(&plan);
-        run(&plan, &mut state, batch, start, len);
+        run(&plan, &mut state, batch, start, len, None);
         // Any fault was already reported by the chunked run.
         let _ = state.finalize(&plan);
         let bad_at = |id: Id, step: Option<usize>| -> Option<usize> {
@@ -192,6 +283,27 @@ impl Evaluator {
     }
 }
 
+/// Why [`Evaluator::evaluate_checked`] failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CheckedError {
+    /// Schema stream `stream` holds a value the trajectory readers refuse;
+    /// `traj::validate_stream` on that stream says which and where.
+    Invalid { stream: usize },
+    /// The batch's shape, or a BD on an episode (as [`Evaluator::evaluate`]).
+    Eval(EvalError),
+}
+
+/// Why one episode of a checked evaluation stopped.
+enum Stop {
+    /// The plan stream at this position failed its check.
+    Invalid(usize),
+    Eval(EvalError),
+}
+
+fn empty(e: usize) -> EvalError {
+    EvalError::input(format!("episode {e} is empty (length 0)")).episode(e)
+}
+
 fn no_steps(program: &Program, id: Id, e: usize) -> EvalError {
     let node = program.node(id);
     let bd = program
@@ -222,17 +334,35 @@ fn depends_on(program: &Program, root: Id, target: Id) -> bool {
             .any(|c| c >= target && depends_on(program, c, target))
 }
 
-/// Runs the kernel over rows `start .. start + len`, chunk by chunk.
-fn run(plan: &Plan, state: &mut State, batch: &Batch, start: usize, len: usize) {
+/// Runs the kernel over rows `start .. start + len`, chunk by chunk. With
+/// `checks` (one per plan stream), also checks every value loaded, and
+/// returns the lowest plan-stream position that failed, if one did.
+fn run(
+    plan: &Plan,
+    state: &mut State,
+    batch: &Batch,
+    start: usize,
+    len: usize,
+    checks: Option<&[Check]>,
+) -> Option<usize> {
     state.reset(plan);
     let mut done = 0;
+    let mut failed: Option<usize> = None;
     let mut ids: Vec<(Id, &[i64])> = Vec::with_capacity(plan.streams.len());
     while done < len {
         let n = plan.chunk.min(len - done);
         ids.clear();
-        for (&s, &id) in plan.streams.iter().zip(&plan.stream_nodes) {
+        for (at, (&s, &id)) in plan.streams.iter().zip(&plan.stream_nodes).enumerate() {
             let col = batch.columns[s].expect("checked before evaluation");
-            load(&mut state.bufs[id.index()], col, start + done, n);
+            let dst = &mut state.bufs[id.index()];
+            match checks {
+                None => load(dst, col, start + done, n),
+                Some(checks) => {
+                    if load_checked(dst, col, start + done, n, checks[at]) {
+                        failed = Some(failed.map_or(at, |f| f.min(at)));
+                    }
+                }
+            }
             if let (ColumnRef::I64(xs), 1) = (col.data, col.width) {
                 ids.push((id, &xs[start + done..start + done + n]));
             }
@@ -240,24 +370,7 @@ fn run(plan: &Plan, state: &mut State, batch: &Batch, start: usize, len: usize) 
         state.run_chunk(plan, n, &ids);
         done += n;
     }
-}
-
-/// Copies rows `row .. row + n` of a column into a stream buffer as f64.
-fn load(dst: &mut [f64], col: Column, row: usize, n: usize) {
-    let w = col.width;
-    let dst = &mut dst[..n * w];
-    let range = row * w..(row + n) * w;
-    match col.data {
-        ColumnRef::F64(xs) => dst.copy_from_slice(&xs[range]),
-        ColumnRef::I64(xs) => dst
-            .iter_mut()
-            .zip(&xs[range])
-            .for_each(|(d, x)| *d = *x as f64),
-        ColumnRef::Bool(xs) => dst
-            .iter_mut()
-            .zip(&xs[range])
-            .for_each(|(d, x)| *d = f64::from(u8::from(*x))),
-    }
+    failed
 }
 
 impl<'a> Batch<'a> {

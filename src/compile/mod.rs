@@ -10,6 +10,7 @@
 //! the same arithmetic in the same order, so
 //! `finalize(fold(encoder, τ)) == evaluate(τ)` holds bit for bit.
 
+pub mod check;
 pub mod encoder;
 pub mod eval;
 pub mod kernel;
@@ -17,7 +18,7 @@ pub mod plan;
 pub mod unit;
 
 pub use encoder::Encoder;
-pub use eval::{Batch, Column, ColumnRef, Evaluator};
+pub use eval::{Batch, CheckedError, Column, ColumnRef, Evaluator};
 
 use crate::diag::codes::Code;
 use crate::diag::Span;

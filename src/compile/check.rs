@@ -1,0 +1,197 @@
+//! The input check fused into the evaluator's load of each chunk
+//! ([`Evaluator::evaluate_checked`](super::Evaluator::evaluate_checked)).
+//!
+//! The evaluator already reads every value of every stream its plan uses
+//! once, copying it into an f64 stream buffer; checking the copy in the same
+//! loop costs a compare per value and no second pass over memory. The rules
+//! are those of `traj::validate_stream` (the file readers' check), so a
+//! failure found here is reported by running that function on the failing
+//! stream alone, which locates the first bad value (episode, step, value).
+
+use super::eval::{Column, ColumnRef};
+use crate::schema::StreamType;
+
+/// What one column must satisfy, by its storage and the stream's type.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Check {
+    /// Nothing the storage allows is refused (a bool array).
+    None,
+    /// Every number finite (f64 `number` / `vector` streams).
+    Finite,
+    /// Every value 0 or 1 (a `bool` stream given as integers).
+    ZeroOne,
+    /// Every id in `0..n` (a `discrete` stream of `n` names, as integers).
+    Ids(usize),
+}
+
+impl Check {
+    /// The check `traj::validate_stream` makes on such a column.
+    pub fn of(data: ColumnRef, ty: &StreamType) -> Check {
+        match (data, ty) {
+            (ColumnRef::F64(_), StreamType::Number(_) | StreamType::Vector { .. }) => Check::Finite,
+            (ColumnRef::I64(_), StreamType::Bool) => Check::ZeroOne,
+            (ColumnRef::I64(_), StreamType::Discrete(d)) => Check::Ids(d.names.len()),
+            _ => Check::None,
+        }
+    }
+}
+
+/// Copies rows `row .. row + n` of a column into a stream buffer as f64
+/// (the evaluator's plain load).
+pub fn load(dst: &mut [f64], col: Column, row: usize, n: usize) {
+    let w = col.width;
+    let dst = &mut dst[..n * w];
+    let range = row * w..(row + n) * w;
+    match col.data {
+        ColumnRef::F64(xs) => dst.copy_from_slice(&xs[range]),
+        ColumnRef::I64(xs) => dst
+            .iter_mut()
+            .zip(&xs[range])
+            .for_each(|(d, x)| *d = *x as f64),
+        ColumnRef::Bool(xs) => dst
+            .iter_mut()
+            .zip(&xs[range])
+            .for_each(|(d, x)| *d = f64::from(u8::from(*x))),
+    }
+}
+
+/// [`load`], also checking every value copied; returns whether one failed.
+///
+/// The tests run on the f64 copy, which is exact: an i64 converts to the
+/// nearest f64 monotonically, so `0 <= x < n` (n small) holds exactly when
+/// `0.0 <= x as f64 < n as f64`, and only 0 and 1 convert to 0.0 and 1.0.
+/// Each loop ORs a flag without branching, so it vectorizes with the copy.
+pub fn load_checked(dst: &mut [f64], col: Column, row: usize, n: usize, check: Check) -> bool {
+    let w = col.width;
+    let dst = &mut dst[..n * w];
+    let range = row * w..(row + n) * w;
+    match (col.data, check) {
+        (_, Check::None) => {
+            load(dst, col, row, n);
+            false
+        }
+        (ColumnRef::F64(xs), _) => copy_with(dst, &xs[range], |d| !d.is_finite()),
+        (ColumnRef::I64(xs), Check::ZeroOne) => {
+            convert_with(dst, &xs[range], |d| d != 0.0 && d != 1.0)
+        }
+        (ColumnRef::I64(xs), Check::Ids(ids)) => {
+            let n = ids as f64;
+            convert_with(dst, &xs[range], |d| !(d >= 0.0 && d < n))
+        }
+        (ColumnRef::I64(xs), Check::Finite) => convert_with(dst, &xs[range], |_| false),
+        (ColumnRef::Bool(_), _) => {
+            load(dst, col, row, n);
+            false
+        }
+    }
+}
+
+fn copy_with(dst: &mut [f64], src: &[f64], bad: impl Fn(f64) -> bool) -> bool {
+    let mut any = false;
+    for (d, &x) in dst.iter_mut().zip(src) {
+        *d = x;
+        any |= bad(x);
+    }
+    any
+}
+
+fn convert_with(dst: &mut [f64], src: &[i64], bad: impl Fn(f64) -> bool) -> bool {
+    let mut any = false;
+    for (d, &x) in dst.iter_mut().zip(src) {
+        let v = x as f64;
+        *d = v;
+        any |= bad(v);
+    }
+    any
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn i64_col(xs: &[i64]) -> Column<'_> {
+        Column {
+            data: ColumnRef::I64(xs),
+            width: 1,
+        }
+    }
+
+    #[test]
+    fn ids_are_checked_against_the_range_exactly() {
+        let mut dst = [0.0; 4];
+        let ok = [0, 1, 2, 2];
+        assert!(!load_checked(&mut dst, i64_col(&ok), 0, 4, Check::Ids(3)));
+        assert_eq!(dst, [0.0, 1.0, 2.0, 2.0]);
+        for bad in [3, -1, i64::MAX, i64::MIN, 1 << 53, (1 << 53) + 1] {
+            let xs = [0, 1, bad, 0];
+            assert!(
+                load_checked(&mut dst, i64_col(&xs), 0, 4, Check::Ids(3)),
+                "{bad}"
+            );
+            // Rows outside the window are not read.
+            assert!(
+                !load_checked(&mut dst, i64_col(&xs), 3, 1, Check::Ids(3)),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn bools_given_as_integers_must_be_0_or_1() {
+        let mut dst = [0.0; 3];
+        assert!(!load_checked(
+            &mut dst,
+            i64_col(&[0, 1, 1]),
+            0,
+            3,
+            Check::ZeroOne
+        ));
+        for bad in [2, -1, i64::MAX, i64::MIN] {
+            assert!(load_checked(
+                &mut dst,
+                i64_col(&[0, bad, 1]),
+                0,
+                3,
+                Check::ZeroOne
+            ));
+        }
+    }
+
+    #[test]
+    fn numbers_must_be_finite_in_every_entry_of_a_row() {
+        let xs = [0.0, 1.5, -2.0, 1e308, 3.0, 4.0];
+        fn col(xs: &[f64]) -> Column<'_> {
+            Column {
+                data: ColumnRef::F64(xs),
+                width: 2,
+            }
+        }
+        let mut dst = [0.0; 6];
+        assert!(!load_checked(&mut dst, col(&xs), 0, 3, Check::Finite));
+        assert_eq!(dst, xs);
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut ys = xs;
+            ys[3] = bad;
+            assert!(load_checked(&mut dst, col(&ys), 1, 1, Check::Finite));
+            assert!(!load_checked(&mut dst, col(&ys), 2, 1, Check::Finite));
+        }
+    }
+
+    #[test]
+    fn the_check_follows_the_column_storage_and_stream_type() {
+        use crate::schema::StreamType;
+        let f = [0.0];
+        let i = [0i64];
+        let b = [true];
+        let number = StreamType::Number(None);
+        assert_eq!(Check::of(ColumnRef::F64(&f), &number), Check::Finite);
+        assert_eq!(
+            Check::of(ColumnRef::I64(&i), &StreamType::Bool),
+            Check::ZeroOne
+        );
+        assert_eq!(
+            Check::of(ColumnRef::Bool(&b), &StreamType::Bool),
+            Check::None
+        );
+    }
+}
