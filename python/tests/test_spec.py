@@ -175,6 +175,102 @@ def test_bad_input_names_stream_and_episode():
         spec.evaluate({**arrays, "x": ["a"] * len(bad)}, lengths)
 
 
+# `y` is in the schema but no BD reads it.
+CHECKED_SPEC = """streams { x: number
+ v: vector(2)
+ y: number
+ act: discrete { A, B, C }
+ up: bool }
+bd m = mean(x where up)
+bd c = count(act == B) / len
+bd s = sum(v[1])
+"""
+
+
+def _checked_trajectory(rng, lengths):
+    n = sum(lengths)
+    return {
+        "x": rng.uniform(-1, 1, n),
+        "v": rng.uniform(-1, 1, (n, 2)),
+        "y": rng.uniform(-1, 1, n),
+        "act": rng.integers(0, 3, n),
+        "up": np.ones(n, dtype=np.int64),
+    }
+
+
+def _cli_error(tmp_path, arrays, lengths):
+    """What `qsd eval` says of the same arrays written as an NPZ file."""
+    (tmp_path / "s.bd").write_text(CHECKED_SPEC)
+    np.savez(tmp_path / "t.npz", **arrays, episode_lengths=np.array(lengths))
+    out = subprocess.run(
+        [str(qsd_binary()), "eval", str(tmp_path / "s.bd"), str(tmp_path / "t.npz")],
+        capture_output=True, text=True,
+    )
+    return out.returncode, out.stderr.strip().removeprefix(f"error: {tmp_path / 't.npz'}: ")
+
+
+@pytest.mark.parametrize(
+    "stream, row, value, where",
+    [
+        ("x", 13, np.nan, "episode 1, step 3: `x` is NaN"),
+        ("x", 29, -np.inf, "episode 2, step 7: `x` is -inf"),
+        ("v", 4, np.inf, "episode 0, step 4: `v`[1] is inf"),
+        ("act", 10, 3, "episode 1, step 0: `act` id 3 is outside"),
+        ("act", 0, -1, "episode 0, step 0: `act` id -1"),
+        ("up", 31, 2, "episode 2, step 9: bool stream `up` has value 2"),
+    ],
+)
+def test_a_bad_value_in_a_stream_the_spec_reads_raises_what_qsd_eval_says(
+    tmp_path, stream, row, value, where
+):
+    spec = qsd.check(CHECKED_SPEC)
+    lengths = [10, 12, 10]
+    arrays = _checked_trajectory(np.random.default_rng(3), lengths)
+    if stream == "v":
+        arrays["v"][row, 1] = value
+    else:
+        arrays[stream][row] = value
+    with pytest.raises(qsd.TrajError) as e:
+        spec.evaluate(arrays, lengths)
+    assert where in str(e.value)
+    rc, cli = _cli_error(tmp_path, arrays, lengths)
+    assert rc != 0 and str(e.value) == f"streams: {cli}"
+    episode, step = (int(w.split()[-1]) for w in where.split(":")[0].split(","))
+    assert (e.value.stream, e.value.episode, e.value.step) == (stream, episode, step)
+
+
+def test_a_bad_value_in_a_stream_the_spec_does_not_read_is_ignored_as_by_qsd_eval(tmp_path):
+    spec = qsd.check(CHECKED_SPEC)
+    assert "y" not in spec.used_streams
+    lengths = [10, 12, 10]
+    arrays = _checked_trajectory(np.random.default_rng(4), lengths)
+    expected = spec.evaluate(arrays, lengths)
+    arrays["y"][5] = np.nan
+    assert spec.evaluate(arrays, lengths).tolist() == expected.tolist()
+    rc, _ = _cli_error(tmp_path, arrays, lengths)
+    assert rc == 0
+    assert spec.evaluate_file(tmp_path / "t.npz").tolist() == expected.tolist()
+
+
+def test_the_first_bad_stream_in_read_order_wins_over_later_ones_and_bd_errors(tmp_path):
+    spec = qsd.check(CHECKED_SPEC)
+    lengths = [10, 12, 10]
+    arrays = _checked_trajectory(np.random.default_rng(5), lengths)
+    arrays["up"][:10] = 0  # episode 0 has no `up` step: `m` cannot be computed there
+    with pytest.raises(qsd.EvalError):
+        spec.evaluate(arrays, lengths)
+    order = spec.used_streams
+    first, second = order[0], order[-1]
+    bad = {"x": np.nan, "act": 7, "up": 2}
+    arrays[second][31] = bad.get(second, np.nan)
+    arrays[first][20] = bad.get(first, np.nan)
+    with pytest.raises(qsd.TrajError) as e:
+        spec.evaluate(arrays, lengths)
+    assert (e.value.stream, e.value.episode) == (first, 1)
+    rc, cli = _cli_error(tmp_path, arrays, lengths)
+    assert rc != 0 and str(e.value) == f"streams: {cli}"
+
+
 def test_evaluate_takes_any_mapping_and_bools_as_0_1_ints(tmp_path):
     src = "streams { x: number\n up: bool }\nbd f = count(up) / len\nbd m = mean(x where up)\n"
     spec = qsd.check(src)

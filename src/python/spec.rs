@@ -5,7 +5,7 @@ use super::arrays::{self, Held};
 use super::encoder::Encoder;
 use super::errors::{diagnostics_json, eval_error, json_to_py, spec_error, traj_error};
 use super::guarded;
-use crate::compile::{Batch, Column, ColumnRef, Evaluator};
+use crate::compile::{Batch, CheckedError, Column, ColumnRef, Evaluator};
 use crate::ir::Program;
 use crate::schema::{self, Schema, StreamType};
 use crate::traj::{self, TrajError, Values};
@@ -314,46 +314,64 @@ impl Spec {
         self.evaluator.program()
     }
 
-    /// Checks the borrowed values as `qsd eval` checks a file's, then evaluates.
+    /// Checks the borrowed values as `qsd eval` checks a file's, and
+    /// evaluates them: the evaluator checks each value as it loads it (one
+    /// pass), and a failure is located by the file readers' own check on
+    /// the failing stream. `values` holds exactly the streams the plan reads.
     fn evaluate_values(
         &self,
         values: &[(usize, Values)],
         lengths: &[usize],
     ) -> Result<Vec<Vec<f64>>, Failure> {
         let schema = &self.program().schema;
-        let path = arrays::label();
-        let no_line = |_: usize| None;
-        traj::check_lengths(&path, lengths, &no_line).map_err(Failure::Traj)?;
-        for &(s, v) in values {
-            let stream = &schema.streams[s];
-            let width = stream.ty.width();
-            traj::validate_stream(&path, &stream.name, &stream.ty, v, width, lengths, &no_line)
-                .map_err(Failure::Traj)?;
-        }
-        // A bool stream given as 0/1 integers (checked above) becomes bools.
-        let as_bools: Vec<Option<Vec<bool>>> = values
-            .iter()
-            .map(|&(s, v)| match (v, &schema.streams[s].ty) {
-                (Values::I64(x), StreamType::Bool) => Some(x.iter().map(|&b| b == 1).collect()),
-                _ => None,
-            })
-            .collect();
+        traj::check_lengths(&arrays::label(), lengths, &|_| None).map_err(Failure::Traj)?;
         let mut columns: Vec<Option<Column>> = vec![None; schema.streams.len()];
-        for (&(s, v), owned) in values.iter().zip(&as_bools) {
-            let width = schema.streams[s].ty.width();
-            let data = match (v, owned) {
-                (_, Some(b)) => ColumnRef::Bool(b),
-                (Values::F64(x), _) => ColumnRef::F64(x),
-                (Values::I64(x), _) => ColumnRef::I64(x),
-                (Values::Bool(x), _) => ColumnRef::Bool(x),
+        for &(s, v) in values {
+            // A bool stream may come as 0/1 integers: the check covers them.
+            let data = match v {
+                Values::F64(x) => ColumnRef::F64(x),
+                Values::I64(x) => ColumnRef::I64(x),
+                Values::Bool(x) => ColumnRef::Bool(x),
             };
+            let width = schema.streams[s].ty.width();
             columns[s] = Some(Column { data, width });
         }
         let batch = Batch {
             episode_lengths: lengths,
             columns,
         };
-        self.evaluator.evaluate(&batch).map_err(Failure::Eval)
+        match self.evaluator.evaluate_checked(&batch) {
+            Ok(rows) => Ok(rows),
+            Err(CheckedError::Eval(e)) => Err(Failure::Eval(e)),
+            Err(CheckedError::Invalid { stream }) => {
+                Err(self.locate_invalid(values, stream, lengths))
+            }
+        }
+    }
+
+    /// The located error for a stream that failed the evaluator's check.
+    fn locate_invalid(
+        &self,
+        values: &[(usize, Values)],
+        stream: usize,
+        lengths: &[usize],
+    ) -> Failure {
+        let s = &self.program().schema.streams[stream];
+        let located = values.iter().find(|(i, _)| *i == stream).map(|&(_, v)| {
+            let width = s.ty.width();
+            traj::validate_stream(&arrays::label(), &s.name, &s.ty, v, width, lengths, &|_| {
+                None
+            })
+        });
+        match located {
+            Some(Err(e)) => Failure::Traj(e),
+            // The two checks are one rule; disagreeing is a bug, said as one.
+            _ => Failure::Eval(crate::compile::EvalError::input(format!(
+                "internal error: stream `{}` failed the evaluator's input check, but \
+                 the trajectory check finds no bad value in it; please report this",
+                s.name
+            ))),
+        }
     }
 
     fn rows_to_array<'py>(
