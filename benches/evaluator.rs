@@ -112,17 +112,7 @@ fn main() {
         .expect("pool");
 
     if let Ok(npz) = std::env::var("QSD_BENCH_NPZ") {
-        // Compute only, the file already loaded: the side-by-side figure for NumPy.
-        let set = qsd::traj::read(npz.as_ref(), &atari.schema, &["action"]).expect("npz");
-        let batch = Batch::from_traj(&set, &atari.schema);
-        let (t, _) = best_of(3, || {
-            one.install(|| evaluator.evaluate(&batch).expect("finite"))
-        });
-        println!(
-            "qsd evaluator (1 thread) on {npz}: {:.4} s, {:.1} Msteps/s",
-            t,
-            set.total_steps() as f64 / t / 1e6
-        );
+        npz_bench(&npz, &evaluator, &atari.schema, &one);
         return;
     }
 
@@ -133,6 +123,53 @@ fn main() {
         evaluator_bench(&evaluator, &one, &lengths, &actions);
     }
     encoder_benches(&actions, steps.min(2_000_000));
+}
+
+/// Compute only, the file already loaded: the side-by-side figure for NumPy
+/// and `Spec.evaluate`. The trusted and the checked evaluation (what
+/// `Spec.evaluate` runs) alternate `QSD_BENCH_REPS` times (default 3).
+fn npz_bench(
+    npz: &str,
+    evaluator: &Evaluator,
+    schema: &qsd::schema::Schema,
+    one: &rayon::ThreadPool,
+) {
+    let reps: usize = std::env::var("QSD_BENCH_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(3);
+    let set = qsd::traj::read(npz.as_ref(), schema, &["action"]).expect("npz");
+    let batch = Batch::from_traj(&set, schema);
+    let (mut plain, mut checked) = (vec![], vec![]);
+    for _ in 0..reps.max(1) {
+        plain.push(
+            best_of(1, || {
+                one.install(|| evaluator.evaluate(&batch).expect("finite"))
+            })
+            .0,
+        );
+        let check = || one.install(|| evaluator.evaluate_checked(&batch).expect("valid"));
+        checked.push(best_of(1, check).0);
+    }
+    let steps = set.total_steps() as f64;
+    let (p, c) = (min_median(&mut plain), min_median(&mut checked));
+    println!(
+        "qsd evaluator (1 thread) on {npz}: min {:.4} s, median {:.4} s of {reps}, {:.1} Msteps/s",
+        p.0,
+        p.1,
+        steps / p.0 / 1e6
+    );
+    println!(
+        "qsd evaluator, checked (1 thread): min {:.4} s, median {:.4} s; {:.2}x the unchecked (medians)",
+        c.0,
+        c.1,
+        c.1 / p.1
+    );
+}
+
+fn min_median(xs: &mut [f64]) -> (f64, f64) {
+    xs.sort_by(f64::total_cmp);
+    (xs[0], xs[xs.len() / 2])
 }
 
 fn evaluator_bench(

@@ -38,6 +38,7 @@ impl Check {
 
 /// Copies rows `row .. row + n` of a column into a stream buffer as f64
 /// (the evaluator's plain load).
+#[inline]
 pub fn load(dst: &mut [f64], col: Column, row: usize, n: usize) {
     let w = col.width;
     let dst = &mut dst[..n * w];
@@ -57,10 +58,10 @@ pub fn load(dst: &mut [f64], col: Column, row: usize, n: usize) {
 
 /// [`load`], also checking every value copied; returns whether one failed.
 ///
-/// The tests run on the f64 copy, which is exact: an i64 converts to the
-/// nearest f64 monotonically, so `0 <= x < n` (n small) holds exactly when
-/// `0.0 <= x as f64 < n as f64`, and only 0 and 1 convert to 0.0 and 1.0.
-/// Each loop ORs a flag without branching, so it vectorizes with the copy.
+/// An integer is tested as `u64`, so a negative one is out of range too
+/// (`traj::validate_stream`'s `x < 0 || x >= n` in one compare). Each loop
+/// ORs a flag without branching, so it runs at the speed of the copy.
+#[inline]
 pub fn load_checked(dst: &mut [f64], col: Column, row: usize, n: usize, check: Check) -> bool {
     let w = col.width;
     let dst = &mut dst[..n * w];
@@ -71,12 +72,10 @@ pub fn load_checked(dst: &mut [f64], col: Column, row: usize, n: usize, check: C
             false
         }
         (ColumnRef::F64(xs), _) => copy_with(dst, &xs[range], |d| !d.is_finite()),
-        (ColumnRef::I64(xs), Check::ZeroOne) => {
-            convert_with(dst, &xs[range], |d| d != 0.0 && d != 1.0)
-        }
-        (ColumnRef::I64(xs), Check::Ids(ids)) => {
-            let n = ids as f64;
-            convert_with(dst, &xs[range], |d| !(d >= 0.0 && d < n))
+        (ColumnRef::I64(xs), Check::ZeroOne) => convert_with(dst, &xs[range], |x| x > 1),
+        (ColumnRef::I64(xs), Check::Ids(n)) => {
+            let n = n as u64;
+            convert_with(dst, &xs[range], |x| x >= n)
         }
         (ColumnRef::I64(xs), Check::Finite) => convert_with(dst, &xs[range], |_| false),
         (ColumnRef::Bool(_), _) => {
@@ -95,12 +94,12 @@ fn copy_with(dst: &mut [f64], src: &[f64], bad: impl Fn(f64) -> bool) -> bool {
     any
 }
 
-fn convert_with(dst: &mut [f64], src: &[i64], bad: impl Fn(f64) -> bool) -> bool {
+/// Converts ids to f64; `bad` sees each as `u64` (a negative one is huge).
+fn convert_with(dst: &mut [f64], src: &[i64], bad: impl Fn(u64) -> bool) -> bool {
     let mut any = false;
     for (d, &x) in dst.iter_mut().zip(src) {
-        let v = x as f64;
-        *d = v;
-        any |= bad(v);
+        *d = x as f64;
+        any |= bad(x as u64);
     }
     any
 }

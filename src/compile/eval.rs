@@ -183,7 +183,7 @@ impl Evaluator {
         if len == 0 {
             return Err(empty(e));
         }
-        run(&self.plan, state, batch, start, len, None);
+        run::<false>(&self.plan, state, batch, start, len, &[]);
         self.finish(state, batch, e, start, len)
     }
 
@@ -200,7 +200,7 @@ impl Evaluator {
         if len == 0 {
             return Err(Stop::Eval(empty(e)));
         }
-        if let Some(at) = run(&self.plan, state, batch, start, len, Some(checks)) {
+        if let Some(at) = run::<true>(&self.plan, state, batch, start, len, checks) {
             return Err(Stop::Invalid(at));
         }
         self.finish(state, batch, e, start, len).map_err(Stop::Eval)
@@ -233,7 +233,7 @@ impl Evaluator {
         let program = &self.plan.program;
         let plan = Plan::new(program.clone(), len);
         let mut state = State::new(&plan);
-        run(&plan, &mut state, batch, start, len, None);
+        run::<false>(&plan, &mut state, batch, start, len, &[]);
         // Any fault was already reported by the chunked run.
         let _ = state.finalize(&plan);
         let bad_at = |id: Id, step: Option<usize>| -> Option<usize> {
@@ -335,15 +335,16 @@ fn depends_on(program: &Program, root: Id, target: Id) -> bool {
 }
 
 /// Runs the kernel over rows `start .. start + len`, chunk by chunk. With
-/// `checks` (one per plan stream), also checks every value loaded, and
-/// returns the lowest plan-stream position that failed, if one did.
-fn run(
+/// `CHECK`, also checks every value loaded (`checks`: one per plan stream)
+/// and returns the lowest plan-stream position that failed, if one did;
+/// a const parameter, so the trusted path compiles to the plain load alone.
+fn run<const CHECK: bool>(
     plan: &Plan,
     state: &mut State,
     batch: &Batch,
     start: usize,
     len: usize,
-    checks: Option<&[Check]>,
+    checks: &[Check],
 ) -> Option<usize> {
     state.reset(plan);
     let mut done = 0;
@@ -355,13 +356,10 @@ fn run(
         for (at, (&s, &id)) in plan.streams.iter().zip(&plan.stream_nodes).enumerate() {
             let col = batch.columns[s].expect("checked before evaluation");
             let dst = &mut state.bufs[id.index()];
-            match checks {
-                None => load(dst, col, start + done, n),
-                Some(checks) => {
-                    if load_checked(dst, col, start + done, n, checks[at]) {
-                        failed = Some(failed.map_or(at, |f| f.min(at)));
-                    }
-                }
+            if !CHECK {
+                load(dst, col, start + done, n);
+            } else if load_checked(dst, col, start + done, n, checks[at]) {
+                failed = Some(failed.map_or(at, |f| f.min(at)));
             }
             if let (ColumnRef::I64(xs), 1) = (col.data, col.width) {
                 ids.push((id, &xs[start + done..start + done + n]));
