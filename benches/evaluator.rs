@@ -6,7 +6,8 @@
 //! - the encoder's `update` in ns/step for `atari.bd` and `hopper.bd`.
 //!
 //! `cargo bench --bench evaluator` (steps: `QSD_BENCH_STEPS`, default 10M).
-//! `QSD_BENCH_NPZ=file.npz` evaluates that file instead (see scripts/bench-eval).
+//! `QSD_BENCH_NPZ=file.npz` evaluates that file instead (see scripts/bench-eval): the trusted
+//! `evaluate` and the checked one `Spec.evaluate` runs, alternated `QSD_BENCH_REPS` times.
 
 use qsd::compile::{Batch, Column, ColumnRef, Encoder, Evaluator};
 use std::time::Instant;
