@@ -291,7 +291,15 @@ fn bad_value() -> impl Strategy<Value = (usize, f64, i64)> {
     (
         0usize..5,
         prop::sample::select(vec![f64::NAN, f64::INFINITY, f64::NEG_INFINITY]),
-        prop::sample::select(vec![-1i64, 4, 2, i64::MAX, i64::MIN, 1 << 53]),
+        prop::sample::select(vec![
+            -1i64,
+            4,
+            2,
+            i64::MAX,
+            i64::MIN,
+            1 << 53,
+            (1 << 32) + 1,
+        ]),
     )
 }
 

@@ -58,27 +58,19 @@ pub fn load(dst: &mut [f64], col: Column, row: usize, n: usize) {
 
 /// [`load`], also checking every value copied; returns whether one failed.
 ///
-/// An integer is tested as `u64`, so a negative one is out of range too
-/// (`traj::validate_stream`'s `x < 0 || x >= n` in one compare). Each loop
-/// ORs a flag without branching, so it runs at the speed of the copy.
+/// A bool given as integers is an id of `0..2`. Each loop ORs its flags
+/// without branching, so the check adds compares to the copy, not a pass.
 #[inline]
 pub fn load_checked(dst: &mut [f64], col: Column, row: usize, n: usize, check: Check) -> bool {
     let w = col.width;
     let dst = &mut dst[..n * w];
     let range = row * w..(row + n) * w;
     match (col.data, check) {
-        (_, Check::None) => {
-            load(dst, col, row, n);
-            false
-        }
-        (ColumnRef::F64(xs), _) => copy_with(dst, &xs[range], |d| !d.is_finite()),
-        (ColumnRef::I64(xs), Check::ZeroOne) => convert_with(dst, &xs[range], |x| x > 1),
-        (ColumnRef::I64(xs), Check::Ids(n)) => {
-            let n = n as u64;
-            convert_with(dst, &xs[range], |x| x >= n)
-        }
-        (ColumnRef::I64(xs), Check::Finite) => convert_with(dst, &xs[range], |_| false),
-        (ColumnRef::Bool(_), _) => {
+        (ColumnRef::F64(xs), Check::Finite) => copy_with(dst, &xs[range], |d| !d.is_finite()),
+        (ColumnRef::I64(xs), Check::ZeroOne) => convert_ids(dst, &xs[range], 2),
+        (ColumnRef::I64(xs), Check::Ids(n)) => convert_ids(dst, &xs[range], n),
+        // `Check::of` pairs no other storage with a check.
+        _ => {
             load(dst, col, row, n);
             false
         }
@@ -94,14 +86,27 @@ fn copy_with(dst: &mut [f64], src: &[f64], bad: impl Fn(f64) -> bool) -> bool {
     any
 }
 
-/// Converts ids to f64; `bad` sees each as `u64` (a negative one is huge).
-fn convert_with(dst: &mut [f64], src: &[i64], bad: impl Fn(u64) -> bool) -> bool {
-    let mut any = false;
+/// Converts ids to f64, returning whether any is outside `0..n`.
+///
+/// Vectorizes where `x as f64` (one scalar instruction per value without
+/// AVX-512) does not: an id below 2^32 is converted exactly by putting it
+/// in the mantissa of 2^52 (`0x4330…` bits) and subtracting 2^52, and the
+/// ids are in range when no value has a bit above 31 (a negative id has
+/// them all) and every converted value is below `n`. Values copied from a
+/// failing chunk may be wrong; its evaluation is discarded.
+fn convert_ids(dst: &mut [f64], src: &[i64], n: usize) -> bool {
+    const TWO_52: f64 = 4_503_599_627_370_496.0;
+    let two_52_bits = TWO_52.to_bits();
+    let limit = n as f64;
+    let (mut high, mut over) = (0u64, false);
     for (d, &x) in dst.iter_mut().zip(src) {
-        *d = x as f64;
-        any |= bad(x as u64);
+        let u = x as u64;
+        let v = f64::from_bits(u & 0xffff_ffff | two_52_bits) - TWO_52;
+        *d = v;
+        high |= u >> 32;
+        over |= v >= limit;
     }
-    any
+    high != 0 || over
 }
 
 #[cfg(test)]
@@ -121,7 +126,17 @@ mod tests {
         let ok = [0, 1, 2, 2];
         assert!(!load_checked(&mut dst, i64_col(&ok), 0, 4, Check::Ids(3)));
         assert_eq!(dst, [0.0, 1.0, 2.0, 2.0]);
-        for bad in [3, -1, i64::MAX, i64::MIN, 1 << 53, (1 << 53) + 1] {
+        // Ids whose low 32 bits are in range too: only the high bits tell.
+        for bad in [
+            3,
+            -1,
+            i64::MAX,
+            i64::MIN,
+            1 << 32,
+            (1 << 32) + 2,
+            -(1 << 32),
+            1 << 53,
+        ] {
             let xs = [0, 1, bad, 0];
             assert!(
                 load_checked(&mut dst, i64_col(&xs), 0, 4, Check::Ids(3)),
@@ -145,7 +160,7 @@ mod tests {
             3,
             Check::ZeroOne
         ));
-        for bad in [2, -1, i64::MAX, i64::MIN] {
+        for bad in [2, -1, i64::MAX, i64::MIN, (1 << 32) + 1] {
             assert!(load_checked(
                 &mut dst,
                 i64_col(&[0, bad, 1]),
