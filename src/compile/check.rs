@@ -66,11 +66,21 @@ pub fn load_checked(dst: &mut [f64], col: Column, row: usize, n: usize, check: C
     let dst = &mut dst[..n * w];
     let range = row * w..(row + n) * w;
     match (col.data, check) {
-        (ColumnRef::F64(xs), Check::Finite) => copy_with(dst, &xs[range], |d| !d.is_finite()),
+        (_, Check::None) => {
+            load(dst, col, row, n);
+            false
+        }
+        (ColumnRef::F64(xs), _) => copy_with(dst, &xs[range], |d| !d.is_finite()),
         (ColumnRef::I64(xs), Check::ZeroOne) => convert_ids(dst, &xs[range], 2),
         (ColumnRef::I64(xs), Check::Ids(n)) => convert_ids(dst, &xs[range], n),
-        // `Check::of` pairs no other storage with a check.
-        _ => {
+        // No check pairs with these storages (`Check::of`). Separate arms:
+        // a build with them merged measured plain `evaluate` 6-8% slower
+        // with its hot loops unchanged, a code-placement effect.
+        (ColumnRef::I64(_), Check::Finite) => {
+            load(dst, col, row, n);
+            false
+        }
+        (ColumnRef::Bool(_), _) => {
             load(dst, col, row, n);
             false
         }
