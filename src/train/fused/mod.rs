@@ -1,5 +1,5 @@
 //! Fused CPU kernels for the TD3 update: a dense layer whose forward and
-//! backward are a few `gemm` calls and single passes ([`dense`]), and the
+//! backward are a few `gemm` calls and single passes ([`mod@dense`]), and the
 //! optimizer's per-parameter updates (Adam, Polyak averaging) as one pass
 //! each over the raw data ([`step`]) instead of a chain of candle ops that
 //! each allocate and sweep the tensor.
