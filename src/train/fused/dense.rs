@@ -208,13 +208,7 @@ fn backward<T: WithDType>(
 ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
     let (batch, out) = y.dims2()?;
     let dz = pre_activation_grad::<T>(act, y, dy)?;
-    let dz_view = View {
-        data: &dz,
-        rows: batch,
-        cols: out,
-        rs: out,
-        cs: 1,
-    };
+    let dz_view = View::row_major(&dz, batch, out);
     let dx = match x.track_op() {
         true => Some(with_view::<T, _>(w, |w| {
             let mut dx = vec![T::from_f64(0.0); batch * w.rows];

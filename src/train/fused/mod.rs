@@ -1,8 +1,9 @@
-//! Fused CPU kernels for the TD3 update: a dense layer whose forward and
-//! backward are a few `gemm` calls and single passes ([`mod@dense`]), and the
-//! optimizer's per-parameter updates (Adam, Polyak averaging) as one pass
-//! each over the raw data ([`step`]) instead of a chain of candle ops that
-//! each allocate and sweep the tensor.
+//! Fused CPU kernels for training: a dense layer (TD3's networks) whose
+//! forward and backward are a few `gemm` calls and single passes
+//! ([`mod@dense`]), and the optimizer's per-parameter updates (Adam for every
+//! backbone, TD3's Polyak averaging) as one pass each over the raw data
+//! ([`step`]) instead of a chain of candle ops that each allocate and sweep
+//! the tensor.
 //!
 //! Measured on Hopper (`scripts/bench-td3`, issue 11): before these, `perf`
 //! put 38 % of a TD3 update in the gemm kernels and the rest in candle's
@@ -37,14 +38,14 @@ impl<'a, T: Copy> View<'a, T> {
         let (rows, cols, rs, cs) = match (dims, strides) {
             ([r, c], [rs, cs]) => (*r, *c, *rs, *cs),
             ([c], [cs]) => (1, *c, 0, *cs),
-            _ => candle_core::bail!("dense: expected a matrix, got shape {dims:?}"),
+            _ => candle_core::bail!("fused: expected a matrix, got shape {dims:?}"),
         };
         let Some(data) = data.get(l.start_offset()..) else {
-            candle_core::bail!("dense: a layout past its storage");
+            candle_core::bail!("fused: a layout past its storage");
         };
         let last = (rows.saturating_sub(1)) * rs + (cols.saturating_sub(1)) * cs;
         if rows * cols > 0 && last >= data.len() {
-            candle_core::bail!("dense: a strided view past its storage");
+            candle_core::bail!("fused: a strided view past its storage");
         }
         Ok(View {
             data,
@@ -53,6 +54,17 @@ impl<'a, T: Copy> View<'a, T> {
             rs,
             cs,
         })
+    }
+
+    /// A row-major `rows × cols` matrix held in `data`.
+    fn row_major(data: &'a [T], rows: usize, cols: usize) -> View<'a, T> {
+        View {
+            data,
+            rows,
+            cols,
+            rs: cols,
+            cs: 1,
+        }
     }
 
     fn t(self) -> View<'a, T> {
@@ -88,7 +100,7 @@ fn with_view<T: WithDType, R>(t: &Tensor, f: impl FnOnce(View<T>) -> Result<R>) 
     let (storage, layout) = t.storage_and_layout();
     match &*storage {
         Storage::Cpu(s) => f(View::of(T::cpu_storage_as_slice(s)?, layout)?),
-        _ => candle_core::bail!("dense: CPU tensors only"),
+        _ => candle_core::bail!("fused: CPU tensors only"),
     }
 }
 
