@@ -24,6 +24,67 @@ pub fn normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// The registry of stream labels: the first label that [`rng_for`] mixes
+/// into a run's seed, one named constant per purpose. Determinism across
+/// MPI ranks rests on every rank drawing the same stream for the same
+/// purpose, so a label is never reused and never written as a bare number
+/// at its use (the test below checks they are distinct).
+pub mod stream {
+    /// An agent's initial networks (`rng_for(seed, &[AGENT_INIT, j])`).
+    pub const AGENT_INIT: u64 = 1;
+    /// Agent `j`'s actions and updates in round `i` (`[AGENT_ROUND, j, i]`).
+    pub const AGENT_ROUND: u64 = 2;
+    /// Agent `j`'s archive evaluation at step `s` (`[EVALUATION, j, s]`).
+    pub const EVALUATION: u64 = 3;
+    /// PBT's exploit draws at round `i` (`[PBT_EXPLOIT, i]`).
+    pub const PBT_EXPLOIT: u64 = 4;
+    /// The shell a rank builds to hold guidance's frozen copy of the best
+    /// agent (`[GUIDE_SHELL, rank]`); its initial values are overwritten.
+    pub const GUIDE_SHELL: u64 = 6;
+    /// DvD's probe picks of agent `j` in round `i` (`[DVD_PICKS, j, i]`).
+    pub const DVD_PICKS: u64 = 12;
+    /// TD3's networks of the agent whose own seed it is (`[TD3_INIT, index]`).
+    pub const TD3_INIT: u64 = 0x7d3_0000;
+    /// TD3's exploration noise at its step `t` (`[TD3_ACT, index, t]`).
+    pub const TD3_ACT: u64 = 0x7d3_0001;
+    /// TD3's mini-batch and target noise at update `u` (`[TD3_UPDATE, index, u]`).
+    pub const TD3_UPDATE: u64 = 0x7d3_0002;
+    /// `qsd rollout --policy` and `qsd cross-eval`: the policy's samples.
+    pub const PLAY: u64 = 0x9011C7;
+
+    /// Every label, for the distinctness test and for readers.
+    pub const ALL: [(&str, u64); 10] = [
+        ("AGENT_INIT", AGENT_INIT),
+        ("AGENT_ROUND", AGENT_ROUND),
+        ("EVALUATION", EVALUATION),
+        ("PBT_EXPLOIT", PBT_EXPLOIT),
+        ("GUIDE_SHELL", GUIDE_SHELL),
+        ("DVD_PICKS", DVD_PICKS),
+        ("TD3_INIT", TD3_INIT),
+        ("TD3_ACT", TD3_ACT),
+        ("TD3_UPDATE", TD3_UPDATE),
+        ("PLAY", PLAY),
+    ];
+}
+
+/// Env seeds, derived with [`splitmix`] rather than a stream (an env takes
+/// one `u64`): agent `j`'s training env `k` after the (re)start at round
+/// `epoch`, and agent `j`'s archive evaluation at `step`.
+pub mod env_seed {
+    use super::splitmix;
+
+    pub fn training(seed: u64, agent: usize, env: usize, epoch: u64) -> u64 {
+        splitmix(seed ^ ((agent as u64) << 40 ^ (env as u64) << 20 ^ epoch))
+    }
+
+    /// Salt that keeps evaluation seeds apart from training seeds.
+    const EVALUATION_SALT: u64 = 0xE7A1;
+
+    pub fn evaluation(seed: u64, agent: usize, step: u64) -> u64 {
+        splitmix(seed ^ EVALUATION_SALT ^ (agent as u64) << 32 ^ step)
+    }
+}
+
 /// A deterministic RNG for a purpose: the run seed mixed with stream labels.
 pub fn rng_for(seed: u64, labels: &[u64]) -> ChaCha8Rng {
     let mut x = seed ^ 0x9E37_79B9_7F4A_7C15;
@@ -44,6 +105,16 @@ pub fn splitmix(mut z: u64) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stream_labels_are_distinct() {
+        let mut seen = std::collections::HashMap::new();
+        for (name, label) in stream::ALL {
+            if let Some(other) = seen.insert(label, name) {
+                panic!("streams {other} and {name} share the label {label:#x}");
+            }
+        }
+    }
 
     #[test]
     fn uniforms_stay_in_the_unit_interval_and_follow_the_stream() {

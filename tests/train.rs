@@ -198,7 +198,7 @@ fn an_archived_policy_plays_again_through_rollout() {
         panic!("column types")
     };
     let w = obs.len() / actions.len();
-    let mut rng = qsd::train::nets::rng_for(0, &[]);
+    let mut rng = qsd::train::nn::rng_for(0, &[]);
     for (t, a) in actions.iter().enumerate() {
         let want = policy
             .act(&obs[t * w..(t + 1) * w], &mut rng, true)

@@ -131,7 +131,7 @@ fn a_td3_checkpoint_plays_through_rollout() {
     };
     let steps = obs.len() / 5;
     assert_eq!(steps, 100, "two 50-step episodes");
-    let mut rng = qsd::train::nets::rng_for(0, &[]);
+    let mut rng = qsd::train::nn::rng_for(0, &[]);
     for t in 0..steps {
         let qsd::env::Action::Continuous(want) = policy
             .act(&obs[t * 5..(t + 1) * 5], &mut rng, true)

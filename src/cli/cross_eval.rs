@@ -12,7 +12,7 @@ use super::play::{self, Fail, Source};
 use crate::compile::{Batch, Evaluator};
 use crate::env::{self, EnvOptions};
 use crate::score::{self, ArchiveWriter, Record, CROSS_EVAL_MARKER};
-use crate::train::nets::rng_for;
+use crate::train::nn::rng_for;
 use crate::train::policy::Policy;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -167,7 +167,7 @@ fn evaluate_checkpoint(
             ),
         ));
     }
-    let mut source = Source::Policy(Box::new((policy, rng_for(args.seed, &[0x9011C7]))));
+    let mut source = Source::Policy(Box::new((policy, rng_for(args.seed, &[crate::seeded::stream::PLAY]))));
     let played = play::play(
         e.as_mut(),
         &mut source,

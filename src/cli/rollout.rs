@@ -5,7 +5,7 @@
 
 use crate::env::{self, Action, EnvOptions, EnvRng, Space};
 use crate::schema::{Schema, StreamType};
-use crate::train::nets::rng_for;
+use crate::train::nn::rng_for;
 use crate::train::policy::Policy;
 use crate::traj::{self, ColumnData, NpyValues};
 use std::path::PathBuf;
@@ -107,7 +107,7 @@ fn rollout(args: &Args) -> Result<String, Fail> {
             Source::File(actions)
         }
         (Some(p), _) => Source::File(load_actions(p, &space)?),
-        (None, Some(policy)) => Source::Policy(Box::new((policy, rng_for(args.seed, &[0x9011C7])))),
+        (None, Some(policy)) => Source::Policy(Box::new((policy, rng_for(args.seed, &[crate::seeded::stream::PLAY])))),
         (None, None) => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
     };
     let (max_steps, max_episodes) = match (args.steps, args.episodes) {

@@ -6,8 +6,9 @@
 mod backbone;
 mod dvd;
 
-pub use super::nets::Activation;
-use super::nets::{NatureCnn, NetKind};
+pub use super::nn::Activation;
+use super::backbone::ppo::nets::NatureCnn;
+pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
 use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::{check_backbone, check_moved_keys};
@@ -109,7 +110,7 @@ pub enum Method {
     /// Diversity gradient with per-agent adaptive λ (the paper's algorithm).
     #[default]
     QsdPbt,
-    /// N independent PPO agents (λ = 0).
+    /// N independent agents of the backbone (λ = 0).
     Independent,
     /// Quality-only PBT: truncation selection and perturbation (C.4).
     Pbt,
@@ -135,119 +136,6 @@ impl Method {
             Method::Independent => "independent",
             Method::Pbt => "pbt",
             Method::Dvd => "dvd",
-        }
-    }
-}
-
-/// PPO hyperparameters (Table 10 defaults where the paper gives them).
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PpoConfig {
-    /// Env steps per env per update (rollout length).
-    pub rollout_steps: Count,
-    pub learning_rate: PosF,
-    pub gamma: Unit,
-    pub gae_lambda: Unit,
-    pub clip: PosF,
-    /// c1, the value loss coefficient.
-    pub value_coef: NonNeg,
-    pub entropy_coef: NonNeg,
-    pub update_epochs: Count,
-    /// Mini-batch size in samples (per agent).
-    pub minibatch_size: Count,
-    /// Global gradient-norm clip (0: none).
-    pub max_grad_norm: NonNeg,
-    /// Normalize A_R per mini-batch (mean 0, std 1).
-    pub normalize_advantages: bool,
-    /// Table 10's `log(|r| + 1) · (2·1[r ≥ 0] − 1[r < 0])`.
-    pub reward_shaping: RewardShaping,
-    /// Add γ·V(s_T) to the reward of a step cut by the time limit
-    /// (`truncated` without `terminated`), as Gymnasium's API intends and
-    /// SB3 does; `false` treats the cut as a terminal state.
-    pub bootstrap_truncated: bool,
-    /// Initial log σ of the Gaussian policy (continuous actions).
-    pub init_log_std: f64,
-    pub adam_eps: PosF,
-}
-
-impl Default for PpoConfig {
-    fn default() -> Self {
-        PpoConfig {
-            rollout_steps: Count(128),
-            learning_rate: PosF(1e-4),
-            gamma: Unit(0.99),
-            gae_lambda: Unit(0.95),
-            clip: PosF(0.2),
-            value_coef: NonNeg(0.5),
-            entropy_coef: NonNeg(0.01),
-            update_epochs: Count(4),
-            minibatch_size: Count(256),
-            max_grad_norm: NonNeg(0.5),
-            normalize_advantages: true,
-            reward_shaping: RewardShaping::None,
-            bootstrap_truncated: true,
-            init_log_std: 0.0,
-            adam_eps: PosF(1e-5),
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardShaping {
-    #[default]
-    None,
-    Log,
-}
-
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct NetworkConfig {
-    pub kind: NetworkKind,
-    /// `nature_cnn` only: the observation as `[channels, height, width]`.
-    pub frame: [Count; 3],
-    /// Hidden layer widths of every MLP (policy, value, BD estimator); on
-    /// `nature_cnn`, of the BD estimator's head only.
-    pub hidden: Vec<Count>,
-    pub activation: Activation,
-    /// `nature_cnn` only (default true): one CNN under the policy, value and
-    /// BD-estimator heads, as CleanRL's PPO, instead of one CNN each; the
-    /// CNN is most of the compute, so this is ~3x less of it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub shared_trunk: Option<bool>,
-}
-
-impl Default for NetworkConfig {
-    fn default() -> Self {
-        NetworkConfig {
-            kind: NetworkKind::Mlp,
-            frame: [Count(4), Count(84), Count(84)],
-            hidden: vec![Count(64), Count(64)],
-            activation: Activation::Tanh,
-            shared_trunk: None,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum NetworkKind {
-    /// MLPs on the observation vector.
-    #[default]
-    Mlp,
-    /// The Nature-DQN CNN (Mnih et al. 2015) on stacked frames, MLP heads.
-    NatureCnn,
-}
-
-impl NetworkConfig {
-    /// The networks' kind for the trainer.
-    pub fn net_kind(&self) -> NetKind {
-        match self.kind {
-            NetworkKind::Mlp => NetKind::Mlp,
-            NetworkKind::NatureCnn => NetKind::NatureCnn {
-                frame: self.frame.map(|c| c.0),
-                shared: self.shared_trunk.unwrap_or(true),
-            },
         }
     }
 }
@@ -301,7 +189,8 @@ impl Default for PbtConfig {
 /// Guidance toward the best agent (the paper's public code, Humanoid; not in
 /// the paper): an agent whose running return `R_j` is below `below · R_best`
 /// adds `weight · exp(−R_j / R_best)` times an imitation loss of the best
-/// agent's policy on its own rollout states to its PPO loss. Off by default
+/// agent's policy on its own states (PPO: its rollout; TD3: its
+/// mini-batch) to its policy loss, under any method. Off by default
 /// (`weight: 0`), as in the paper.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -438,12 +327,14 @@ impl Loaded {
         }
     }
 
-    /// Checks the config against the env's observation width: one rollout's
-    /// observations fit [`super::limits::ROLLOUT_VALUES`], and the CNN's `frame`
-    /// holds exactly one observation.
+    /// Checks the config against the env's observation width: under PPO, one
+    /// rollout's observations fit [`super::limits::ROLLOUT_VALUES`] (TD3
+    /// keeps no rollout: its replay buffer is sized by `td3.buffer_size`),
+    /// and the CNN's `frame` holds exactly one observation.
     pub fn check_obs_width(&self, width: usize) -> Result<(), ConfigError> {
         let samples = self.config.env.num_envs.0 * self.config.ppo.rollout_steps.0;
-        if samples.saturating_mul(width) > super::limits::ROLLOUT_VALUES {
+        let ppo = self.config.backbone == Backbone::Ppo;
+        if ppo && samples.saturating_mul(width) > super::limits::ROLLOUT_VALUES {
             return Err(self.error_at(
                 &["ppo", "rollout_steps"],
                 format!(
@@ -647,6 +538,7 @@ pub fn key_location(src: &str, key: &[&str]) -> Option<Location> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::train::backbone::ppo::nets::NetKind;
 
     /// The smallest valid config; tests append sections to it.
     pub(super) const OK: &str = "env: { id: testbed/tunnel }\nbd: t.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 1000\n";

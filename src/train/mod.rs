@@ -1,9 +1,11 @@
-//! QSD-PBT training (paper section 3, Algorithm 1) with a PPO backbone on
-//! candle (CPU): a population of N agents, each with a policy, a value
-//! function and a BD estimator V_B over [observation, encoder features];
-//! the diversity gradient ∂f/∂B at the monitor's running BDs; per-agent
-//! adaptive λ (eq. 9); and the baselines `independent` (λ = 0) and `pbt`.
-//! `docs/training.md` documents the config and the run directory.
+//! Population training (paper section 3, Algorithm 1) on candle (CPU): a
+//! population of N agents, each a backbone (`backbone`: PPO with V_B, TD3
+//! with Q_B, over [observation, encoder features]), trained in rounds by
+//! the population loop (`population`) under one population method
+//! (`population::methods`: QSD-PBT with the diversity gradient ∂f/∂B and
+//! per-agent λ of eq. 9, and the baselines `independent`, `pbt`, `dvd`).
+//! Shared network parts are in `nn`; `docs/training.md` documents the
+//! config and the run directory.
 //!
 //! ```no_run
 //! let loaded = qsd::train::load(std::path::Path::new("examples/testbed.yaml")).unwrap();
@@ -14,19 +16,18 @@
 pub mod backbone;
 pub mod config;
 pub mod experience;
-pub mod fused;
 pub mod limits;
-pub mod nets;
+pub mod nn;
 pub mod policy;
 pub mod population;
 pub mod rows;
 pub mod rundir;
-pub mod schedule;
 pub mod setup;
 
 pub use config::{load, parse, Loaded, Method, TrainConfig};
 pub use population::{train, train_on, Options, Summary};
-pub use schedule::{gae, lambdas};
+pub use backbone::ppo::returns::gae;
+pub use population::methods::qsd_pbt::lambdas;
 
 /// Everything that stops a run; each knows its exit code.
 #[derive(Debug, thiserror::Error)]

@@ -4,7 +4,7 @@
 
 use super::backbone::{self, Backbone};
 use super::config::{self, Loaded};
-use super::nets::{load_tensors, rng_for};
+use super::nn::{load_tensors, rng_for};
 use super::setup::{shapes, Spec};
 use crate::env::{self, Action, EnvOptions};
 use rand::rngs::ChaCha8Rng;
@@ -56,7 +56,7 @@ impl Policy {
         let probe = env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())?;
         let (_, dims) = shapes(&run, &spec.program, probe.as_ref());
         let mut agent =
-            backbone::build(cfg, dims, 1, &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
+            backbone::build(cfg, dims, 1, backbone::Needs::default(), &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
         let tensors = load_tensors(checkpoint).map_err(|e| format!("{ck}: {e}"))?;
         agent
             .load(&tensors, None)

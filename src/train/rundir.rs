@@ -15,7 +15,7 @@
 //! not write) is [`prepare_fresh`] / [`prepare_resume`].
 
 use super::backbone::{Backbone, OptimizerState};
-use super::nets::save_tensors;
+use super::nn::save_tensors;
 use candle_core::Tensor;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, VecDeque};
@@ -65,7 +65,6 @@ pub struct State {
     /// Env steps per agent done.
     pub steps: u64,
     pub next_archive: u64,
-    pub next_exploit: u64,
     pub tensors: String,
     pub agents: Vec<AgentState>,
     /// The files under `state/` that the backbones wrote with
@@ -73,6 +72,27 @@ pub struct State {
     /// buffers); none for PPO.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub experience: Vec<String>,
+    /// The population method's scalars (`PopulationMethod::save`; its
+    /// tensors are in the tensors file).
+    #[serde(default, skip_serializing_if = "serde_json::Map::is_empty")]
+    pub method: serde_json::Map<String, serde_json::Value>,
+    /// PBT's next exploitation step as a resume point of an earlier qsd
+    /// wrote it (before the methods kept their own state); read, never
+    /// written.
+    #[serde(default, rename = "next_exploit", skip_serializing)]
+    pub legacy_next_exploit: Option<u64>,
+}
+
+impl State {
+    /// The method's scalars, with an earlier resume point's
+    /// `next_exploit` (PBT's) where the state has none of its own.
+    pub fn method_scalars(&self) -> serde_json::Map<String, serde_json::Value> {
+        let mut m = self.method.clone();
+        if let (true, Some(n)) = (m.is_empty(), self.legacy_next_exploit) {
+            m.insert("next_exploit".into(), n.into());
+        }
+        m
+    }
 }
 
 /// Where agent `j` writes its experience for the resume point at
@@ -359,8 +379,8 @@ mod experience_tests {
     use crate::train::backbone::ppo::Ppo;
     use crate::train::backbone::{ActSpace, Actor, Dims, Losses, Round};
     use crate::train::experience::Step;
-    use crate::train::nets::{rng_for, Activation, NetKind};
-    type Result<T> = crate::train::nets::Result<T>;
+    use crate::train::nn::rng_for;
+    type Result<T> = crate::train::nn::Result<T>;
     type Fallible<T> = std::result::Result<T, String>;
     use rand::rngs::ChaCha8Rng;
 
@@ -445,11 +465,6 @@ mod experience_tests {
             feats: 0,
             bds: 1,
             space: ActSpace::Discrete(2),
-            hidden: vec![4],
-            act: Activation::Tanh,
-            bd_hidden: vec![4],
-            bd_act: Activation::Tanh,
-            kind: NetKind::Mlp,
         };
         let ppo = Ppo::new(&cfg, dims, 1, &mut rng_for(1, &[])).unwrap();
         Box::new(Buffered {
@@ -463,13 +478,14 @@ mod experience_tests {
             iteration,
             steps: iteration * 10,
             next_archive: 0,
-            next_exploit: 0,
             tensors: String::new(),
             agents: agents
                 .iter()
                 .map(|a| AgentState::of(a.as_ref(), VecDeque::new()))
                 .collect(),
             experience: vec![],
+            method: Default::default(),
+            legacy_next_exploit: None,
         }
     }
 

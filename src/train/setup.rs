@@ -60,7 +60,7 @@ pub fn shapes(loaded: &Loaded, program: &Program, probe: &dyn Env) -> (Encoder, 
     let cfg = &loaded.config;
     let horizon = cfg.env.max_episode_steps.map_or(1000, |c| c.0);
     let encoder = Encoder::new(program.clone(), horizon);
-    let dims = Dims::for_run(cfg, probe, &encoder, program.entry_names().len());
+    let dims = Dims::for_run(probe, &encoder, program.entry_names().len());
     (encoder, dims)
 }
 

@@ -6,16 +6,17 @@
 //! restores it through tensors and scalars *by name* (PBT, checkpoints,
 //! `--resume`).
 //!
-//! `ppo` is today's PPO; a TD3 backbone (issue 11) goes beside it.
+//! `ppo` (on-policy, rollouts) and `td3` (off-policy, a replay buffer) are
+//! the two; ARCHITECTURE.md's "Adding a backbone" lists what a third touches.
 
 pub mod ppo;
 pub mod td3;
 
-pub use super::nets::OptimizerState;
+pub use super::nn::OptimizerState;
 
-use super::config::{Activation, TrainConfig};
+use super::config::TrainConfig;
 use super::experience::Step;
-use super::nets::{NetKind, Result};
+use super::nn::Result;
 use crate::env::Action;
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
@@ -43,7 +44,10 @@ impl ActSpace {
     }
 }
 
-/// Network sizes shared by the population.
+/// What every backbone's networks are sized by: the env's observation and
+/// action spaces, the encoder's features and the spec's BD entries
+/// (hidden widths are each backbone's own config: `network:` for PPO,
+/// `td3.hidden` for TD3).
 #[derive(Debug, Clone)]
 pub struct Dims {
     pub obs: usize,
@@ -52,104 +56,146 @@ pub struct Dims {
     /// BD entries (L).
     pub bds: usize,
     pub space: ActSpace,
-    /// Hidden widths and activation of the policy and critics.
-    pub hidden: Vec<usize>,
-    pub act: Activation,
-    /// Hidden widths and activation of the BD estimator (`bd_estimator:`).
-    pub bd_hidden: Vec<usize>,
-    pub bd_act: Activation,
-    pub kind: NetKind,
 }
 
 impl Dims {
-    /// The networks' shapes for a run of `cfg` on `env`: its observation and
-    /// action spaces, the encoder's features and `bds` BD entries.
-    pub fn for_run(
-        cfg: &TrainConfig,
-        env: &dyn crate::env::Env,
-        encoder: &crate::compile::Encoder,
-        bds: usize,
-    ) -> Dims {
+    /// The shapes for a run on `env` with `encoder`'s features and `bds` BD
+    /// entries.
+    pub fn for_run(env: &dyn crate::env::Env, encoder: &crate::compile::Encoder, bds: usize) -> Dims {
         let space = match env.action_space() {
             crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
             crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },
         };
-        let hidden: Vec<usize> = cfg.network.hidden.iter().map(|c| c.0).collect();
-        let bd = &cfg.bd_estimator;
         Dims {
             obs: env.observation_space().size(),
             feats: encoder.num_features(),
             bds,
             space,
-            bd_hidden: bd
-                .hidden
-                .as_ref()
-                .map_or_else(|| hidden.clone(), |h| h.iter().map(|c| c.0).collect()),
-            bd_act: bd.activation.unwrap_or(cfg.network.activation),
-            hidden,
-            act: cfg.network.activation,
-            kind: cfg.network.net_kind(),
         }
     }
 }
 
-/// The diversity term's inputs for one agent and one round: λ_j (eq. 9) and
-/// ∂f/∂B̂_j (L values) at the monitor's running BDs.
+/// The diversity term's inputs for one agent and one round: its weight
+/// (QSD-PBT's λ_j, eq. 9) and ∂f/∂B̂_j (L values) at the monitor's running
+/// BDs.
 #[derive(Debug, Clone)]
 pub struct DiversitySignal {
     pub lambda: f64,
     pub grad: Vec<f64>,
 }
 
-/// Guidance toward the best agent for one round: its frozen copy and the
-/// weight of the imitation loss.
+/// Imitation of a frozen actor for one round (guidance toward the best
+/// agent): the actor and the weight of the imitation loss.
 pub struct Guide<'a> {
     pub coef: f64,
     pub actor: &'a dyn Actor,
 }
 
-/// DvD's push on one agent for one round (`method: dvd`,
-/// `train::population::dvd`): the population's shared probe states, every
-/// agent's embedding on them as the round began, and the kernel's
-/// bandwidth. At each policy step the backbone takes its current embedding
-/// `e_j(θ)` ([`Backbone::embed`], with gradients), asks
-/// [`DvdPush::grad_at`] for ∂ log det K / ∂e_j there (the others' as the
-/// round began), and adds `−factor · <grad, e_j(θ)>` to its policy loss, so
-/// that the policy's gradient gains exactly `factor · ∂ log det K / ∂θ_j`.
-#[derive(Debug, Clone, Copy)]
-pub struct DvdPush<'a> {
+/// An objective over the population's behavioural embeddings (the
+/// policies on shared probe states, [`Backbone::embed`]) whose gradient
+/// one agent follows through its own policy; the other agents' embeddings
+/// are fixed for the round. DvD's log det K is one
+/// (`population::methods::dvd`).
+pub trait EmbeddingObjective: Send + Sync {
+    /// ∂J/∂e_agent at the agent's embedding `own` (its current policy).
+    fn grad_at(&self, agent: usize, own: &[f64]) -> Result<Vec<f64>>;
+}
+
+/// A push on one agent's embedding for one round: the shared probe states,
+/// the objective and its weight. At each policy step the backbone takes its
+/// current embedding `e_j(θ)` ([`Backbone::embed`], with gradients), asks
+/// [`EmbeddingPush::grad_at`] for ∂J/∂e_j there, and adds
+/// `−factor · <grad, e_j(θ)>` to its policy loss, so that the policy's
+/// gradient gains exactly `factor · ∂J/∂θ_j`.
+#[derive(Clone)]
+pub struct EmbeddingPush<'a> {
     /// `n` observations, row-major.
     pub probes: &'a [f32],
     pub n: usize,
-    /// Every agent's embedding (agent order), [`Backbone::embed`]'s layout.
-    pub embeddings: &'a [Vec<f64>],
-    /// This agent's row of `embeddings`.
+    /// The agent pushed (its row of the objective's embeddings).
     pub agent: usize,
-    /// h in k(x, y) = exp(−‖x − y‖² / h), fixed for the round.
-    pub bandwidth: f64,
     pub factor: f64,
+    /// Shared by every agent of the round; owned, so a backbone may keep
+    /// it across the round's steps.
+    pub objective: std::sync::Arc<dyn EmbeddingObjective>,
 }
 
-impl DvdPush<'_> {
-    /// ∂ log det K / ∂e_j at this agent's embedding `own`.
+impl EmbeddingPush<'_> {
+    /// ∂J/∂e_j at this agent's embedding `own`.
     pub fn grad_at(&self, own: &[f64]) -> Result<Vec<f64>> {
-        crate::diversity::kernel::grad_of(self.embeddings, self.agent, own, self.bandwidth)
-            .ok_or_else(|| {
-                candle_core::Error::Msg(
-                    "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
-                )
-            })
+        self.objective.grad_at(self.agent, own)
     }
 }
 
-/// What stays fixed for one agent during one round.
+/// One term a population method (or guidance) adds to an agent's policy
+/// loss for one round. Each is a mechanism, not a method: any method may
+/// hand any of them, and a backbone applies every kind it is given.
+pub enum PolicyTerm<'a> {
+    /// Push the expected BDs (the backbone's BD estimator, V_B or Q_B)
+    /// along ∂f/∂B̂ with weight λ (eq. 8; QSD-PBT). Needs the estimator
+    /// ([`Needs::bd_estimator`]).
+    BdGradient(&'a DiversitySignal),
+    /// Imitate a frozen actor (guidance).
+    Imitate(Guide<'a>),
+    /// Follow an embedding objective's gradient (DvD).
+    Embedding(EmbeddingPush<'a>),
+}
+
+/// What stays fixed for one agent during one round: the terms added to its
+/// policy loss (none: train for quality only), at most one of each kind.
 #[derive(Default)]
 pub struct Round<'a> {
-    /// `None`: train for quality only (λ = 0, or no gradient yet).
-    pub signal: Option<&'a DiversitySignal>,
-    pub guide: Option<Guide<'a>>,
-    /// `None` for every method but `dvd` (and before the first probes).
-    pub dvd: Option<DvdPush<'a>>,
+    terms: Vec<PolicyTerm<'a>>,
+}
+
+impl<'a> Round<'a> {
+    /// A round with `terms`; a second term of a kind already given is an
+    /// error (a backbone applies one of each).
+    pub fn new(terms: Vec<PolicyTerm<'a>>) -> std::result::Result<Round<'a>, String> {
+        for (i, t) in terms.iter().enumerate() {
+            let kind = std::mem::discriminant(t);
+            if terms[..i].iter().any(|u| std::mem::discriminant(u) == kind) {
+                return Err("a round has at most one policy term of each kind".into());
+            }
+        }
+        Ok(Round { terms })
+    }
+
+    /// The BD-gradient push, if any.
+    pub fn bd_gradient(&self) -> Option<&'a DiversitySignal> {
+        self.terms.iter().find_map(|t| match t {
+            PolicyTerm::BdGradient(s) => Some(*s),
+            _ => None,
+        })
+    }
+
+    /// The imitation term, if any.
+    pub fn imitation(&self) -> Option<&Guide<'a>> {
+        self.terms.iter().find_map(|t| match t {
+            PolicyTerm::Imitate(g) => Some(g),
+            _ => None,
+        })
+    }
+
+    /// The embedding push, if any.
+    pub fn embedding(&self) -> Option<&EmbeddingPush<'a>> {
+        self.terms.iter().find_map(|t| match t {
+            PolicyTerm::Embedding(e) => Some(e),
+            _ => None,
+        })
+    }
+}
+
+/// What a population method needs the backbones to learn beside the
+/// policy and the return critics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Needs {
+    /// The BD estimator (V_B / Q_B), for [`PolicyTerm::BdGradient`]. A
+    /// backbone that can skip it saves its cost when no method reads it
+    /// (TD3's Q_B); PPO's V_B shares the trunk and the clipped gradient
+    /// norm of one loss, so PPO trains it always (leaving it out would
+    /// change the policy's updates).
+    pub bd_estimator: bool,
 }
 
 /// Mean losses of one update, by name (`metrics.jsonl`'s `losses`), in the
@@ -251,7 +297,7 @@ pub trait Backbone: Send {
     /// DvD's behavioural embedding of the current policy on `n` probe
     /// states (`obs` row-major), flattened state-major: PPO's action
     /// probabilities (discrete) or Gaussian means, TD3's deterministic
-    /// actions. [`DvdPush`] is the gradient with respect to it.
+    /// actions. [`EmbeddingPush`] pushes along a gradient with respect to it.
     fn embed(&self, obs: &[f32], n: usize) -> Result<Vec<f32>>;
 
     /// What to change when a loss is not finite (the config keys).
@@ -277,11 +323,13 @@ pub trait Backbone: Send {
     }
 }
 
-/// The backbone `cfg.backbone` names, for an agent with `dims`.
+/// The backbone `cfg.backbone` names, for an agent with `dims`, learning
+/// what the population method `needs`.
 pub fn build(
     cfg: &TrainConfig,
     dims: Dims,
     envs: usize,
+    needs: Needs,
     rng: &mut ChaCha8Rng,
 ) -> Result<Box<dyn Backbone>> {
     Ok(match cfg.backbone {
@@ -289,7 +337,7 @@ pub fn build(
         crate::train::config::Backbone::Td3 => Box::new(td3::Td3::new(
             &cfg.td3.clone().unwrap_or_default(),
             dims,
-            cfg.method == crate::train::config::Method::QsdPbt,
+            needs.bd_estimator,
             rng,
         )?),
     })

@@ -8,27 +8,25 @@
 //! rank plays its block of agents and the population steps run on every
 //! rank from the same all-gathered numbers; rank 0 writes the run directory.
 
-mod dvd;
 mod evaluate;
+pub mod methods;
 mod monitor;
-mod pbt;
 mod ranks;
 
 pub use evaluate::{evaluate_agent, EvalPlan};
 pub use monitor::Monitor;
 
-use super::backbone::{self, Actor, Backbone, DiversitySignal, DvdPush, Guide, Losses, Round};
+use super::backbone::{self, Actor, Backbone, Guide, Losses, PolicyTerm, Round};
 use super::config::{Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Timing};
 use super::rundir::{self, AgentState, State};
-use super::schedule::lambdas;
 use super::setup::{open_run_dir, Setup};
 use super::TrainError;
 use crate::comm::Comm;
 use crate::diversity::Matrix;
 use crate::score::{ArchiveWriter, Record};
-use crate::seeded::{rng_for, splitmix};
-use dvd::{DvdRound, DvdState};
+use crate::seeded::{env_seed, rng_for, stream};
+use methods::{After, Begin, PopulationMethod};
 use ranks::{Ranks, RoundRow};
 use rayon::prelude::*;
 use std::io::Write;
@@ -147,25 +145,22 @@ struct Population<'a> {
     pool: rayon::ThreadPool,
     /// Env steps per agent per round.
     per_round: u64,
-    /// `method: dvd`'s probes and settings.
-    dvd: Option<DvdState>,
+    /// The population method (`method:`), with what it carries across rounds.
+    method: Box<dyn PopulationMethod>,
 }
 
-/// One round's inputs, fixed before the agents play it.
+/// The loop's own inputs to a round, fixed before the agents play it (the
+/// method's are in the method).
 struct RoundPlan {
-    lambdas: Vec<f64>,
     div: Option<f64>,
-    signals: Vec<Option<DiversitySignal>>,
     /// Per agent, its guidance coefficient (0: not guided).
     coefs: Vec<f64>,
     /// The best agent and its frozen policy, when someone is guided.
     guide: Option<(usize, Box<dyn Actor>)>,
-    /// DvD's push (`method: dvd`, once there are probes).
-    dvd: Option<DvdRound>,
 }
 
 /// What one agent's round gave: its losses, episodes, time split and the
-/// observations it picked for DvD's next probe batch.
+/// observations at the method's picks.
 type Played = (Losses, Vec<Episode>, Timing, Vec<f32>);
 
 impl<'a> Population<'a> {
@@ -180,6 +175,7 @@ impl<'a> Population<'a> {
         let n = cfg.population.0;
         let e = cfg.env.num_envs.0;
         let root = ranks.is_root();
+        let mut method = methods::build(cfg, setup.dims.obs);
         let agents = ranks
             .mine
             .clone()
@@ -188,7 +184,8 @@ impl<'a> Population<'a> {
                     cfg,
                     setup.dims.clone(),
                     e,
-                    &mut rng_for(cfg.seed, &[1, j as u64]),
+                    method.needs(),
+                    &mut rng_for(cfg.seed, &[stream::AGENT_INIT, j as u64]),
                 )
             })
             .collect::<Result<Vec<_>, _>>()
@@ -197,24 +194,22 @@ impl<'a> Population<'a> {
             iteration: 0,
             steps: 0,
             next_archive: cfg.archive.every.0 as u64,
-            next_exploit: cfg.pbt.interval.0 as u64,
             tensors: String::new(),
             agents: vec![],
             experience: vec![],
+            method: Default::default(),
+            legacy_next_exploit: None,
         };
         let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
         let archive_path = path.join("archive.jsonl");
         let metrics_path = path.join("metrics.jsonl");
-        let mut dvd = cfg
-            .dvd_settings()
-            .map(|d| DvdState::new(d, cfg.seed, setup.dims.obs));
         if resumed {
             let (st, tensors) = ranks.resume(path, &mut agents)?;
             pop_state = st;
-            if let (Some(d), Some(t)) = (dvd.as_mut(), tensors.get(dvd::PROBES_TENSOR)) {
-                d.load_probes(t).map_err(TrainError::Io)?;
-            }
+            method
+                .restore(&pop_state.method_scalars(), &tensors)
+                .map_err(|e| TrainError::Io(format!("{}: {e}", rundir::state_path(path).display())))?;
             for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
                 *w = s.window.clone();
             }
@@ -261,7 +256,7 @@ impl<'a> Population<'a> {
             metrics_path,
             pool,
             per_round,
-            dvd,
+            method,
         })
     }
 
@@ -280,7 +275,7 @@ impl<'a> Population<'a> {
         for j in agents {
             let group = setup.make_batch(e)?;
             let seeds: Vec<u64> = (0..e)
-                .map(|k| splitmix(cfg.seed ^ ((j as u64) << 40 ^ (k as u64) << 20 ^ epoch)))
+                .map(|k| env_seed::training(cfg.seed, j, k, epoch))
                 .collect();
             envs.push(Envs::new(group, &setup.encoder, &seeds).map_err(|x| setup.actor_error(x))?);
             eval_envs.push(setup.make_env()?);
@@ -305,20 +300,23 @@ impl<'a> Population<'a> {
                 break;
             }
             let round = Instant::now();
-            let mut plan = self.plan_round()?;
-            plan.dvd = match self.dvd.as_mut() {
-                Some(d) => d.round(&self.agents, self.ranks)?,
-                None => None,
-            };
+            let plan = self.plan_round()?;
             last_div = plan.div.or(last_div);
             let played = self.play_round(&plan)?;
-            let (losses, timing) = self.take_results(played)?;
+            let (losses, timing, picked) = self.take_results(played)?;
             self.state.steps += self.per_round;
             self.state.iteration += 1;
             updates += 1;
-            let exploits = self.pbt_step()?;
+            self.method.end_round(&mut After {
+                steps: self.state.steps,
+                iteration: self.state.iteration,
+                agents: &mut self.agents,
+                ranks: self.ranks,
+                monitor: &mut self.monitor,
+                picked,
+            })?;
             let secs = round.elapsed().as_secs_f64();
-            self.write_metrics(&plan, losses.as_deref(), &exploits, &timing, secs)?;
+            self.write_metrics(&plan, losses.as_deref(), &timing, secs)?;
             if self.state.steps >= self.state.next_archive || self.state.steps >= total {
                 records += self.archive_point()?;
             }
@@ -343,23 +341,13 @@ impl<'a> Population<'a> {
         })
     }
 
-    /// λ (eq. 9), the diversity gradient ∂f/∂B̂ at the monitor's running
-    /// BDs, and guidance's frozen copy of the best agent as it is before
-    /// this round's updates (taken only when someone is guided).
-    fn plan_round(&self) -> Result<RoundPlan, TrainError> {
-        let cfg = self.cfg;
+    /// The diversity ∂Div/∂B̂ at the monitor's running BDs, the method's
+    /// round inputs ([`PopulationMethod::begin_round`]), and guidance's
+    /// frozen copy of the best agent as it is before this round's updates
+    /// (taken only when someone is guided).
+    fn plan_round(&mut self) -> Result<RoundPlan, TrainError> {
         let n = self.ranks.n();
         let returns = self.monitor.returns();
-        let lam = match cfg.method {
-            Method::QsdPbt => lambdas(
-                cfg.lambda.lambda0.0,
-                cfg.lambda.t0.0,
-                self.state.steps as f64,
-                &returns,
-                cfg.lambda.adaptive,
-            ),
-            _ => vec![0.0; n],
-        };
         let bds = self.monitor.bds(self.setup.bd_names.len());
         let (div, grad) = if self.monitor.ready() && n >= 2 {
             let b = Matrix::from_rows(&bds).map_err(internal)?;
@@ -372,22 +360,36 @@ impl<'a> Population<'a> {
         } else {
             (None, None)
         };
-        let signals = (0..n)
-            .map(|j| match (&grad, cfg.method) {
-                (Some(g), Method::QsdPbt) if lam[j] > 0.0 => Some(DiversitySignal {
-                    lambda: lam[j],
-                    grad: g.row(j).to_vec(),
-                }),
-                _ => None,
-            })
-            .collect();
-        let coefs = cfg.guidance.coefficients(&returns);
+        self.method.begin_round(&Begin {
+            steps: self.state.steps,
+            iteration: self.state.iteration,
+            returns: &returns,
+            div_grad: grad.as_ref(),
+            agents: &self.agents,
+            ranks: self.ranks,
+        })?;
+        let (coefs, guide) = self.plan_guide(&returns)?;
+        Ok(RoundPlan { div, coefs, guide })
+    }
+
+    /// Guidance (`guidance:`, any method): per agent its coefficient, and
+    /// the best agent's frozen policy when someone is guided.
+    #[allow(clippy::type_complexity)]
+    fn plan_guide(
+        &self,
+        returns: &[f64],
+    ) -> Result<(Vec<f64>, Option<(usize, Box<dyn Actor>)>), TrainError> {
+        let cfg = self.cfg;
+        let n = self.ranks.n();
+        let coefs = cfg.guidance.coefficients(returns);
         let best = (0..n).max_by(|&a, &b| returns[a].total_cmp(&returns[b]).then(b.cmp(&a)));
         let guide = match best {
             Some(b) if coefs.iter().any(|&c| c > 0.0) => {
                 let shell = || {
-                    let rng = &mut rng_for(cfg.seed, &[6, self.ranks.comm.rank() as u64]);
-                    backbone::build(cfg, self.setup.dims.clone(), cfg.env.num_envs.0, rng)
+                    let rank = self.ranks.comm.rank() as u64;
+                    let rng = &mut rng_for(cfg.seed, &[stream::GUIDE_SHELL, rank]);
+                    let needs = self.method.needs();
+                    backbone::build(cfg, self.setup.dims.clone(), cfg.env.num_envs.0, needs, rng)
                 };
                 self.ranks
                     .guide(b, &coefs, &self.agents, shell)?
@@ -395,14 +397,7 @@ impl<'a> Population<'a> {
             }
             _ => None,
         };
-        Ok(RoundPlan {
-            lambdas: lam,
-            div,
-            signals,
-            coefs,
-            guide,
-            dvd: None,
-        })
+        Ok((coefs, guide))
     }
 
     /// Every agent plays its round (in parallel).
@@ -415,7 +410,7 @@ impl<'a> Population<'a> {
         let first = self.ranks.mine.start;
         let (n, steps) = (self.ranks.n(), self.agents[0].round_steps());
         let num_envs = self.cfg.env.num_envs.0;
-        let dvd_state = &self.dvd;
+        let method = self.method.as_ref();
         let agents = &mut self.agents;
         let envs = &mut self.envs;
         Ok(self.pool.install(|| {
@@ -425,30 +420,18 @@ impl<'a> Population<'a> {
                 .enumerate()
                 .map(|(i, (agent, envs))| {
                     let j = first + i;
-                    let guide = match &plan.guide {
-                        Some((b, src)) if *b != j && plan.coefs[j] > 0.0 => Some(Guide {
-                            coef: plan.coefs[j],
-                            actor: src.as_ref(),
-                        }),
-                        _ => None,
-                    };
-                    let round = Round {
-                        signal: plan.signals[j].as_ref(),
-                        guide,
-                        dvd: plan.dvd.as_ref().map(|d| DvdPush {
-                            probes: &d.probes,
-                            n: d.n,
-                            embeddings: &d.embeddings,
-                            agent: j,
-                            bandwidth: d.bandwidth,
-                            factor: dvd_state.as_ref().map_or(0.0, |s| s.settings.factor),
-                        }),
-                    };
-                    let picks = match dvd_state {
-                        Some(d) => d.picks(j, n, iter, steps, num_envs),
-                        None => Vec::new(),
-                    };
-                    let mut rng = rng_for(seed, &[2, j as u64, iter]);
+                    let mut terms = method.terms(j);
+                    if let Some((b, src)) = &plan.guide {
+                        if *b != j && plan.coefs[j] > 0.0 {
+                            terms.push(PolicyTerm::Imitate(Guide {
+                                coef: plan.coefs[j],
+                                actor: src.as_ref(),
+                            }));
+                        }
+                    }
+                    let round = Round::new(terms).map_err(ActorError::Env)?;
+                    let picks = method.picks(j, n, iter, steps, num_envs);
+                    let mut rng = rng_for(seed, &[stream::AGENT_ROUND, j as u64, iter]);
                     play(agent.as_mut(), envs, layout, &round, &picks, &mut rng)
                 })
                 .collect()
@@ -456,12 +439,14 @@ impl<'a> Population<'a> {
     }
 
     /// The agents' results in agent order: errors and non-finite losses stop
-    /// the run; every agent's episodes (all-gathered) go to the monitor, and
-    /// the losses to rank 0 (`None` elsewhere).
+    /// the run; every agent's episodes (all-gathered) go to the monitor, the
+    /// losses to rank 0 (`None` elsewhere), and every agent's picked
+    /// observations are returned (all-gathered, agent order).
+    #[allow(clippy::type_complexity)]
     fn take_results(
         &mut self,
         played: Vec<Result<Played, ActorError>>,
-    ) -> Result<(Option<Vec<Losses>>, Timing), TrainError> {
+    ) -> Result<(Option<Vec<Losses>>, Timing, Vec<Vec<f64>>), TrainError> {
         let mut losses = Vec::with_capacity(played.len());
         let mut rows = Vec::with_capacity(played.len());
         let first = self.ranks.mine.start;
@@ -490,31 +475,8 @@ impl<'a> Population<'a> {
             self.monitor.push(j, &row.episodes);
             timing.add(&row.timing);
         }
-        if let Some(d) = self.dvd.as_mut() {
-            let picked: Vec<Vec<f64>> = all.into_iter().map(|r| r.probes).collect();
-            d.set_probes(&picked);
-        }
-        Ok((self.ranks.gather_losses(&losses)?, timing))
-    }
-
-    /// PBT's truncation selection when it is due (`method: pbt`).
-    fn pbt_step(&mut self) -> Result<Vec<(usize, usize)>, TrainError> {
-        let s = &mut self.state;
-        if self.cfg.method != Method::Pbt || s.steps < s.next_exploit || !self.monitor.ready() {
-            return Ok(Vec::new());
-        }
-        while s.next_exploit <= s.steps {
-            s.next_exploit += self.cfg.pbt.interval.0 as u64;
-        }
-        let iteration = s.iteration;
-        pbt::exploit(
-            &mut self.agents,
-            self.ranks,
-            &mut self.monitor,
-            self.cfg,
-            iteration,
-        )
-        .map_err(internal)
+        let picked: Vec<Vec<f64>> = all.into_iter().map(|r| r.probes).collect();
+        Ok((self.ranks.gather_losses(&losses)?, timing, picked))
     }
 
     /// Rank 0's line of `metrics.jsonl` (with several ranks, `comm`: this
@@ -523,7 +485,6 @@ impl<'a> Population<'a> {
         &mut self,
         plan: &RoundPlan,
         losses: Option<&[Losses]>,
-        exploits: &[(usize, usize)],
         timing: &Timing,
         secs: f64,
     ) -> Result<(), TrainError> {
@@ -538,15 +499,15 @@ impl<'a> Population<'a> {
             "R": self.monitor.returns(),
             "bd": self.monitor.bds(self.setup.bd_names.len()),
             "div": plan.div,
-            "lambda": plan.lambdas,
+            "lambda": vec![0.0; n as usize],
             "losses": losses,
-            "exploit": exploits,
+            "exploit": Vec::<(usize, usize)>::new(),
             "seconds": {"round": secs, "env": timing.env, "inference": timing.inference,
                         "encoder": timing.encoder, "learn": timing.learn},
             "env_steps_per_s": (self.per_round * n) as f64 / secs.max(1e-9),
         });
-        if self.dvd.is_some() {
-            line["dvd"] = serde_json::json!({"log_det": plan.dvd.as_ref().map(|d| d.log_det)});
+        if let Some(fields) = line.as_object_mut() {
+            self.method.report(fields);
         }
         if self.ranks.split.ranks() > 1 {
             line["comm"] = serde_json::json!({"bytes": comm.0, "seconds": comm.1});
@@ -606,16 +567,9 @@ impl<'a> Population<'a> {
             })
             .collect();
         let mut tensors: Vec<_> = all.tensors.into_iter().collect();
-        if let Some(t) = self
-            .dvd
-            .as_ref()
-            .map(|d| d.probes_tensor())
-            .transpose()
-            .map_err(internal)?
-            .flatten()
-        {
-            tensors.push((dvd::PROBES_TENSOR.to_string(), t));
-        }
+        let saved = self.method.save()?;
+        tensors.extend(saved.tensors);
+        self.state.method = saved.scalars;
         // The experience (TD3's replay buffers): rank 0's own agents write
         // theirs; the other ranks' came in the gather. In agent order.
         let mut experience = rundir::save_experience(
@@ -647,8 +601,8 @@ impl<'a> Population<'a> {
                 .enumerate()
                 .map(|(i, (actor, env))| {
                     let j = first + i;
-                    let mut rng = rng_for(cfg.seed, &[3, j as u64, step]);
-                    let seed = splitmix(cfg.seed ^ 0xE7A1 ^ (j as u64) << 32 ^ step);
+                    let mut rng = rng_for(cfg.seed, &[stream::EVALUATION, j as u64, step]);
+                    let seed = env_seed::evaluation(cfg.seed, j, step);
                     evaluate_agent(
                         *actor,
                         env.as_mut(),
@@ -671,10 +625,10 @@ impl<'a> Population<'a> {
         let n = rets.len() as f64;
         let mean_r = rets.iter().sum::<f64>() / n;
         let best_r = rets.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let mean_l = plan.lambdas.iter().sum::<f64>() / n;
         format!(
-            "{rate:.0} env steps/s  R mean {mean_r:.2} best {best_r:.2}  Div {}  λ {mean_l:.3}",
-            plan.div.map_or("-".into(), |d| format!("{d:.3}"))
+            "{rate:.0} env steps/s  R mean {mean_r:.2} best {best_r:.2}  Div {}  {}",
+            plan.div.map_or("-".into(), |d| format!("{d:.3}")),
+            self.method.progress()
         )
     }
 }

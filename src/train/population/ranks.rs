@@ -137,7 +137,7 @@ impl<'c> Ranks<'c> {
         b: usize,
         coefs: &[f64],
         local: &[Box<dyn Backbone>],
-        shell: impl FnOnce() -> crate::train::nets::Result<Box<dyn Backbone>>,
+        shell: impl FnOnce() -> crate::train::nn::Result<Box<dyn Backbone>>,
     ) -> Result<Option<Box<dyn Actor>>, TrainError> {
         let err = |e: String| TrainError::Internal(format!("guidance: {e}"));
         let owner = self.split.owner(b);

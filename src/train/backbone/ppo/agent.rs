@@ -8,10 +8,11 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
-use crate::train::backbone::{ActSpace, Actor, Dims, DiversitySignal, DvdPush};
+use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush};
 use crate::train::config::{BdEstimatorConfig, PpoConfig};
-use crate::train::nets::{normal, Adam, NatureCnn, Net, NetKind, Result, NATURE_FEATURES};
-use crate::train::schedule::gae;
+use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
+use crate::train::nn::{normal, Adam, Result};
+use super::returns::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
@@ -29,7 +30,7 @@ pub struct Agent {
     pub opt: Adam,
     /// Perturbed by PBT.
     pub entropy_coef: f64,
-    pub dims: Dims,
+    pub dims: AgentShape,
 }
 
 /// What one PPO update reads besides the rollout.
@@ -131,7 +132,7 @@ fn tensor(data: Vec<f32>, rows: usize, cols: usize) -> Result<Tensor> {
 const LN_2PI: f64 = 1.837_877_066_409_345_5;
 
 impl Agent {
-    pub fn new(dims: Dims, ppo: &PpoConfig, rng: &mut ChaCha8Rng) -> Result<Agent> {
+    pub fn new(dims: AgentShape, ppo: &PpoConfig, rng: &mut ChaCha8Rng) -> Result<Agent> {
         let width = dims.space.width();
         // On the CNN, the policy and value heads are linear on its 512
         // features (Mnih et al. 2015); the BD estimator's head is the MLP on
@@ -190,7 +191,7 @@ impl Agent {
         let copy = Agent::new(
             self.dims.clone(),
             ppo,
-            &mut crate::train::nets::rng_for(0, &[]),
+            &mut crate::train::nn::rng_for(0, &[]),
         )?;
         for ((_, to), (_, from)) in copy.named_vars().iter().zip(self.named_vars()) {
             to.set(&from.as_tensor().copy()?)?;
@@ -342,7 +343,7 @@ impl Agent {
     /// DvD's surrogate `−factor · <g, e(θ)>` on its probe states
     /// (`probes`, the push's states as a tensor), g = ∂ log det K / ∂e at
     /// the current embedding e; its gradient is −factor · ∂ log det K / ∂θ.
-    fn dvd_loss(&self, probes: &Tensor, push: &DvdPush) -> Result<Tensor> {
+    fn dvd_loss(&self, probes: &Tensor, push: &EmbeddingPush) -> Result<Tensor> {
         let e = self.embedding(probes)?;
         let own = to_f64(&e.flatten_all()?)?;
         let g: Vec<f32> = push.grad_at(&own)?.into_iter().map(|x| x as f32).collect();
@@ -469,7 +470,7 @@ impl Agent {
         params: &PpoParams,
         push: Option<&DiversitySignal>,
         guide: Option<&Guide>,
-        dvd: Option<&DvdPush>,
+        dvd: Option<&EmbeddingPush>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
         let ppo = &params.ppo;

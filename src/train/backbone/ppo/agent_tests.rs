@@ -3,7 +3,7 @@
 
 mod unit {
     use super::super::*;
-    use crate::train::nets::{rng_for, Activation};
+    use crate::train::nn::{rng_for, Activation};
 
     /// The update's settings: `ppo`, the default BD estimator, D normalized.
     fn params(ppo: &PpoConfig) -> PpoParams {
@@ -14,8 +14,8 @@ mod unit {
         }
     }
 
-    fn dims() -> Dims {
-        Dims {
+    fn dims() -> AgentShape {
+        AgentShape {
             obs: 2,
             feats: 1,
             bds: 1,
@@ -129,7 +129,7 @@ mod unit {
             };
             let mut rng = rng_for(8, &[]);
             let obs_w = 4 * 84 * 84;
-            let d = Dims {
+            let d = AgentShape {
                 obs: obs_w,
                 feats: 2,
                 bds: 1,
@@ -350,7 +350,7 @@ mod unit {
 
 mod bench {
     use super::super::*;
-    use crate::train::nets::{rng_for, Activation};
+    use crate::train::nn::{rng_for, Activation};
 
     /// `cargo test --release --lib update_timing -- --ignored --nocapture`
     #[test]
@@ -358,7 +358,7 @@ mod bench {
     fn update_timing() {
         let ppo = PpoConfig::default();
         let mut rng = rng_for(1, &[]);
-        let dims = Dims {
+        let dims = AgentShape {
             obs: 4,
             feats: 4,
             bds: 2,

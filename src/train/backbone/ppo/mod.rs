@@ -2,13 +2,16 @@
 //! ([`agent::Agent`]), its rollout, and the update when the rollout is full.
 
 pub mod agent;
+pub mod config;
+pub mod nets;
+pub mod returns;
 
 use super::{Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::env::Action;
 use crate::train::config::{RewardShaping, TrainConfig};
 use crate::train::experience::Step;
-use crate::train::nets::Result;
-use crate::train::schedule::shape_log;
+use crate::train::nn::Result;
+use returns::shape_log;
 use agent::{Agent, Guide, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
@@ -25,7 +28,7 @@ pub struct Ppo {
 impl Ppo {
     pub fn new(cfg: &TrainConfig, dims: Dims, envs: usize, rng: &mut ChaCha8Rng) -> Result<Ppo> {
         Ok(Ppo {
-            agent: Agent::new(dims, &cfg.ppo, rng)?,
+            agent: Agent::new(nets::AgentShape::new(dims, cfg), &cfg.ppo, rng)?,
             params: PpoParams {
                 ppo: cfg.ppo.clone(),
                 bd: cfg.bd_estimator.clone(),
@@ -106,7 +109,7 @@ impl Backbone for Ppo {
         // last step (where an episode ended there, its value is not used).
         ro.last_obs.clone_from(&step.next_obs);
         ro.last_feats.clone_from(&step.next_feats);
-        let guide = match &round.guide {
+        let guide = match round.imitation() {
             Some(g) => Some(Guide {
                 coef: g.coef,
                 targets: g.actor.guide_targets(&ro.obs, ro.envs * ro.steps)?,
@@ -116,9 +119,9 @@ impl Backbone for Ppo {
         let losses = self.agent.update(
             &ro,
             &self.params,
-            round.signal,
+            round.bd_gradient(),
             guide.as_ref(),
-            round.dvd.as_ref(),
+            round.embedding(),
             rng,
         )?;
         Ok(Some(losses.named()))

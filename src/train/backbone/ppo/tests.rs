@@ -6,7 +6,7 @@ use super::*;
 use crate::compile::Encoder;
 use crate::env::{make, EnvOptions};
 use crate::train::experience::{Envs, Timing};
-use crate::train::nets::rng_for;
+use crate::train::nn::rng_for;
 use crate::train::rows::RowLayout;
 use std::path::PathBuf;
 
@@ -27,7 +27,6 @@ fn setup(id: &str, spec: &str, max_steps: usize, bootstrap: bool) -> (Ppo, Envs,
     let program = crate::lang::check_source(&src).program.expect("valid");
     let encoder = Encoder::new(program.clone(), max_steps);
     let dims = Dims::for_run(
-        &loaded.config,
         env.as_ref(),
         &encoder,
         program.entry_names().len(),

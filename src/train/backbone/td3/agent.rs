@@ -10,7 +10,7 @@ use super::config::Td3Config;
 use super::nets::{Shape, Td3Nets};
 use super::replay::{ReplayBuffer, Transition, Widths};
 use super::update::{Guide, Learner, Losses, Signal};
-use crate::train::nets::{normal, rng_for, unit_f32, Result};
+use crate::train::nn::{normal, rng_for, unit_f32, Result};
 use candle_core::{DType, Device, Tensor};
 
 /// Stream labels for [`rng_for`].

@@ -9,8 +9,10 @@ use super::replay::Transition;
 use super::update::{DvdTerm, Signal};
 use crate::env::Action;
 use crate::train::backbone::{ActSpace, Actor, Backbone, Dims, Losses, OptimizerState, Round};
+#[cfg(test)]
+use crate::train::backbone::PolicyTerm;
 use crate::train::experience::Step;
-use crate::train::nets::Result;
+use crate::train::nn::Result;
 use candle_core::{DType, Device, Tensor};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
@@ -73,7 +75,7 @@ impl Td3Policy {
         let copy = Td3Nets::new(
             &nets.shape,
             nets.dtype,
-            &mut crate::train::nets::rng_for(0, &[]),
+            &mut crate::train::nn::rng_for(0, &[]),
         )?;
         copy.load(&nets.named_tensors().into_iter().collect())?;
         Ok(Td3Policy { nets: copy })
@@ -185,7 +187,7 @@ impl Backbone for Td3 {
             })
             .collect();
         let zeros = vec![0.0; sh.bd];
-        let signal = match round.signal {
+        let signal = match round.bd_gradient() {
             Some(s) => Signal {
                 weights: &s.grad,
                 lambda: s.lambda,
@@ -195,16 +197,16 @@ impl Backbone for Td3 {
                 lambda: 0.0,
             },
         };
-        let teach = |obs: &[f32], n: usize| match &round.guide {
+        let teach = |obs: &[f32], n: usize| match round.imitation() {
             Some(g) => g.actor.guide_targets(obs, n),
             None => Ok(vec![]),
         };
-        let teacher = round.guide.as_ref().map(|g| Teacher {
+        let teacher = round.imitation().map(|g| Teacher {
             coef: g.coef,
             actions: &teach,
         });
         let dtype = self.agent.learner.nets.dtype;
-        self.agent.learner.dvd = match &round.dvd {
+        self.agent.learner.dvd = match round.embedding() {
             Some(p) => Some(DvdTerm::new(p, o, dtype)?),
             None => None,
         };
@@ -323,8 +325,7 @@ fn replay_path(prefix: &std::path::Path) -> std::path::PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::config::Activation;
-    use crate::train::nets::{rng_for, NetKind};
+    use crate::train::nn::rng_for;
 
     fn td3(seed: u64) -> Td3 {
         td3_with(seed, 1.0)
@@ -339,11 +340,6 @@ mod tests {
                 low: vec![-1.0; 2],
                 high: vec![1.0; 2],
             },
-            hidden: vec![8],
-            act: Activation::Relu,
-            bd_hidden: vec![8],
-            bd_act: Activation::Relu,
-            kind: NetKind::Mlp,
         };
         let cfg = Td3Config {
             hidden: vec![8],
@@ -378,11 +374,7 @@ mod tests {
             lambda: 0.3,
             grad: vec![1.0, -1.0],
         };
-        let round = Round {
-            signal: Some(&sig),
-            guide: None,
-            dvd: None,
-        };
+        let round = Round::new(vec![PolicyTerm::BdGradient(&sig)]).unwrap();
         let l = t.observe(&s, &round, &mut rng_for(0, &[])).unwrap();
         assert!(l.as_ref().is_none_or(|l| l.all_finite()), "{l:?}");
     }

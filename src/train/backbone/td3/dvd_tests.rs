@@ -3,10 +3,11 @@
 //! actor's current parameters, checked against central finite differences
 //! of log det K through the actor.
 
+use crate::train::population::methods::dvd::LogDetKernel;
 use super::nets::{Shape, Td3Nets};
 use super::update::{DvdTerm, Hyper, Learner, Signal};
 use crate::diversity::kernel::{bandwidth, log_det_and_grad};
-use crate::train::nets::rng_for;
+use crate::train::nn::rng_for;
 use candle_core::{DType, Device, Tensor};
 
 fn shape() -> Shape {
@@ -82,9 +83,11 @@ fn the_dvd_term_adds_minus_factor_times_the_log_det_gradient() {
     };
     let term = || DvdTerm {
         probes: p.clone(),
-        embeddings: e.clone(),
+        objective: std::sync::Arc::new(LogDetKernel {
+            embeddings: e.clone(),
+            bandwidth: h,
+        }),
         agent: 0,
-        bandwidth: h,
         factor,
     };
     let step = 1e-6;

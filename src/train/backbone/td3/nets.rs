@@ -14,7 +14,7 @@
 //! seedable.
 
 use crate::train::config::Activation;
-use crate::train::nets::{Mlp, Result};
+use crate::train::nn::{Mlp, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use rand::rngs::ChaCha8Rng;
@@ -196,7 +196,7 @@ impl Td3Nets {
                 continue;
             }
             let target = &data[&format!("{TARGET}.{name}")];
-            crate::train::fused::step::polyak(target, online.as_tensor(), tau)?;
+            crate::train::nn::fused::step::polyak(target, online.as_tensor(), tau)?;
         }
         Ok(())
     }

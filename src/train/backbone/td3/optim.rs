@@ -1,9 +1,9 @@
-//! The trainer's Adam ([`crate::train::nets::Adam`], whose moments are
+//! The trainer's Adam ([`crate::train::nn::Adam`], whose moments are
 //! saved so a resume is exact) over parameters chosen by name, with its
 //! state exported and restored by parameter name: a checkpoint or a PBT
 //! copy never depends on the order parameters were listed in.
 
-use crate::train::nets::{Adam, Result};
+use crate::train::nn::{Adam, Result};
 use candle_core::{Tensor, Var};
 use std::collections::HashMap;
 

@@ -11,7 +11,7 @@ use super::config::Td3Config;
 use super::nets::Shape;
 use super::replay::Transition;
 use super::update::Signal;
-use crate::train::nets::{rng_for, unit_f32};
+use crate::train::nn::{rng_for, unit_f32};
 
 const T: usize = 20;
 

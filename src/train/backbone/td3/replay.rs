@@ -295,7 +295,7 @@ fn gather(col: &[f32], width: usize, idx: &[usize]) -> Result<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::nets::rng_for;
+    use crate::train::nn::rng_for;
 
     const W: Widths = Widths {
         obs: 2,

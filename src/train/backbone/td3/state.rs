@@ -6,7 +6,7 @@
 
 use super::agent::Td3Agent;
 use super::optim::{AdamState, NamedAdam};
-use crate::train::nets::Result;
+use crate::train::nn::Result;
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
 
@@ -109,7 +109,7 @@ mod tests {
     use crate::train::backbone::td3::nets::Shape;
     use crate::train::backbone::td3::replay::Transition;
     use crate::train::backbone::td3::update::Signal;
-    use crate::train::nets::{load_tensors, save_tensors};
+    use crate::train::nn::{load_tensors, save_tensors};
 
     fn agent(seed: u64) -> Td3Agent {
         let shape = Shape {

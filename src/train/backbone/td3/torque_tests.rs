@@ -289,7 +289,7 @@ fn torque_push_sweep() {
 fn slopes(agent: &Td3Agent, first: usize) -> String {
     use super::nets::{q, q_bd};
     use candle_core::{Var, D};
-    let mut rng = crate::train::nets::rng_for(5, &[]);
+    let mut rng = crate::train::nn::rng_for(5, &[]);
     let b = agent.buffer.sample(2000, &mut rng).unwrap();
     let n = &agent.learner.nets;
     let pre = n.actor.forward(&b.obs).unwrap();

@@ -35,7 +35,7 @@
 use super::nets::{forward_frozen, q, q_bd, Td3Nets, NETS};
 use super::optim::NamedAdam;
 use super::replay::Batch;
-use crate::train::nets::{normal, Result};
+use crate::train::nn::{normal, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
 
@@ -109,27 +109,29 @@ pub struct Learner {
     pub dvd: Option<DvdTerm>,
 }
 
-/// DvD's push, owned for one step's updates: the probe observations
-/// `[P, obs]`, every agent's embedding as the round began, this agent's
-/// row, the bandwidth and the factor ([`crate::train::backbone::DvdPush`]).
-/// The actor loss adds `−factor · <g, μ(probes)>` with g = ∂ log det K / ∂e
-/// at the actor's current actions.
+/// The embedding push, owned for one step's updates: the probe
+/// observations `[P, obs]`, the objective, this agent's row and the factor
+/// ([`crate::train::backbone::EmbeddingPush`]). The actor loss adds
+/// `−factor · <g, μ(probes)>` with g = ∂J / ∂e at the actor's current
+/// actions (DvD: J = log det K).
 pub struct DvdTerm {
     pub probes: Tensor,
-    pub embeddings: Vec<Vec<f64>>,
+    pub objective: std::sync::Arc<dyn crate::train::backbone::EmbeddingObjective>,
     pub agent: usize,
-    pub bandwidth: f64,
     pub factor: f64,
 }
 
 impl DvdTerm {
-    pub fn new(p: &crate::train::backbone::DvdPush, obs: usize, dtype: DType) -> Result<DvdTerm> {
+    pub fn new(
+        p: &crate::train::backbone::EmbeddingPush,
+        obs: usize,
+        dtype: DType,
+    ) -> Result<DvdTerm> {
         let probes = Tensor::from_vec(p.probes.to_vec(), (p.n, obs), &Device::Cpu)?;
         Ok(DvdTerm {
             probes: probes.to_dtype(dtype)?,
-            embeddings: p.embeddings.to_vec(),
+            objective: p.objective.clone(),
             agent: p.agent,
-            bandwidth: p.bandwidth,
             factor: p.factor,
         })
     }
@@ -137,13 +139,7 @@ impl DvdTerm {
     /// `−factor · <g, e>` for the actor's actions `e` on the probes.
     fn loss(&self, e: &Tensor) -> Result<Tensor> {
         let own: Vec<f64> = e.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
-        let g =
-            crate::diversity::kernel::grad_of(&self.embeddings, self.agent, &own, self.bandwidth)
-                .ok_or_else(|| {
-                candle_core::Error::Msg(
-                    "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
-                )
-            })?;
+        let g = self.objective.grad_at(self.agent, &own)?;
         let g = Tensor::from_vec(g, e.shape(), &Device::Cpu)?.to_dtype(e.dtype())?;
         (e * g)?.sum_all()? * (-self.factor)
     }

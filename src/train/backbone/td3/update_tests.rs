@@ -3,7 +3,7 @@
 use super::nets::{q, q_bd, Shape, Td3Nets};
 use super::replay::Batch;
 use super::update::{Guide, Hyper, Learner, Signal};
-use crate::train::nets::rng_for;
+use crate::train::nn::rng_for;
 use candle_core::{DType, Device, Tensor};
 
 fn t(data: &[f64], dims: (usize, usize), dtype: DType) -> Tensor {

@@ -2,7 +2,7 @@
 //! and weight update, and Polyak averaging of a target network.
 //!
 //! [`adam`] performs exactly the f32 (or f64) operations, in the same
-//! order, that [`crate::train::nets::Adam`] performed as a chain of candle
+//! order, that [`crate::train::nn::Adam`] performed as a chain of candle
 //! ops (each scalar cast from f64 the way candle's `affine` casts it), so
 //! the floats are bit-identical: `tests/train_reference.rs` pins PPO's
 //! archives made before this kernel existed.

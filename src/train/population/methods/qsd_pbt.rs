@@ -1,4 +1,76 @@
-//! The per-agent diversity weight λ_j (paper eq. 9) and GAE.
+//! QSD-PBT (paper section 3, Algorithm 1): each round, agent j's policy
+//! loss gains λ_j · ⟨∂f/∂B̂_j, B̂_θ⟩ through its BD estimator (V_B's
+//! diversity advantage under PPO, Q_B's eq. 8 under TD3), with λ_j from
+//! eq. 9 and ∂f/∂B̂ at the monitor's running BDs.
+
+use super::{Begin, PopulationMethod};
+use crate::train::backbone::{DiversitySignal, Needs, PolicyTerm};
+use crate::train::config::LambdaConfig;
+use crate::train::TrainError;
+
+/// λ (`lambda:`) and this round's per-agent weights and signals.
+pub struct QsdPbt {
+    settings: LambdaConfig,
+    lambdas: Vec<f64>,
+    /// `None` for an agent with λ_j = 0 or before there is a gradient.
+    signals: Vec<Option<DiversitySignal>>,
+}
+
+impl QsdPbt {
+    pub fn new(settings: LambdaConfig) -> QsdPbt {
+        QsdPbt {
+            settings,
+            lambdas: Vec::new(),
+            signals: Vec::new(),
+        }
+    }
+}
+
+impl PopulationMethod for QsdPbt {
+    fn needs(&self) -> Needs {
+        Needs { bd_estimator: true }
+    }
+
+    fn begin_round(&mut self, round: &Begin) -> Result<(), TrainError> {
+        let s = &self.settings;
+        self.lambdas = lambdas(
+            s.lambda0.0,
+            s.t0.0,
+            round.steps as f64,
+            round.returns,
+            s.adaptive,
+        );
+        self.signals = self
+            .lambdas
+            .iter()
+            .enumerate()
+            .map(|(j, &lambda)| match round.div_grad {
+                Some(g) if lambda > 0.0 => Some(DiversitySignal {
+                    lambda,
+                    grad: g.row(j).to_vec(),
+                }),
+                _ => None,
+            })
+            .collect();
+        Ok(())
+    }
+
+    fn terms(&self, j: usize) -> Vec<PolicyTerm<'_>> {
+        self.signals[j]
+            .iter()
+            .map(PolicyTerm::BdGradient)
+            .collect()
+    }
+
+    fn report(&self, line: &mut serde_json::Map<String, serde_json::Value>) {
+        line.insert("lambda".into(), serde_json::json!(self.lambdas));
+    }
+
+    fn progress(&self) -> String {
+        let mean = self.lambdas.iter().sum::<f64>() / self.lambdas.len().max(1) as f64;
+        format!("λ {mean:.3}")
+    }
+}
 
 /// λ_j for every agent at agent step `t` (paper eq. 9):
 /// `λ_j = λ0 · exp(−(t/t0) · max_k R_k / R_j)` when `adaptive`, else
@@ -38,44 +110,6 @@ pub fn lambdas(lambda0: f64, t0: f64, t: f64, returns: &[f64], adaptive: bool) -
             lambda0 * (-decay * ratio).exp()
         })
         .collect()
-}
-
-/// Generalized advantage estimation over one env's rollout.
-///
-/// `rewards[t]`, `values[t]` = V(s_t), `ends[t]` = the episode ended at step t
-/// (so V(s_{t+1}) is not used there), `last_value` = V(s_T) for bootstrapping
-/// the unfinished tail. Returns (advantages, returns = advantages + values).
-pub fn gae(
-    rewards: &[f64],
-    values: &[f64],
-    ends: &[bool],
-    last_value: f64,
-    gamma: f64,
-    lambda: f64,
-) -> (Vec<f64>, Vec<f64>) {
-    let n = rewards.len();
-    let mut adv = vec![0.0; n];
-    let mut next_adv = 0.0;
-    let mut next_value = last_value;
-    for t in (0..n).rev() {
-        let live = if ends[t] { 0.0 } else { 1.0 };
-        let delta = rewards[t] + gamma * next_value * live - values[t];
-        next_adv = delta + gamma * lambda * live * next_adv;
-        adv[t] = next_adv;
-        next_value = values[t];
-    }
-    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
-    (adv, ret)
-}
-
-/// Table 10's reward shaping: `log(|r| + 1) · (2·1[r ≥ 0] − 1[r < 0])`.
-pub fn shape_log(r: f64) -> f64 {
-    let m = (r.abs() + 1.0).ln();
-    if r >= 0.0 {
-        2.0 * m
-    } else {
-        -m
-    }
 }
 
 #[cfg(test)]
@@ -119,42 +153,5 @@ mod tests {
         let l = lambdas(1.0, 1.0, 0.5, &[0.0, 3.0], true);
         assert_eq!(l[0], 0.0);
         assert!(l.iter().all(|x| x.is_finite()));
-    }
-
-    #[test]
-    fn gae_hand_computed() {
-        // Three steps, the episode ends at step 1, the tail bootstraps from 0.5.
-        let r = [1.0, 2.0, 3.0];
-        let v = [0.1, 0.2, 0.3];
-        let ends = [false, true, false];
-        let (g, l) = (0.9, 0.8);
-        let (adv, ret) = gae(&r, &v, &ends, 0.5, g, l);
-        let d2 = 3.0 + 0.9 * 0.5 - 0.3; // 3.15
-        let d1 = 2.0 - 0.2; // 1.8 (terminal)
-        let d0 = 1.0 + 0.9 * 0.2 - 0.1; // 1.08
-        let a2 = d2;
-        let a1 = d1;
-        let a0 = d0 + g * l * a1; // 1.08 + 0.72 * 1.8 = 2.376
-        for (x, y) in adv.iter().zip([a0, a1, a2]) {
-            assert!((x - y).abs() < 1e-12, "{adv:?}");
-        }
-        assert!((ret[0] - (a0 + 0.1)).abs() < 1e-12);
-        assert!((a0 - 2.376).abs() < 1e-12);
-    }
-
-    #[test]
-    fn gae_bd_targets_are_final_bd_with_lambda_one() {
-        // γ = 1, λ = 1, BD as terminal reward: the return is the final BD.
-        let r = [0.0, 0.0, 0.7];
-        let v = [0.3, 0.1, 0.9];
-        let (_, ret) = gae(&r, &v, &[false, false, true], 123.0, 1.0, 1.0);
-        assert!(ret.iter().all(|x| (x - 0.7).abs() < 1e-12));
-    }
-
-    #[test]
-    fn log_shaping() {
-        assert_eq!(shape_log(0.0), 0.0);
-        assert!((shape_log(1.0) - 2.0 * 2f64.ln()).abs() < 1e-12);
-        assert!((shape_log(-1.0) + 2f64.ln()).abs() < 1e-12);
     }
 }

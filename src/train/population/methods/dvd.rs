@@ -5,7 +5,8 @@
 //! the diversity is log det K of the squared-exponential kernel matrix
 //! over the N embeddings (`diversity::kernel`). The round hands every
 //! backbone the probes, all N embeddings and the bandwidth
-//! (`backbone::DvdPush`); at each policy step the backbone computes
+//! (`backbone::EmbeddingPush` with [`LogDetKernel`] as its objective); at
+//! each policy step the backbone computes
 //! ∂ log det K / ∂e_j in f64 at its current embedding (the others' as the
 //! round began) and adds `−factor · <∂ log det K / ∂e_j, e_j(θ)>` to its
 //! policy loss, so agent j's gradient is exactly
@@ -22,50 +23,137 @@
 //! distance apart have k = e^{−1/2}, whatever the scale of the actions) and
 //! a small jitter on the diagonal.
 
-use super::ranks::Ranks;
-use crate::diversity::kernel::{bandwidth, log_det_and_grad};
-use crate::train::backbone::Backbone;
-use crate::train::config::Dvd;
-use crate::train::nets::Result as NetResult;
+use super::{After, Begin, PopulationMethod, Saved};
+use crate::diversity::kernel::{bandwidth, grad_of, log_det_and_grad};
+use crate::seeded::{rng_for, stream};
+use crate::train::backbone::{Backbone, EmbeddingObjective, EmbeddingPush, PolicyTerm};
+use crate::train::config::Dvd as DvdSettings;
+use crate::train::nn::Result as NetResult;
+use crate::train::population::ranks::Ranks;
 use crate::train::TrainError;
 use candle_core::{Device, Tensor};
 use rand::Rng;
-
-/// RNG stream label of the probe picks (`seeded::rng_for`).
-const PICK_STREAM: u64 = 12;
+use std::collections::HashMap;
+use std::sync::Arc;
 
 /// The name of the probe batch in the resume state's tensors.
 pub const PROBES_TENSOR: &str = "dvd.probes";
 
-/// The DvD state a run carries from round to round: its settings and the
-/// probe states for the next round.
-pub struct DvdState {
-    pub settings: Dvd,
+/// `method: dvd`: its settings, the probe states for the next round and
+/// this round's push.
+pub struct Dvd {
+    settings: DvdSettings,
     seed: u64,
     /// Observation width.
     width: usize,
     /// Probe observations, row-major (empty before the first round).
     probes: Vec<f32>,
+    /// `None` before the first probes, or when the kernel has no scale.
+    round: Option<DvdRound>,
 }
 
-/// One round's DvD inputs: the probes, every agent's embedding on them
-/// (`Backbone::embed`'s layout, agent order), the kernel's bandwidth and
-/// log det K at those embeddings.
-pub struct DvdRound {
-    pub probes: Vec<f32>,
-    pub n: usize,
+/// One round's DvD inputs: the probes, the kernel over every agent's
+/// embedding on them and log det K at those embeddings.
+struct DvdRound {
+    probes: Vec<f32>,
+    n: usize,
+    objective: Arc<LogDetKernel>,
+    log_det: f64,
+}
+
+/// DvD's objective: log det K of the squared-exponential kernel
+/// k(x, y) = exp(−‖x − y‖² / h) over the agents' embeddings as the round
+/// began (`Backbone::embed`'s layout, agent order), one agent's taken at
+/// its current policy.
+pub struct LogDetKernel {
     pub embeddings: Vec<Vec<f64>>,
+    /// h, fixed for the round.
     pub bandwidth: f64,
-    pub log_det: f64,
 }
 
-impl DvdState {
-    pub fn new(settings: Dvd, seed: u64, width: usize) -> DvdState {
-        DvdState {
+impl EmbeddingObjective for LogDetKernel {
+    fn grad_at(&self, agent: usize, own: &[f64]) -> NetResult<Vec<f64>> {
+        grad_of(&self.embeddings, agent, own, self.bandwidth).ok_or_else(|| {
+            candle_core::Error::Msg(
+                "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
+            )
+        })
+    }
+}
+
+impl PopulationMethod for Dvd {
+    fn begin_round(&mut self, round: &Begin) -> Result<(), TrainError> {
+        self.round = self.next_round(round.agents, round.ranks)?;
+        Ok(())
+    }
+
+    fn terms(&self, j: usize) -> Vec<PolicyTerm<'_>> {
+        let Some(r) = &self.round else {
+            return Vec::new();
+        };
+        vec![PolicyTerm::Embedding(EmbeddingPush {
+            probes: &r.probes,
+            n: r.n,
+            agent: j,
+            factor: self.settings.factor,
+            objective: r.objective.clone(),
+        })]
+    }
+
+    fn picks(&self, j: usize, n: usize, iteration: u64, steps: usize, envs: usize) -> Vec<usize> {
+        self.picks_of(j, n, iteration, steps, envs)
+    }
+
+    fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
+        self.set_probes(&round.picked);
+        Ok(())
+    }
+
+    fn report(&self, line: &mut serde_json::Map<String, serde_json::Value>) {
+        let log_det = self.round.as_ref().map(|r| r.log_det);
+        line.insert("dvd".into(), serde_json::json!({ "log_det": log_det }));
+    }
+
+    fn progress(&self) -> String {
+        match &self.round {
+            Some(r) => format!("log det K {:.3}", r.log_det),
+            None => String::new(),
+        }
+    }
+
+    fn save(&self) -> Result<Saved, TrainError> {
+        let probes = self
+            .probes_tensor()
+            .map_err(|e| TrainError::Internal(e.to_string()))?;
+        Ok(Saved {
+            scalars: serde_json::Map::new(),
+            tensors: probes
+                .into_iter()
+                .map(|t| (PROBES_TENSOR.to_string(), t))
+                .collect(),
+        })
+    }
+
+    fn restore(
+        &mut self,
+        _scalars: &serde_json::Map<String, serde_json::Value>,
+        tensors: &HashMap<String, Tensor>,
+    ) -> Result<(), String> {
+        match tensors.get(PROBES_TENSOR) {
+            Some(t) => self.load_probes(t),
+            None => Ok(()),
+        }
+    }
+}
+
+impl Dvd {
+    pub fn new(settings: DvdSettings, seed: u64, width: usize) -> Dvd {
+        Dvd {
             settings,
             seed,
             width,
             probes: Vec::new(),
+            round: None,
         }
     }
 
@@ -80,17 +168,10 @@ impl DvdState {
     /// own stream, sorted. The agents' picks together (in agent order, cut
     /// to `probe_states`) are the batch, so every agent's recent experience
     /// is in it.
-    pub fn picks(
-        &self,
-        j: usize,
-        n: usize,
-        iteration: u64,
-        steps: usize,
-        envs: usize,
-    ) -> Vec<usize> {
+    fn picks_of(&self, j: usize, n: usize, iteration: u64, steps: usize, envs: usize) -> Vec<usize> {
         let total = (steps * envs) as u64;
         let m = self.settings.probe_states.div_ceil(n.max(1));
-        let mut rng = crate::seeded::rng_for(self.seed, &[PICK_STREAM, j as u64, iteration]);
+        let mut rng = rng_for(self.seed, &[stream::DVD_PICKS, j as u64, iteration]);
         let mut picks: Vec<usize> = (0..m).map(|_| (rng.next_u64() % total) as usize).collect();
         picks.sort_unstable();
         picks
@@ -99,7 +180,7 @@ impl DvdState {
     /// The next probe batch from every agent's picked observations (all
     /// N, in agent order, as the round's all-gather brings them:
     /// `Ranks::all_gather_round`; f64 as exchanged, exact for f32).
-    pub fn set_probes(&mut self, gathered: &[Vec<f64>]) {
+    fn set_probes(&mut self, gathered: &[Vec<f64>]) {
         let cap = self.settings.probe_states * self.width;
         self.probes = gathered
             .iter()
@@ -110,7 +191,7 @@ impl DvdState {
     }
 
     /// The probe batch as a resume-state tensor (`None` when empty).
-    pub fn probes_tensor(&self) -> NetResult<Option<Tensor>> {
+    fn probes_tensor(&self) -> NetResult<Option<Tensor>> {
         if self.probes.is_empty() {
             return Ok(None);
         }
@@ -118,7 +199,7 @@ impl DvdState {
     }
 
     /// Restores the probe batch from a resume state's tensor.
-    pub fn load_probes(&mut self, t: &Tensor) -> Result<(), String> {
+    fn load_probes(&mut self, t: &Tensor) -> Result<(), String> {
         let dims = t.dims().to_vec();
         if dims.len() != 2 || dims[1] != self.width {
             return Err(format!(
@@ -135,7 +216,7 @@ impl DvdState {
 
     /// Every agent's embedding on the probe batch, on every rank: this
     /// rank's agents embed, then one all-gather (`Ranks::all_gather`).
-    pub fn embeddings(
+    fn embeddings(
         &self,
         local: &[Box<dyn Backbone>],
         ranks: &Ranks,
@@ -155,7 +236,7 @@ impl DvdState {
     /// This round's push (the probe batch moves into it): `None` before the
     /// first probes, or when the embeddings are all equal (the kernel has
     /// no scale).
-    pub fn round(
+    fn next_round(
         &mut self,
         local: &[Box<dyn Backbone>],
         ranks: &Ranks,
@@ -186,8 +267,10 @@ impl DvdState {
         Ok(Some(DvdRound {
             n: self.rows(),
             probes: std::mem::take(&mut self.probes),
-            embeddings,
-            bandwidth: h,
+            objective: Arc::new(LogDetKernel {
+                embeddings,
+                bandwidth: h,
+            }),
             log_det,
         }))
     }

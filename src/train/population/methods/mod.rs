@@ -1,0 +1,145 @@
+//! Population methods, one type each in its own file: what a method adds
+//! to its agents' policy losses ([`PolicyTerm`]s the backbones apply), what
+//! it does after a round (PBT's exploit, DvD's next probe batch), what it
+//! keeps for resume, what it writes to `metrics.jsonl`, and which
+//! estimators it needs the backbones to train. The population loop
+//! (`super`) calls these hooks in this order each round, on every rank
+//! with the same all-gathered numbers:
+//!
+//! 1. [`PopulationMethod::begin_round`] with the monitor's R_j and
+//!    ∂Div/∂B̂ (QSD-PBT's λ and signals, DvD's embeddings and kernel);
+//! 2. the agents play in parallel, each with [`PopulationMethod::terms`]
+//!    (plus guidance's imitation term, a loop-level option of any method)
+//!    and reporting the observations [`PopulationMethod::picks`] asked for;
+//! 3. [`PopulationMethod::end_round`] with mutable access to the agents
+//!    (PBT copies, DvD takes the picked observations);
+//! 4. [`PopulationMethod::report`] into the round's metrics line, and at an
+//!    archive point [`PopulationMethod::save`].
+//!
+//! ARCHITECTURE.md ("Adding a population method") says how a method whose
+//! population is an archive (MAP-Elites style) plugs in here.
+
+pub mod dvd;
+pub mod independent;
+pub mod pbt;
+pub mod qsd_pbt;
+
+use super::monitor::Monitor;
+use super::ranks::Ranks;
+use crate::diversity::Matrix;
+use crate::train::backbone::{Backbone, Needs, PolicyTerm};
+use crate::train::config::{Method, TrainConfig};
+use crate::train::TrainError;
+use candle_core::Tensor;
+use std::collections::HashMap;
+
+/// What the loop knows as a round begins.
+pub struct Begin<'r> {
+    /// Env steps per agent done, and rounds done.
+    pub steps: u64,
+    pub iteration: u64,
+    /// The monitor's running return R_j per agent (every agent's).
+    pub returns: &'r [f64],
+    /// ∂Div/∂B̂ at the monitor's running BDs (N × L), once every agent has
+    /// finished an episode and N ≥ 2.
+    pub div_grad: Option<&'r Matrix>,
+    /// This rank's agents (`ranks.mine`).
+    pub agents: &'r [Box<dyn Backbone>],
+    pub ranks: &'r Ranks<'r>,
+}
+
+/// What the loop hands a method after every agent has played the round.
+pub struct After<'r> {
+    /// Env steps per agent and rounds, this round included.
+    pub steps: u64,
+    pub iteration: u64,
+    /// This rank's agents, to copy or reload.
+    pub agents: &'r mut [Box<dyn Backbone>],
+    pub ranks: &'r Ranks<'r>,
+    pub monitor: &'r mut Monitor,
+    /// Every agent's observations at its [`PopulationMethod::picks`] (agent
+    /// order, all-gathered; f64 as exchanged, exact for f32).
+    pub picked: Vec<Vec<f64>>,
+}
+
+/// A method's part of the resume point: scalars as JSON (`state.json`'s
+/// `method`) and tensors (in the resume state's tensors file, each name
+/// prefixed by the method's name).
+#[derive(Debug, Default)]
+pub struct Saved {
+    pub scalars: serde_json::Map<String, serde_json::Value>,
+    pub tensors: Vec<(String, Tensor)>,
+}
+
+/// One population method. See the module docs for when each hook runs.
+pub trait PopulationMethod: Send + Sync {
+    /// What the backbones must learn for this method's terms.
+    fn needs(&self) -> Needs {
+        Needs::default()
+    }
+
+    /// Fixes the round's inputs before the agents play.
+    fn begin_round(&mut self, _round: &Begin) -> Result<(), TrainError> {
+        Ok(())
+    }
+
+    /// The terms agent `j` adds to its policy loss this round.
+    fn terms(&self, _j: usize) -> Vec<PolicyTerm<'_>> {
+        Vec::new()
+    }
+
+    /// Which of agent `j`'s states this round (index `t · envs + k` over
+    /// `steps` vector steps of `envs` envs) it reports back in
+    /// [`After::picked`]; sorted.
+    fn picks(&self, _j: usize, _n: usize, _iteration: u64, _steps: usize, _envs: usize) -> Vec<usize> {
+        Vec::new()
+    }
+
+    /// The population step after the round; returns nothing the loop reads
+    /// (what it did goes to [`PopulationMethod::report`]).
+    fn end_round(&mut self, _round: &mut After) -> Result<(), TrainError> {
+        Ok(())
+    }
+
+    /// Writes the method's fields into the round's `metrics.jsonl` line.
+    /// The loop has written `lambda` (zeros) and `exploit` (empty) already,
+    /// so every line has the same keys whatever the method; a method
+    /// overwrites the ones it owns.
+    fn report(&self, _line: &mut serde_json::Map<String, serde_json::Value>) {}
+
+    /// A few words for the progress bar.
+    fn progress(&self) -> String {
+        String::new()
+    }
+
+    /// What the method carries from round to round, for the resume point.
+    fn save(&self) -> Result<Saved, TrainError> {
+        Ok(Saved::default())
+    }
+
+    /// Restores what [`PopulationMethod::save`] wrote; `scalars` is empty
+    /// and `tensors` lack the method's for a resume point written before the
+    /// method kept any.
+    fn restore(
+        &mut self,
+        _scalars: &serde_json::Map<String, serde_json::Value>,
+        _tensors: &HashMap<String, Tensor>,
+    ) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// The method `cfg.method` names, for a population whose observations are
+/// `obs_width` wide.
+pub fn build(cfg: &TrainConfig, obs_width: usize) -> Box<dyn PopulationMethod> {
+    match cfg.method {
+        Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(cfg.lambda.clone())),
+        Method::Independent => Box::new(independent::Independent),
+        Method::Pbt => Box::new(pbt::Pbt::new(cfg.pbt.clone(), cfg.seed)),
+        Method::Dvd => Box::new(dvd::Dvd::new(
+            cfg.dvd.clone().unwrap_or_default().resolved(cfg.backbone),
+            cfg.seed,
+            obs_width,
+        )),
+    }
+}
