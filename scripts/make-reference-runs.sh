@@ -9,7 +9,14 @@ cd "$(dirname "$0")/.."
 cargo build --bin qsd
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
-for pair in testbed:examples/testbed.yaml pbt:tests/data/ref_pbt.yaml torque:tests/data/ref_torque.yaml; do
+# NAMES (default: all) picks some of them, e.g. `scripts/make-reference-runs.sh dvd td3`;
+# the `mpi` reference runs on 2 ranks (`--features mpi`, OpenMPI from setup.sh).
+all="testbed:examples/testbed.yaml pbt:tests/data/ref_pbt.yaml torque:tests/data/ref_torque.yaml dvd:tests/data/ref_dvd.yaml td3:tests/data/ref_td3.yaml mpi:tests/data/ref_mpi.yaml"
+pairs=""
+for pair in $all; do
+  if [ $# -eq 0 ] || [[ " $* " == *" ${pair%%:*} "* ]]; then pairs="$pairs $pair"; fi
+done
+for pair in $pairs; do
   name=${pair%%:*}
   cfg=${pair#*:}
   # The run directory name and place do not enter the archive; keep the
@@ -18,7 +25,14 @@ for pair in testbed:examples/testbed.yaml pbt:tests/data/ref_pbt.yaml torque:tes
   tmpcfg="$dir/.ref-$name.yaml"
   { cat "$cfg"; printf '\nout_dir: %s\nname: %s\n' "$out" "$name"; } >"$tmpcfg"
   start=$(date +%s%N)
-  ./target/debug/qsd train "$tmpcfg"
+  if [ "$name" = mpi ]; then
+    # Last in the list, so the binary with the feature serves only this run.
+    cargo build --bin qsd --features mpi
+    OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+      mpirun --oversubscribe -n 2 ./target/debug/qsd train "$tmpcfg" --quiet
+  else
+    ./target/debug/qsd train "$tmpcfg"
+  fi
   end=$(date +%s%N)
   rm -f "$tmpcfg"
   echo "$name: $(( (end - start) / 1000000 )) ms (debug build)"
@@ -33,6 +47,7 @@ with open(src) as f, open(dst, "w") as g:
             v = json.loads(line)
             v.pop("seconds", None)
             v.pop("env_steps_per_s", None)
+            v.pop("comm", None)
             g.write(json.dumps(v) + "\n")
 PY
 done

@@ -1,7 +1,10 @@
 //! Reference runs: the default run (`examples/testbed.yaml`), a short
-//! `method: pbt` run and a short continuous run with guidance, rerun and
-//! compared with archives made by the trainer before the backbone seam
-//! (issue 11) was cut into `train/`. The archive must be byte-identical
+//! `method: pbt` run and a short continuous run with guidance (made before
+//! the backbone seam, issue 11, was cut into `train/`), and a short PPO
+//! `method: dvd` run and a short TD3 `qsd-pbt` run with guidance (made
+//! before the population methods became types, issue 20), rerun and
+//! compared with their archives; `tests/mpi.rs` compares a run on 2 MPI
+//! ranks with its reference the same way. The archive must be byte-identical
 //! (qualities, BDs and checkpoint names), and so must every metrics line
 //! except its wall-clock fields.
 //!
@@ -15,28 +18,12 @@
 //! differ in the last bits: regenerate the references there from that
 //! commit, not from the code under test.
 
+#[path = "common/reference.rs"]
+mod reference;
+
 use qsd::train::{self, Options};
+use reference::compare_run;
 use std::path::Path;
-
-/// Metrics fields that are wall-clock measurements, not results.
-const TIMING_FIELDS: [&str; 2] = ["seconds", "env_steps_per_s"];
-
-/// The metrics lines without their timing fields, one JSON value per line.
-fn results_of(metrics: &str) -> Vec<serde_json::Value> {
-    metrics
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            let mut v: serde_json::Value = serde_json::from_str(l).expect("a JSON metrics line");
-            if let Some(o) = v.as_object_mut() {
-                for f in TIMING_FIELDS {
-                    o.remove(f);
-                }
-            }
-            v
-        })
-        .collect()
-}
 
 /// Trains `config` into a temporary directory and compares its archive and
 /// metrics with `tests/data/ref_{name}/`.
@@ -47,22 +34,7 @@ fn check_against_reference(config: &str, name: &str) {
     loaded.config.name = Some(name.to_string());
     let summary = train::train(&loaded, &Options::default()).unwrap();
     assert!(summary.finished, "{config}");
-    let reference = Path::new("tests/data").join(format!("ref_{name}"));
-    let read =
-        |p: &Path| std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    let archive = read(&summary.run_dir.join("archive.jsonl"));
-    let expected = read(&reference.join("archive.jsonl"));
-    assert!(
-        archive == expected,
-        "{config}: archive.jsonl differs from {}\n--- got\n{archive}\n--- expected\n{expected}",
-        reference.display()
-    );
-    let got = results_of(&read(&summary.run_dir.join("metrics.jsonl")));
-    let want = results_of(&read(&reference.join("metrics.jsonl")));
-    assert_eq!(got.len(), want.len(), "{config}: metrics lines");
-    for (k, (g, w)) in got.iter().zip(&want).enumerate() {
-        assert_eq!(g, w, "{config}: metrics line {}", k + 1);
-    }
+    compare_run(&summary.run_dir, config, name);
 }
 
 /// About 80 s in a debug build on a loaded 2-core machine (10 s in
@@ -82,4 +54,14 @@ fn a_pbt_run_matches_its_reference() {
 #[test]
 fn a_continuous_guided_run_matches_its_reference() {
     check_against_reference("tests/data/ref_torque.yaml", "torque");
+}
+
+#[test]
+fn a_dvd_run_matches_its_reference() {
+    check_against_reference("tests/data/ref_dvd.yaml", "dvd");
+}
+
+#[test]
+fn a_td3_qsd_pbt_run_matches_its_reference() {
+    check_against_reference("tests/data/ref_td3.yaml", "td3");
 }

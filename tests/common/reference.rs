@@ -1,0 +1,50 @@
+//! Comparing a training run with its reference (`tests/data/ref_NAME/`,
+//! made by `scripts/make-reference-runs.sh`): shared by
+//! `tests/train_reference.rs` and `tests/mpi.rs`.
+
+use std::path::Path;
+
+/// Metrics fields that are measurements of the machine, not results: the
+/// wall-clock fields, and across MPI ranks the exchanges' bytes and
+/// seconds (`comm`).
+const TIMING_FIELDS: [&str; 3] = ["seconds", "env_steps_per_s", "comm"];
+
+/// The metrics lines without their timing fields, one JSON value per line.
+fn results_of(metrics: &str) -> Vec<serde_json::Value> {
+    metrics
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let mut v: serde_json::Value = serde_json::from_str(l).expect("a JSON metrics line");
+            if let Some(o) = v.as_object_mut() {
+                for f in TIMING_FIELDS {
+                    o.remove(f);
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+/// Compares the run in `run_dir` (of `config`) with `tests/data/ref_{name}/`:
+/// the archive byte for byte, the metrics line by line without their
+/// timing fields.
+pub fn compare_run(run_dir: &Path, config: &str, name: &str) {
+    let reference = Path::new("tests/data").join(format!("ref_{name}"));
+    let read =
+        |p: &Path| std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let archive = read(&run_dir.join("archive.jsonl"));
+    let expected = read(&reference.join("archive.jsonl"));
+    assert!(
+        archive == expected,
+        "{config}: archive.jsonl differs from {}\n--- got\n{archive}\n--- expected\n{expected}",
+        reference.display()
+    );
+    let got = results_of(&read(&run_dir.join("metrics.jsonl")));
+    let want = results_of(&read(&reference.join("metrics.jsonl")));
+    assert_eq!(got.len(), want.len(), "{config}: metrics lines");
+    for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert_eq!(g, w, "{config}: metrics line {}", k + 1);
+    }
+}
+
