@@ -204,6 +204,29 @@ pub struct Needs {
 pub struct Losses(pub Vec<(&'static str, f64)>);
 
 impl Losses {
+    /// Every name at 0, in this order.
+    pub fn zeros(names: &[&'static str]) -> Losses {
+        Losses(names.iter().map(|&n| (n, 0.0)).collect())
+    }
+
+    /// Adds `value` to `name`'s sum (appended when new).
+    pub fn add(&mut self, name: &'static str, value: f64) {
+        match self.0.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, v)) => *v += value,
+            None => self.0.push((name, value)),
+        }
+    }
+
+    /// Sums over `count` updates → their means (unchanged when none ran).
+    pub fn divided(mut self, count: f64) -> Losses {
+        if count > 0.0 {
+            for (_, v) in &mut self.0 {
+                *v /= count;
+            }
+        }
+        self
+    }
+
     pub fn get(&self, name: &str) -> Option<f64> {
         self.0.iter().find(|(n, _)| *n == name).map(|(_, v)| *v)
     }

@@ -307,6 +307,10 @@ impl<'a> Population<'a> {
             self.state.steps += self.per_round;
             self.state.iteration += 1;
             updates += 1;
+            let (cfg, dims, needs) = (self.cfg, &self.setup.dims, self.method.needs());
+            let fresh = |rng: &mut rand::rngs::ChaCha8Rng| {
+                backbone::build(cfg, dims.clone(), cfg.env.num_envs.0, needs, rng)
+            };
             self.method.end_round(&mut After {
                 steps: self.state.steps,
                 iteration: self.state.iteration,
@@ -314,6 +318,7 @@ impl<'a> Population<'a> {
                 ranks: self.ranks,
                 monitor: &mut self.monitor,
                 picked,
+                fresh: &fresh,
             })?;
             let secs = round.elapsed().as_secs_f64();
             self.write_metrics(&plan, losses.as_deref(), &timing, secs)?;

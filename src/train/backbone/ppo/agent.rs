@@ -8,7 +8,7 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
-use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush};
+use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
 use crate::train::config::{BdEstimatorConfig, PpoConfig};
 use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use crate::train::nn::{normal, Adam, Result};
@@ -78,30 +78,57 @@ impl Rollout {
     }
 }
 
-/// Mean losses of one PPO update.
-#[derive(Debug, Clone, Default)]
-pub struct Losses {
-    pub policy: f64,
-    pub value: f64,
-    pub bd: f64,
-    pub entropy: f64,
-    pub approx_kl: f64,
-    /// The imitation loss toward the best agent (0 when not guided).
-    pub guidance: f64,
+/// PPO's losses in `metrics.jsonl`'s order.
+const LOSS_NAMES: [&str; 6] = ["policy", "value", "bd", "entropy", "approx_kl", "guidance"];
+
+/// One mini-batch's losses as tensors (their values are read after the
+/// step) and the imitation loss's value (`None` when not guided).
+struct LossParts {
+    policy: Tensor,
+    value: Tensor,
+    bd: Tensor,
+    entropy: Tensor,
+    approx_kl: Tensor,
+    guidance: Option<f64>,
 }
 
-impl Losses {
-    /// By name, in `metrics.jsonl`'s order.
-    pub fn named(&self) -> crate::train::backbone::Losses {
-        crate::train::backbone::Losses(vec![
-            ("policy", self.policy),
-            ("value", self.value),
-            ("bd", self.bd),
-            ("entropy", self.entropy),
-            ("approx_kl", self.approx_kl),
-            ("guidance", self.guidance),
+impl LossParts {
+    /// By name, in [`LOSS_NAMES`]' order (guidance 0 when not guided).
+    fn values(&self) -> Result<[(&'static str, f64); 6]> {
+        let f = |t: &Tensor| -> Result<f64> { Ok(t.to_scalar::<f32>()? as f64) };
+        Ok([
+            ("policy", f(&self.policy)?),
+            ("value", f(&self.value)?),
+            ("bd", f(&self.bd)?),
+            ("entropy", f(&self.entropy)?),
+            ("approx_kl", f(&self.approx_kl)?),
+            ("guidance", self.guidance.unwrap_or(0.0)),
         ])
     }
+}
+
+/// One mini-batch of the rollout, as the loss reads it.
+struct MiniBatch {
+    obs: Tensor,
+    actions: Tensor,
+    old_logp: Tensor,
+    /// A_R (normalized) + the diversity advantage, per sample.
+    advantages: Tensor,
+    returns: Tensor,
+    feats: Option<Tensor>,
+    bd_targets: Tensor,
+    /// The guide's outputs on these states (when guided).
+    guide_targets: Option<Tensor>,
+}
+
+/// The update's per-sample targets from the rollout (`Agent::advantages`).
+pub struct Targets {
+    pub adv: Vec<f64>,
+    pub ret: Vec<f64>,
+    /// The diversity advantage added to A_R.
+    pub div: Vec<f64>,
+    /// L BD targets per sample.
+    pub bd: Vec<f32>,
 }
 
 /// Guidance toward another agent for one update (`guidance:` in the config):
@@ -406,7 +433,7 @@ impl Agent {
         ro: &Rollout,
         params: &PpoParams,
         push: Option<&DiversitySignal>,
-    ) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>, Vec<f32>)> {
+    ) -> Result<Targets> {
         let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
@@ -460,10 +487,16 @@ impl Agent {
                 *d *= p.lambda;
             }
         }
-        Ok((adv, ret, div, bd_target))
+        Ok(Targets {
+            adv,
+            ret,
+            div,
+            bd: bd_target,
+        })
     }
 
-    /// The PPO update over the rollout.
+    /// The PPO update over the rollout: `update_epochs` passes over it in
+    /// shuffled mini-batches, one Adam step each; returns the mean losses.
     pub fn update(
         &mut self,
         ro: &Rollout,
@@ -474,22 +507,15 @@ impl Agent {
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
         let ppo = &params.ppo;
-        let pw = self.policy_width();
-        let (adv, ret, div, bd_target) = self.advantages(ro, params, push)?;
+        let targets = self.advantages(ro, params, push)?;
         let n = ro.envs * ro.steps;
-        let (od, fd, l, w) = (self.dims.obs, self.dims.feats, self.dims.bds, {
-            match self.dims.space {
-                ActSpace::Discrete(_) => 1,
-                ActSpace::Continuous { .. } => self.dims.space.width(),
-            }
-        });
         let mb = ppo.minibatch_size.0.min(n);
         let mut idx: Vec<usize> = (0..n).collect();
-        let mut sums = Losses::default();
+        let mut sums = Losses::zeros(&LOSS_NAMES);
         let mut count = 0.0;
         // DvD's probe states, once for every mini-batch.
         let probes = match dvd {
-            Some(d) => Some((tensor(d.probes.to_vec(), d.n, od)?, d)),
+            Some(d) => Some((tensor(d.probes.to_vec(), d.n, self.dims.obs)?, d)),
             None => None,
         };
         for _ in 0..ppo.update_epochs.0 {
@@ -499,85 +525,122 @@ impl Agent {
                 idx.swap(i, j);
             }
             for chunk in idx.chunks(mb) {
-                let b = chunk.len();
-                let gather = |src: &[f32], width: usize| -> Vec<f32> {
-                    chunk
-                        .iter()
-                        .flat_map(|&i| src[i * width..(i + 1) * width].iter().copied())
-                        .collect()
-                };
-                let obs = tensor(gather(&ro.obs, od), b, od)?;
-                let act = tensor(gather(&ro.actions, w), b, w)?;
-                let old_lp = Tensor::from_vec(gather(&ro.logp, 1), b, &cpu())?;
-                let mut a_r: Vec<f64> = chunk.iter().map(|&i| adv[i]).collect();
-                if ppo.normalize_advantages && b > 1 {
-                    let mean = a_r.iter().sum::<f64>() / b as f64;
-                    let sd = (a_r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (b - 1) as f64)
-                        .sqrt();
-                    for x in &mut a_r {
-                        *x = (*x - mean) / (sd + 1e-8);
-                    }
-                }
-                let a: Vec<f32> = chunk
-                    .iter()
-                    .zip(&a_r)
-                    .map(|(&i, x)| (x + div[i]) as f32)
-                    .collect();
-                let a = Tensor::from_vec(a, b, &cpu())?;
-                let rets: Vec<f32> = chunk.iter().map(|&i| ret[i] as f32).collect();
-                let rets = Tensor::from_vec(rets, b, &cpu())?;
-
-                let h = self.features(&obs)?;
-                let (lp, ent, out) = self.logp_entropy(&h, &act)?;
-                let log_ratio = (&lp - &old_lp)?;
-                let ratio = log_ratio.exp()?;
-                let clip = ppo.clip.0;
-                let s1 = (&ratio * &a)?;
-                let s2 = (ratio.clamp(1.0 - clip, 1.0 + clip)? * &a)?;
-                let pg = s1.minimum(&s2)?.mean_all()?.neg()?;
-                let v = self.value.forward(&h, None)?.squeeze(1)?;
-                let vloss = (v - &rets)?.sqr()?.mean_all()?;
-                let bd_f = if fd == 0 {
-                    None
-                } else {
-                    Some(tensor(gather(&ro.feats, fd), b, fd)?)
-                };
-                let bd_t = tensor(gather(&bd_target, l), b, l)?;
-                let bdloss = (self.bd_est.forward(&h, bd_f.as_ref())? - bd_t)?
-                    .sqr()?
-                    .mean_all()?;
-                let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
-                    + (&bdloss * params.bd.coef.0)?)?
-                    - (&ent * self.entropy_coef)?)?;
-                if let Some(g) = guide {
-                    let target = tensor(gather(&g.targets, pw), b, pw)?;
-                    let gl = self.guidance_loss(&out, &target)?;
-                    sums.guidance += gl.to_scalar::<f32>()? as f64;
-                    loss = (loss + (gl * g.coef)?)?;
-                }
-                if let Some((t, d)) = &probes {
-                    loss = (loss + self.dvd_loss(t, d)?)?;
-                }
+                let batch = self.minibatch(ro, &targets, chunk, ppo.normalize_advantages, guide)?;
+                let (loss, parts) = self.minibatch_loss(&batch, params, guide, probes.as_ref())?;
                 self.opt.step(&loss, ppo.max_grad_norm.0)?;
-                let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
-                let f = |t: &Tensor| -> Result<f64> { Ok(t.to_scalar::<f32>()? as f64) };
-                sums.policy += f(&pg)?;
-                sums.value += f(&vloss)?;
-                sums.bd += f(&bdloss)?;
-                sums.entropy += f(&ent)?;
-                sums.approx_kl += f(&kl)?;
+                for (name, v) in parts.values()? {
+                    sums.add(name, v);
+                }
                 count += 1.0;
             }
         }
-        if count > 0.0 {
-            sums.policy /= count;
-            sums.value /= count;
-            sums.bd /= count;
-            sums.entropy /= count;
-            sums.approx_kl /= count;
-            sums.guidance /= count;
+        Ok(sums.divided(count))
+    }
+
+    /// The rollout's rows at `chunk` as tensors, with the advantage each
+    /// sample's policy term uses: A_R (normalized per mini-batch when asked)
+    /// plus the diversity advantage.
+    fn minibatch(
+        &self,
+        ro: &Rollout,
+        t: &Targets,
+        chunk: &[usize],
+        normalize: bool,
+        guide: Option<&Guide>,
+    ) -> Result<MiniBatch> {
+        let (od, fd, l) = (self.dims.obs, self.dims.feats, self.dims.bds);
+        let w = match self.dims.space {
+            ActSpace::Discrete(_) => 1,
+            ActSpace::Continuous { .. } => self.dims.space.width(),
+        };
+        let b = chunk.len();
+        let gather = |src: &[f32], width: usize| -> Vec<f32> {
+            chunk
+                .iter()
+                .flat_map(|&i| src[i * width..(i + 1) * width].iter().copied())
+                .collect()
+        };
+        let mut a_r: Vec<f64> = chunk.iter().map(|&i| t.adv[i]).collect();
+        if normalize && b > 1 {
+            let mean = a_r.iter().sum::<f64>() / b as f64;
+            let sd = (a_r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (b - 1) as f64).sqrt();
+            for x in &mut a_r {
+                *x = (*x - mean) / (sd + 1e-8);
+            }
         }
-        Ok(sums)
+        let a: Vec<f32> = chunk
+            .iter()
+            .zip(&a_r)
+            .map(|(&i, x)| (x + t.div[i]) as f32)
+            .collect();
+        let rets: Vec<f32> = chunk.iter().map(|&i| t.ret[i] as f32).collect();
+        let pw = self.policy_width();
+        Ok(MiniBatch {
+            obs: tensor(gather(&ro.obs, od), b, od)?,
+            actions: tensor(gather(&ro.actions, w), b, w)?,
+            old_logp: Tensor::from_vec(gather(&ro.logp, 1), b, &cpu())?,
+            advantages: Tensor::from_vec(a, b, &cpu())?,
+            returns: Tensor::from_vec(rets, b, &cpu())?,
+            feats: match fd {
+                0 => None,
+                _ => Some(tensor(gather(&ro.feats, fd), b, fd)?),
+            },
+            bd_targets: tensor(gather(&t.bd, l), b, l)?,
+            guide_targets: match guide {
+                Some(g) => Some(tensor(gather(&g.targets, pw), b, pw)?),
+                None => None,
+            },
+        })
+    }
+
+    /// One mini-batch's loss: the clipped policy term, c1 · the value MSE,
+    /// the BD estimator's MSE, −entropy, and the imitation and DvD terms
+    /// when the round has them.
+    fn minibatch_loss(
+        &self,
+        mb: &MiniBatch,
+        params: &PpoParams,
+        guide: Option<&Guide>,
+        probes: Option<&(Tensor, &EmbeddingPush)>,
+    ) -> Result<(Tensor, LossParts)> {
+        let ppo = &params.ppo;
+        let h = self.features(&mb.obs)?;
+        let (lp, ent, out) = self.logp_entropy(&h, &mb.actions)?;
+        let log_ratio = (&lp - &mb.old_logp)?;
+        let ratio = log_ratio.exp()?;
+        let clip = ppo.clip.0;
+        let s1 = (&ratio * &mb.advantages)?;
+        let s2 = (ratio.clamp(1.0 - clip, 1.0 + clip)? * &mb.advantages)?;
+        let pg = s1.minimum(&s2)?.mean_all()?.neg()?;
+        let v = self.value.forward(&h, None)?.squeeze(1)?;
+        let vloss = (v - &mb.returns)?.sqr()?.mean_all()?;
+        let bdloss = (self.bd_est.forward(&h, mb.feats.as_ref())? - &mb.bd_targets)?
+            .sqr()?
+            .mean_all()?;
+        let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
+            + (&bdloss * params.bd.coef.0)?)?
+            - (&ent * self.entropy_coef)?)?;
+        let mut guidance = None;
+        if let (Some(g), Some(target)) = (guide, &mb.guide_targets) {
+            let gl = self.guidance_loss(&out, target)?;
+            guidance = Some(gl.to_scalar::<f32>()? as f64);
+            loss = (loss + (gl * g.coef)?)?;
+        }
+        if let Some((t, d)) = probes {
+            loss = (loss + self.dvd_loss(t, d)?)?;
+        }
+        let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
+        Ok((
+            loss,
+            LossParts {
+                policy: pg,
+                value: vloss,
+                bd: bdloss,
+                entropy: ent,
+                approx_kl: kl,
+                guidance,
+            },
+        ))
     }
 
     /// The BD estimator's MSE toward `targets` on (obs, feats), and one step

@@ -179,7 +179,7 @@ mod unit {
             let ls = agent
                 .update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
-            assert!(ls.value.is_finite() && ls.bd.is_finite(), "{ls:?}");
+            assert!(ls.get("value").unwrap().is_finite() && ls.get("bd").unwrap().is_finite(), "{ls:?}");
             assert_ne!(before, first(&agent), "the first conv kernel moved");
             let want = if shared {
                 "trunk.conv0.w"
@@ -209,7 +209,7 @@ mod unit {
             let ls = agent
                 .update(&ro, &params(&ppo), None, Some(&guide), None, &mut rng)
                 .unwrap();
-            losses.push(ls.guidance);
+            losses.push(ls.get("guidance").unwrap());
         }
         let after = p_one(&agent);
         assert!(after > before + 0.3, "P(a = 1): {before} -> {after}");
@@ -269,7 +269,8 @@ mod unit {
             let ls = agent
                 .update(&ro, &params(&ppo), None, Some(&guide), None, &mut rng)
                 .unwrap();
-            assert!(ls.guidance.is_finite() && ls.guidance > 0.0);
+            let g = ls.get("guidance").unwrap();
+            assert!(g.is_finite() && g > 0.0);
         }
         let after = mse(&agent);
         assert!(

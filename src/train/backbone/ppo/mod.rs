@@ -124,7 +124,7 @@ impl Backbone for Ppo {
             round.embedding(),
             rng,
         )?;
-        Ok(Some(losses.named()))
+        Ok(Some(losses))
     }
 
     fn actor(&self) -> &dyn Actor {

@@ -30,7 +30,9 @@ use crate::diversity::Matrix;
 use crate::train::backbone::{Backbone, Needs, PolicyTerm};
 use crate::train::config::{Method, TrainConfig};
 use crate::train::TrainError;
+use crate::train::nn::Result as NetResult;
 use candle_core::Tensor;
+use rand::rngs::ChaCha8Rng;
 use std::collections::HashMap;
 
 /// What the loop knows as a round begins.
@@ -60,7 +62,14 @@ pub struct After<'r> {
     /// Every agent's observations at its [`PopulationMethod::picks`] (agent
     /// order, all-gathered; f64 as exchanged, exact for f32).
     pub picked: Vec<Vec<f64>>,
+    /// A new agent of the run's backbone, initialized from `rng`: fresh
+    /// weights for a method that restarts or seeds policies (its
+    /// `parameters` and `optimizer_state` load into an agent by name).
+    pub fresh: &'r Fresh<'r>,
 }
+
+/// Builds a new agent of the run's backbone from a seeded stream.
+pub type Fresh<'r> = dyn Fn(&mut ChaCha8Rng) -> NetResult<Box<dyn Backbone>> + 'r;
 
 /// A method's part of the resume point: scalars as JSON (`state.json`'s
 /// `method`) and tensors (in the resume state's tensors file, each name
