@@ -19,6 +19,7 @@ pub mod limits;
 pub mod nets;
 pub mod policy;
 pub mod population;
+pub mod replay;
 pub mod rows;
 pub mod rundir;
 pub mod schedule;

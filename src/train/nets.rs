@@ -9,7 +9,7 @@
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// The seeded draws every network and policy uses (defined once, in
 /// [`crate::seeded`]).
@@ -310,12 +310,18 @@ pub struct Adam {
 
 /// An optimizer's state by parameter name: step counts per optimizer and
 /// the moments per parameter (`m.<param>`, `v.<param>`), so that a copy or
-/// a restore never depends on the order the parameters were listed in.
+/// a restore never depends on the order the parameters were listed in;
+/// and the backbone's own scalar counters by name (TD3: env steps, updates
+/// owed), which travel with it (PBT copies, the resume state).
 #[derive(Debug, Clone, Default)]
 pub struct OptimizerState {
     /// (optimizer name, steps taken).
     pub steps: Vec<(String, u64)>,
     pub moments: Vec<(String, Tensor)>,
+    /// Counter name → value. f64, so a fractional counter is kept exactly
+    /// (the resume state stores each as an f64 tensor, not as JSON text);
+    /// a count is exact below 2⁵³.
+    pub counters: BTreeMap<String, f64>,
 }
 
 impl OptimizerState {
@@ -323,6 +329,41 @@ impl OptimizerState {
     pub fn extend(&mut self, other: OptimizerState) {
         self.steps.extend(other.steps);
         self.moments.extend(other.moments);
+        self.counters.extend(other.counters);
+    }
+
+    /// The counter `name`; its absence is an error that names it.
+    pub fn counter(&self, name: &str) -> std::result::Result<f64, String> {
+        self.counters
+            .get(name)
+            .copied()
+            .ok_or_else(|| format!("the optimizer state has no counter `{name}`"))
+    }
+
+    /// The counters as named one-element f64 tensors (`{prefix}{name}`),
+    /// the form a tensors file or message carries them in, exactly.
+    pub fn counter_tensors(&self, prefix: &str) -> Result<Vec<(String, Tensor)>> {
+        self.counters
+            .iter()
+            .map(|(n, &v)| Ok((format!("{prefix}{n}"), Tensor::new(&[v], &Device::Cpu)?)))
+            .collect()
+    }
+
+    /// Reads back one of [`OptimizerState::counter_tensors`].
+    pub fn insert_counter(&mut self, name: &str, t: &Tensor) -> std::result::Result<(), String> {
+        let v: Vec<f64> = t
+            .to_dtype(DType::F64)
+            .and_then(|t| t.flatten_all())
+            .and_then(|t| t.to_vec1())
+            .map_err(|e| format!("the counter `{name}`: {e}"))?;
+        let [v] = v[..] else {
+            return Err(format!(
+                "the counter `{name}` has {} values, expected 1",
+                v.len()
+            ));
+        };
+        self.counters.insert(name.to_string(), v);
+        Ok(())
     }
 }
 
@@ -358,6 +399,7 @@ impl Adam {
         OptimizerState {
             steps: vec![(optimizer.to_string(), self.t)],
             moments,
+            counters: BTreeMap::new(),
         }
     }
 

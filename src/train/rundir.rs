@@ -6,7 +6,7 @@
 //! RUN/archive.jsonl        `qsd score`'s format, one record per agent per archive point
 //! RUN/ckpt/aJ_sSTEP.safetensors   the checkpoints the archive references
 //! RUN/state/state.json     the resume point (written last, atomically)
-//! RUN/state/state-K.safetensors   every agent's parameters and optimizer moments at it, by name
+//! RUN/state/state-K.safetensors   every agent's parameters, optimizer moments and counters at it, by name
 //! RUN/spec.ir              the spec's canonical form, for `--resume` to compare
 //! RUN/lock                 the writer's pid; an OS lock while a run is active
 //! ```
@@ -90,7 +90,7 @@ pub fn state_path(dir: &Path) -> PathBuf {
 pub fn save_state(dir: &Path, agents: &[Box<dyn Backbone>], state: State) -> Result<(), String> {
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (j, a) in agents.iter().enumerate() {
-        tensors.extend(state_tensors(j, a.as_ref()));
+        tensors.extend(state_tensors(j, a.as_ref())?);
     }
     let experience = save_experience(dir, state.iteration, agents, 0)?;
     save_state_tensors(dir, tensors, state, experience)
@@ -121,18 +121,28 @@ pub fn save_experience(
 }
 
 /// Agent `j`'s tensors as the resume state names them: parameters
-/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`.
-pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Vec<(String, Tensor)> {
+/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`, the backbone's counters
+/// `aJ.counter.NAME` (f64, exact). A parameter's name never starts with
+/// `opt.` or `counter.`.
+pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Result<Vec<(String, Tensor)>, String> {
     let mut out: Vec<(String, Tensor)> = agent
         .parameters()
         .into_iter()
         .map(|(n, t)| (format!("a{j}.{n}"), t))
         .collect();
-    for (n, t) in agent.optimizer_state().moments {
+    let opt = agent.optimizer_state();
+    let counters = opt
+        .counter_tensors(&format!("a{j}.{COUNTER}"))
+        .map_err(|e| format!("agent {j}'s counters: {e}"))?;
+    for (n, t) in opt.moments {
         out.push((format!("a{j}.opt.{n}"), t));
     }
-    out
+    out.extend(counters);
+    Ok(out)
 }
+
+/// The prefix of a counter's name in the resume state, after `aJ.`.
+const COUNTER: &str = "counter.";
 
 /// [`save_state`] from tensors already named by [`state_tensors`] (rank 0
 /// of a run across ranks, which gathered them) and the experience files the
@@ -235,7 +245,7 @@ pub fn restore(
             .agents
             .get(j)
             .ok_or_else(|| format!("agent {j} is not in the resume state"))?;
-        let (params, opt) = agent_tensors(map, j, s);
+        let (params, opt) = agent_tensors(map, j, s).map_err(|e| format!("agent {j}: {e}"))?;
         a.load(&params, Some(&opt))
             .map_err(|e| format!("agent {j}: {e}"))?;
         for (name, v) in &s.hyper {
@@ -248,12 +258,12 @@ pub fn restore(
 }
 
 /// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,
-/// step counts from `s`) out of a resume state's tensors.
+/// `aJ.counter.NAME`, step counts from `s`) out of a resume state's tensors.
 fn agent_tensors(
     map: &HashMap<String, Tensor>,
     j: usize,
     s: &AgentState,
-) -> (HashMap<String, Tensor>, OptimizerState) {
+) -> Result<(HashMap<String, Tensor>, OptimizerState), String> {
     let prefix = format!("a{j}.");
     let mut params = HashMap::new();
     let mut opt = OptimizerState {
@@ -262,20 +272,21 @@ fn agent_tensors(
             .iter()
             .map(|(k, v)| (k.clone(), *v))
             .collect(),
-        moments: Vec::new(),
+        ..OptimizerState::default()
     };
     for (k, t) in map {
         let Some(name) = k.strip_prefix(&prefix) else {
             continue;
         };
-        match name.strip_prefix("opt.") {
-            Some(m) => opt.moments.push((m.to_string(), t.clone())),
-            None => {
-                params.insert(name.to_string(), t.clone());
-            }
+        if let Some(m) = name.strip_prefix("opt.") {
+            opt.moments.push((m.to_string(), t.clone()));
+        } else if let Some(c) = name.strip_prefix(COUNTER) {
+            opt.insert_counter(c, t)?;
+        } else {
+            params.insert(name.to_string(), t.clone());
         }
     }
-    (params, opt)
+    Ok((params, opt))
 }
 
 /// Keeps only the lines of a JSONL file whose `step` is at most `max_step`

@@ -312,7 +312,7 @@ impl<'c> Ranks<'c> {
         let mut named = Vec::new();
         let mut scalars = Vec::new();
         for (a, j) in local.iter().zip(self.mine.clone()) {
-            named.extend(rundir::state_tensors(j, a.as_ref()));
+            named.extend(rundir::state_tensors(j, a.as_ref()).map_err(TrainError::Internal)?);
             scalars.push(AgentState::of(a.as_ref(), Default::default()));
         }
         let mut files = Vec::new();
@@ -499,8 +499,8 @@ impl Source {
         }
     }
 
-    /// Parameters as `p.NAME`, moments as `m.NAME`; steps and hyperparameters
-    /// in the note.
+    /// Parameters as `p.NAME`, moments as `m.NAME`, counters as `c.NAME`;
+    /// steps and hyperparameters in the note.
     fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let mut named: Vec<(String, Tensor)> = self
             .params
@@ -513,6 +513,7 @@ impl Source {
                 .iter()
                 .map(|(k, t)| (format!("m.{k}"), t.clone())),
         );
+        named.extend(self.opt.counter_tensors("c.").map_err(|e| e.to_string())?);
         let note = serde_json::json!({"steps": self.opt.steps, "hyper": self.hyper});
         tensors::to_bytes(&named, &note.to_string())
     }
@@ -526,21 +527,23 @@ impl Source {
         }
         let note: Note = serde_json::from_str(&note).map_err(|e| format!("PBT message: {e}"))?;
         let mut params = HashMap::new();
-        let mut moments = Vec::new();
+        let mut opt = OptimizerState {
+            steps: note.steps,
+            ..OptimizerState::default()
+        };
         for (k, t) in map {
             if let Some(p) = k.strip_prefix("p.") {
                 params.insert(p.to_string(), t);
             } else if let Some(m) = k.strip_prefix("m.") {
-                moments.push((m.to_string(), t));
+                opt.moments.push((m.to_string(), t));
+            } else if let Some(c) = k.strip_prefix("c.") {
+                opt.insert_counter(c, &t)?;
             }
         }
-        moments.sort_by(|a, b| a.0.cmp(&b.0));
+        opt.moments.sort_by(|a, b| a.0.cmp(&b.0));
         Ok(Source {
             params,
-            opt: OptimizerState {
-                steps: note.steps,
-                moments,
-            },
+            opt,
             hyper: note.hyper,
         })
     }

@@ -66,7 +66,8 @@ impl Default for Td3Config {
 }
 
 impl Td3Config {
-    pub fn hyper(&self) -> Hyper {
+    /// The update's hyperparameters; `train_q_bd`: whether Q_B trains.
+    pub fn hyper(&self, train_q_bd: bool) -> Hyper {
         Hyper {
             gamma: self.gamma,
             tau: self.tau,
@@ -74,7 +75,7 @@ impl Td3Config {
             noise_clip: self.noise_clip,
             policy_delay: self.policy_delay,
             normalize: self.normalize_terms,
-            train_q_bd: true,
+            train_q_bd,
         }
     }
 }

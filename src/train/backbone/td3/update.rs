@@ -12,7 +12,9 @@
 //!   the same way).
 //! * **Actor**, every `policy_delay` critic steps, then Polyak targets:
 //!   `L = −c_R·Q_R(s, π(s)) − λ_j·c_D·Σ_i (∂f/∂B̂_{j,i})·Q_{B,i}(s, π(s))`
-//!   (eq. 8), averaged over the batch, plus the guidance MSE when guided.
+//!   (eq. 8), averaged over the batch, plus the round's other [`Terms`]:
+//!   guidance's MSE toward the best agent's actions on the same states, and
+//!   DvD's push on the probe states.
 //!
 //! **Scaling of the two terms** (`normalize`, the analogue of PPO's
 //! `lambda.normalize_diversity`): the actor only ever sees a critic through
@@ -33,9 +35,9 @@
 //! rule (tested against central finite differences).
 
 use super::nets::{forward_frozen, q, q_bd, Td3Nets, NETS};
-use super::optim::NamedAdam;
-use super::replay::Batch;
-use crate::train::nets::{normal, Result};
+use crate::train::backbone::{DvdPush, Guide, Losses};
+use crate::train::nets::{normal, Adam, Result};
+use crate::train::replay::Batch;
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
 
@@ -55,35 +57,140 @@ pub struct Hyper {
     pub train_q_bd: bool,
 }
 
-/// Agent j's diversity signal for a round: its row of ∂f/∂B̂ and λ_j.
+/// What a round adds to the actor's loss, in TD3's terms. `Td3::terms` is
+/// the one place that reads them off the population's `Round`.
+#[derive(Default)]
+pub struct Terms<'a> {
+    /// Eq. 8's push (`None`: train for quality only).
+    pub diversity: Option<Diversity<'a>>,
+    pub guide: Option<&'a Guide<'a>>,
+    pub dvd: Option<Dvd<'a>>,
+}
+
+/// Agent j's diversity signal: its row of ∂f/∂B̂ (one weight per Q_B
+/// output) and λ_j.
 #[derive(Debug, Clone, Copy)]
-pub struct Signal<'a> {
+pub struct Diversity<'a> {
     pub weights: &'a [f64],
     pub lambda: f64,
 }
 
-impl Signal<'_> {
-    /// True when the diversity term cannot move the actor.
+impl Diversity<'_> {
+    /// True when the term cannot move the actor: then it is left out, so a
+    /// zero push trains bit-identically to none.
     pub fn is_off(&self) -> bool {
         self.lambda == 0.0 || self.weights.iter().all(|&w| w == 0.0)
     }
 }
 
-/// Guidance: an MSE pull of the actor's actions toward a teacher's
-/// actions on the same batch of states (`[B, A]`).
-pub struct Guide {
-    pub targets: Tensor,
-    pub coef: f64,
+/// DvD's push with its probe states as a tensor `[P, obs]` in the
+/// networks' dtype, built once per vector step.
+pub struct Dvd<'a> {
+    pub probes: Tensor,
+    pub push: DvdPush<'a>,
 }
 
-/// What one update measured.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Losses {
-    pub critic: f64,
-    /// Q_B's loss, when it trains.
-    pub q_bd: Option<f64>,
-    /// The actor's loss, on the steps that updated it.
-    pub actor: Option<f64>,
+impl<'a> Dvd<'a> {
+    pub fn new(push: DvdPush<'a>, obs: usize, dtype: DType) -> Result<Dvd<'a>> {
+        let probes = Tensor::from_vec(push.probes.to_vec(), (push.n, obs), &Device::Cpu)?;
+        Ok(Dvd {
+            probes: probes.to_dtype(dtype)?,
+            push,
+        })
+    }
+
+    /// `−factor · <g, e>` for the actor's actions `e` on the probes, g =
+    /// ∂ log det K / ∂e there (the other agents' embeddings as the round
+    /// began).
+    fn loss(&self, e: &Tensor) -> Result<Tensor> {
+        let own: Vec<f64> = e.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
+        let g = self.push.grad_at(&own)?;
+        let g = Tensor::from_vec(g, e.shape(), &Device::Cpu)?.to_dtype(e.dtype())?;
+        (e * g)?.sum_all()? * (-self.push.factor)
+    }
+}
+
+/// One agent's optimizers, each over parameters chosen by name: the
+/// critics' (critic1, critic2 and q_bd: their losses are independent, so
+/// one Adam over the three is three Adams) and the actor's. The critics'
+/// step count is the number of updates taken.
+pub struct Optimizers {
+    pub critic: Adam,
+    pub actor: Adam,
+}
+
+impl Optimizers {
+    pub fn new(nets: &Td3Nets, lr: f64, eps: f64) -> Result<Optimizers> {
+        Ok(Optimizers {
+            critic: Adam::new(nets.params_of(&["critic1", "critic2", "q_bd"]), lr, eps)?,
+            actor: Adam::new(nets.params_of(&["actor"]), lr, eps)?,
+        })
+    }
+}
+
+/// One TD3 update on the mini-batch `b`: the critics and (when it trains)
+/// Q_B, then every `policy_delay` updates the actor and the targets; `rng`
+/// draws the smoothing noise. The losses: `critic`, `q_bd` when it trains,
+/// `actor` on the updates that stepped it.
+pub fn update(
+    nets: &Td3Nets,
+    opt: &mut Optimizers,
+    h: &Hyper,
+    b: &Batch,
+    rng: &mut ChaCha8Rng,
+    terms: &Terms,
+) -> Result<Losses> {
+    let eps = standard_normal(b.action.dims(), nets.dtype, rng)?;
+    let (y_r, y_b) = targets(nets, h, b, &eps)?;
+    let l1 = mse(&q(&nets.critic1, &b.obs, &b.action)?, &y_r)?;
+    let l2 = mse(&q(&nets.critic2, &b.obs, &b.action)?, &y_r)?;
+    let mut loss = (l1 + l2)?;
+    let mut losses = vec![("critic", scalar(&loss)?)];
+    if let Some(y_b) = y_b {
+        let lb = mse(&q_bd(&nets.q_bd, &b.obs, &b.feats, &b.action)?, &y_b)?;
+        losses.push(("q_bd", scalar(&lb)?));
+        loss = (loss + lb)?;
+    }
+    // TD3 clips no gradient.
+    opt.critic.step(&loss, 0.0)?;
+    if opt.critic.t.is_multiple_of(h.policy_delay as u64) {
+        let l = actor_loss(nets, h, &b.obs, &b.feats, terms)?;
+        opt.actor.step(&l.loss, 0.0)?;
+        losses.push(("actor", l.value));
+        let trained: Vec<&str> = NETS
+            .into_iter()
+            .filter(|&n| n != "q_bd" || h.train_q_bd)
+            .collect();
+        nets.update_targets(h.tau, &trained)?;
+    }
+    Ok(Losses(losses))
+}
+
+/// The smoothed target action `a'` for standard-normal draws `eps` `[B, A]`.
+pub fn target_action(nets: &Td3Nets, h: &Hyper, next_obs: &Tensor, eps: &Tensor) -> Result<Tensor> {
+    let noise = (eps * h.policy_noise)?
+        .clamp(-h.noise_clip, h.noise_clip)?
+        .broadcast_mul(&nets.scale)?;
+    nets.clamp(&(nets.target_act(next_obs)? + noise)?)
+}
+
+/// (y_R `[B, 1]`, y_B `[B, L]` when Q_B trains), detached.
+pub fn targets(
+    nets: &Td3Nets,
+    h: &Hyper,
+    b: &Batch,
+    eps: &Tensor,
+) -> Result<(Tensor, Option<Tensor>)> {
+    let a_next = target_action(nets, h, &b.next_obs, eps)?;
+    let q1 = q(&nets.target_critic1, &b.next_obs, &a_next)?;
+    let q2 = q(&nets.target_critic2, &b.next_obs, &a_next)?;
+    let y_r = reward_target(&b.reward, &b.terminated, h.gamma, &q1.minimum(&q2)?)?;
+    if !h.train_q_bd {
+        return Ok((y_r.detach(), None));
+    }
+    let qb_next = q_bd(&nets.target_q_bd, &b.next_obs, &b.next_feats, &a_next)?;
+    let y_b = bd_target(&b.ended, &b.final_bd, &qb_next)?;
+    Ok((y_r.detach(), Some(y_b.detach())))
 }
 
 /// The actor's loss and the scales it used.
@@ -95,213 +202,68 @@ pub struct ActorLoss {
     pub scales: (f64, f64),
 }
 
-pub struct Learner {
-    pub nets: Td3Nets,
-    /// critic1, critic2 and q_bd (their losses are independent, so one
-    /// Adam over the three is three Adams).
-    pub critic_opt: NamedAdam,
-    pub actor_opt: NamedAdam,
-    pub hyper: Hyper,
-    /// Critic steps taken.
-    pub updates: u64,
-    /// DvD's term for the current round (`method: dvd`), set by the
-    /// backbone before each step's updates.
-    pub dvd: Option<DvdTerm>,
-}
-
-/// DvD's push, owned for one step's updates: the probe observations
-/// `[P, obs]`, every agent's embedding as the round began, this agent's
-/// row, the bandwidth and the factor ([`crate::train::backbone::DvdPush`]).
-/// The actor loss adds `−factor · <g, μ(probes)>` with g = ∂ log det K / ∂e
-/// at the actor's current actions.
-pub struct DvdTerm {
-    pub probes: Tensor,
-    pub embeddings: Vec<Vec<f64>>,
-    pub agent: usize,
-    pub bandwidth: f64,
-    pub factor: f64,
-}
-
-impl DvdTerm {
-    pub fn new(p: &crate::train::backbone::DvdPush, obs: usize, dtype: DType) -> Result<DvdTerm> {
-        let probes = Tensor::from_vec(p.probes.to_vec(), (p.n, obs), &Device::Cpu)?;
-        Ok(DvdTerm {
-            probes: probes.to_dtype(dtype)?,
-            embeddings: p.embeddings.to_vec(),
-            agent: p.agent,
-            bandwidth: p.bandwidth,
-            factor: p.factor,
-        })
-    }
-
-    /// `−factor · <g, e>` for the actor's actions `e` on the probes.
-    fn loss(&self, e: &Tensor) -> Result<Tensor> {
-        let own: Vec<f64> = e.to_dtype(DType::F64)?.flatten_all()?.to_vec1()?;
-        let g =
-            crate::diversity::kernel::grad_of(&self.embeddings, self.agent, &own, self.bandwidth)
-                .ok_or_else(|| {
-                candle_core::Error::Msg(
-                    "DvD's kernel matrix is not positive definite (a non-finite action?)".into(),
-                )
-            })?;
-        let g = Tensor::from_vec(g, e.shape(), &Device::Cpu)?.to_dtype(e.dtype())?;
-        (e * g)?.sum_all()? * (-self.factor)
-    }
-}
-
-impl Learner {
-    pub fn new(nets: Td3Nets, hyper: Hyper, lr: f64, adam_eps: f64) -> Result<Learner> {
-        let critic_opt = NamedAdam::new(
-            nets.params_of(&["critic1", "critic2", "q_bd"]),
-            lr,
-            adam_eps,
+/// The actor's loss on `obs` / `feats` (module docs).
+pub fn actor_loss(
+    nets: &Td3Nets,
+    h: &Hyper,
+    obs: &Tensor,
+    feats: &Tensor,
+    terms: &Terms,
+) -> Result<ActorLoss> {
+    let a = nets.act(obs)?;
+    let a_in = Var::from_tensor(&a.detach())?;
+    let batch = obs.dim(0)? as f64;
+    let q_r = forward_frozen(&nets.critic1, &Tensor::cat(&[obs, a_in.as_tensor()], 1)?)?;
+    let g_r = action_grad(&q_r, &a_in)?;
+    let c_r = scale_of(h, &g_r, batch)?;
+    let mut push = (&g_r * c_r)?;
+    let mut value = -scalar(&q_r.mean_all()?)? * c_r;
+    let mut c_d = 0.0;
+    if let Some(d) = terms.diversity.filter(|d| !d.is_off()) {
+        let w = Tensor::from_vec(d.weights.to_vec(), (d.weights.len(), 1), &Device::Cpu)?
+            .to_dtype(nets.dtype)?;
+        let qb = forward_frozen(
+            &nets.q_bd,
+            &Tensor::cat(&[obs, feats, a_in.as_tensor()], 1)?,
         )?;
-        let actor_opt = NamedAdam::new(nets.params_of(&["actor"]), lr, adam_eps)?;
-        Ok(Learner {
-            nets,
-            critic_opt,
-            actor_opt,
-            hyper,
-            updates: 0,
-            dvd: None,
-        })
+        let div = qb.matmul(&w)?;
+        let g_d = action_grad(&div, &a_in)?;
+        c_d = scale_of(h, &g_d, batch)?;
+        push = (push + (g_d * (d.lambda * c_d))?)?;
+        value -= d.lambda * c_d * scalar(&div.mean_all()?)?;
     }
+    let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
+    if let Some(d) = &terms.dvd {
+        loss = (loss + d.loss(&nets.act(&d.probes)?)?)?;
+    }
+    if let Some(g) = terms.guide {
+        let pull = mse(&a, &guide_targets(g, obs, a.shape())?.to_dtype(nets.dtype)?)?;
+        value += g.coef * scalar(&pull)?;
+        loss = (loss + (pull * g.coef)?)?;
+    }
+    Ok(ActorLoss {
+        loss,
+        value,
+        scales: (c_r, c_d),
+    })
+}
 
-    /// The smoothed target action `a'` for standard-normal draws `eps` `[B, A]`.
-    pub fn target_action(&self, next_obs: &Tensor, eps: &Tensor) -> Result<Tensor> {
-        let h = &self.hyper;
-        let noise = (eps * h.policy_noise)?
-            .clamp(-h.noise_clip, h.noise_clip)?
-            .broadcast_mul(&self.nets.scale)?;
-        self.nets.clamp(&(self.nets.target_act(next_obs)? + noise)?)
-    }
+/// The guide's actions on the batch's states, `[B, A]` like `shape`
+/// (the guide acts on f32 observations, as in the env).
+fn guide_targets(g: &Guide, obs: &Tensor, shape: &candle_core::Shape) -> Result<Tensor> {
+    let flat = obs.to_dtype(DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+    let actions = g.actor.guide_targets(&flat, obs.dim(0)?)?;
+    Tensor::from_vec(actions, shape, &Device::Cpu)
+}
 
-    /// (y_R `[B, 1]`, y_B `[B, L]` when Q_B trains), detached.
-    pub fn targets(&self, b: &Batch, eps: &Tensor) -> Result<(Tensor, Option<Tensor>)> {
-        let n = &self.nets;
-        let a_next = self.target_action(&b.next_obs, eps)?;
-        let q1 = q(&n.target_critic1, &b.next_obs, &a_next)?;
-        let q2 = q(&n.target_critic2, &b.next_obs, &a_next)?;
-        let y_r = reward_target(
-            &b.reward,
-            &b.terminated,
-            self.hyper.gamma,
-            &q1.minimum(&q2)?,
-        )?;
-        if !self.hyper.train_q_bd {
-            return Ok((y_r.detach(), None));
-        }
-        let qb_next = q_bd(&n.target_q_bd, &b.next_obs, &b.next_feats, &a_next)?;
-        let y_b = bd_target(&b.ended, &b.final_bd, &qb_next)?;
-        Ok((y_r.detach(), Some(y_b.detach())))
+/// `1 / RMS` of per-sample action gradients `g` `[B, A]` when
+/// normalizing (0 for an all-zero gradient), else 1.
+fn scale_of(h: &Hyper, g: &Tensor, batch: f64) -> Result<f64> {
+    if !h.normalize {
+        return Ok(1.0);
     }
-
-    /// One step of the critics and (when it trains) Q_B; returns (Q_R loss,
-    /// Q_B loss).
-    pub fn critic_step(&mut self, b: &Batch, eps: &Tensor) -> Result<(f64, Option<f64>)> {
-        let (y_r, y_b) = self.targets(b, eps)?;
-        let n = &self.nets;
-        let l1 = mse(&q(&n.critic1, &b.obs, &b.action)?, &y_r)?;
-        let l2 = mse(&q(&n.critic2, &b.obs, &b.action)?, &y_r)?;
-        let mut loss = (l1 + l2)?;
-        let critic = scalar(&loss)?;
-        let mut q_bd_loss = None;
-        if let Some(y_b) = y_b {
-            let lb = mse(&q_bd(&n.q_bd, &b.obs, &b.feats, &b.action)?, &y_b)?;
-            q_bd_loss = Some(scalar(&lb)?);
-            loss = (loss + lb)?;
-        }
-        self.critic_opt.step(&loss)?;
-        Ok((critic, q_bd_loss))
-    }
-
-    /// The actor's loss on `obs` / `feats` (module docs).
-    pub fn actor_loss(
-        &self,
-        obs: &Tensor,
-        feats: &Tensor,
-        signal: Signal,
-        guide: Option<&Guide>,
-    ) -> Result<ActorLoss> {
-        let n = &self.nets;
-        let a = n.act(obs)?;
-        let a_in = Var::from_tensor(&a.detach())?;
-        let batch = obs.dim(0)? as f64;
-        let q_r = forward_frozen(&n.critic1, &Tensor::cat(&[obs, a_in.as_tensor()], 1)?)?;
-        let g_r = action_grad(&q_r, &a_in)?;
-        let c_r = self.scale_of(&g_r, batch)?;
-        let mut push = (&g_r * c_r)?;
-        let mut value = -scalar(&q_r.mean_all()?)? * c_r;
-        let mut c_d = 0.0;
-        if !signal.is_off() {
-            let w = Tensor::from_vec(
-                signal.weights.to_vec(),
-                (signal.weights.len(), 1),
-                &Device::Cpu,
-            )?
-            .to_dtype(n.dtype)?;
-            let qb = forward_frozen(&n.q_bd, &Tensor::cat(&[obs, feats, a_in.as_tensor()], 1)?)?;
-            let d = qb.matmul(&w)?;
-            let g_d = action_grad(&d, &a_in)?;
-            c_d = self.scale_of(&g_d, batch)?;
-            push = (push + (g_d * (signal.lambda * c_d))?)?;
-            value -= signal.lambda * c_d * scalar(&d.mean_all()?)?;
-        }
-        let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
-        if let Some(d) = &self.dvd {
-            loss = (loss + d.loss(&n.act(&d.probes)?)?)?;
-        }
-        if let Some(g) = guide {
-            let pull = mse(&a, &g.targets.to_dtype(n.dtype)?.detach())?;
-            value += g.coef * scalar(&pull)?;
-            loss = (loss + (pull * g.coef)?)?;
-        }
-        Ok(ActorLoss {
-            loss,
-            value,
-            scales: (c_r, c_d),
-        })
-    }
-
-    /// `1 / RMS` of per-sample action gradients `g` `[B, A]` when
-    /// normalizing (0 for an all-zero gradient), else 1.
-    fn scale_of(&self, g: &Tensor, batch: f64) -> Result<f64> {
-        if !self.hyper.normalize {
-            return Ok(1.0);
-        }
-        let rms = (scalar(&g.sqr()?.sum_all()?)? / batch).sqrt();
-        Ok(if rms > 0.0 { 1.0 / rms } else { 0.0 })
-    }
-
-    /// One TD3 update on `b`: critics and Q_B, then (every `policy_delay`
-    /// steps) the actor and the targets. `rng` draws the smoothing noise.
-    pub fn update(
-        &mut self,
-        b: &Batch,
-        rng: &mut ChaCha8Rng,
-        signal: Signal,
-        guide: Option<&Guide>,
-    ) -> Result<Losses> {
-        let eps = standard_normal(b.action.dims(), self.nets.dtype, rng)?;
-        let (critic, q_bd) = self.critic_step(b, &eps)?;
-        self.updates += 1;
-        let mut actor = None;
-        if self.updates.is_multiple_of(self.hyper.policy_delay as u64) {
-            let l = self.actor_loss(&b.obs, &b.feats, signal, guide)?;
-            self.actor_opt.step(&l.loss)?;
-            actor = Some(l.value);
-            let trained: Vec<&str> = NETS
-                .into_iter()
-                .filter(|&n| n != "q_bd" || self.hyper.train_q_bd)
-                .collect();
-            self.nets.update_targets(self.hyper.tau, &trained)?;
-        }
-        Ok(Losses {
-            critic,
-            q_bd,
-            actor,
-        })
-    }
+    let rms = (scalar(&g.sqr()?.sum_all()?)? / batch).sqrt();
+    Ok(if rms > 0.0 { 1.0 / rms } else { 0.0 })
 }
 
 /// `r + γ·(1 − terminated)·q_next`; exactly `r` where terminated.

@@ -1,9 +1,14 @@
-//! The TD3 update against hand-computed targets and finite differences.
+//! The TD3 update against hand-computed targets and central finite
+//! differences (f64 networks): eq. 8's gradient, the scaling of its terms,
+//! guidance's pull and DvD's push.
 
 use super::nets::{q, q_bd, Shape, Td3Nets};
-use super::replay::Batch;
-use super::update::{Guide, Hyper, Learner, Signal};
+use super::update::{self, actor_loss, Diversity, Dvd, Hyper, Optimizers, Terms};
+use super::Td3Policy;
+use crate::diversity::kernel::{bandwidth, log_det_and_grad};
+use crate::train::backbone::{Actor, DvdPush, Guide};
 use crate::train::nets::rng_for;
+use crate::train::replay::Batch;
 use candle_core::{DType, Device, Tensor};
 
 fn t(data: &[f64], dims: (usize, usize), dtype: DType) -> Tensor {
@@ -45,11 +50,19 @@ fn hyper(normalize: bool) -> Hyper {
     }
 }
 
+/// Eq. 8's push with the weights `w` and λ.
+fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
+    Terms {
+        diversity: Some(Diversity { weights, lambda }),
+        ..Terms::default()
+    }
+}
+
 /// Linear networks (no hidden layer) on 1-d obs, features and actions in
 /// [−2, 2], with target weights set so the targets can be worked by hand:
 /// π'(s) = 2·tanh(0.5·s), Q1'(s, a) = a, Q2'(s, a) = 1.5 − a,
 /// Q_B'(s, f, a) = [s + a, f + a].
-fn hand_learner() -> Learner {
+fn hand_nets() -> Td3Nets {
     let shape = Shape {
         obs: 1,
         feats: 1,
@@ -67,7 +80,7 @@ fn hand_learner() -> Learner {
     set(&nets, "target.critic2.0.b", &[1.5]);
     set(&nets, "target.q_bd.0.w", &[1.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
     set(&nets, "target.q_bd.0.b", &[0.0, 0.0]);
-    Learner::new(nets, hyper(true), 1e-3, 1e-8).unwrap()
+    nets
 }
 
 /// Four transitions: 0 runs on, 1 is cut by the time limit (truncated),
@@ -98,17 +111,17 @@ fn close(got: &[f64], want: &[f64], tol: f64) {
 
 #[test]
 fn td3_targets_on_a_hand_computed_batch() {
-    let l = hand_learner();
+    let (n, h) = (hand_nets(), hyper(true));
     let b = hand_batch();
     // σ·ε = 0.2 (inside the clip), 1.5 → 0.5 (clipped), 0.5, −1 → −0.5; ×2 (scale).
     let eps = t(&[0.4, 3.0, 1.0, -2.0], (4, 1), DType::F32);
     // a' = 0 + 0.4, 0 + 1, 2 + 1 → 2 (bound), −2 − 1 → −2 (bound).
     close(
-        &col(&l.target_action(&b.next_obs, &eps).unwrap()),
+        &col(&update::target_action(&n, &h, &b.next_obs, &eps).unwrap()),
         &[0.4, 1.0, 2.0, -2.0],
         1e-6,
     );
-    let (y_r, y_b) = l.targets(&b, &eps).unwrap();
+    let (y_r, y_b) = update::targets(&n, &h, &b, &eps).unwrap();
     // min(Q1', Q2') = min(a', 1.5 − a') = 0.4 (Q1'), 0.5 (Q2'), −0.5, −2 (Q1').
     // y = r + 0.9·(1 − terminated)·min: 1.36; 2.45 (truncated still
     // bootstraps: 2 if the cut stopped it, 1.55 without the noise clip);
@@ -135,46 +148,30 @@ fn td3_targets_on_a_hand_computed_batch() {
 
 #[test]
 fn delayed_actor_and_polyak_targets() {
-    let mut l = hand_learner();
+    let (n, h) = (hand_nets(), hyper(true));
+    let mut opt = Optimizers::new(&n, 1e-3, 1e-8).unwrap();
     let b = hand_batch();
-    let before = col(&l
-        .nets
-        .var("target.critic1.0.w")
-        .unwrap()
-        .as_detached_tensor());
-    let sig = Signal {
-        weights: &[0.0, 0.0],
-        lambda: 0.0,
-    };
+    let value = |name: &str| col(&n.var(name).unwrap().as_detached_tensor());
+    let before = value("target.critic1.0.w");
     let mut rng = rng_for(2, &[]);
-    let first = l.update(&b, &mut rng, sig, None).unwrap();
-    assert!(first.actor.is_none());
-    assert_eq!(
-        col(&l
-            .nets
-            .var("target.critic1.0.w")
-            .unwrap()
-            .as_detached_tensor()),
-        before
-    );
-    let second = l.update(&b, &mut rng, sig, None).unwrap();
-    assert!(second.actor.is_some());
-    let online = col(&l.nets.var("critic1.0.w").unwrap().as_detached_tensor());
-    let after = col(&l
-        .nets
-        .var("target.critic1.0.w")
-        .unwrap()
-        .as_detached_tensor());
-    let want: Vec<f64> = online
+    let off = Terms::default();
+    let first = update::update(&n, &mut opt, &h, &b, &mut rng, &off).unwrap();
+    let names: Vec<&str> = first.0.iter().map(|(k, _)| *k).collect();
+    assert_eq!(names, ["critic", "q_bd"], "no actor step yet");
+    assert_eq!(value("target.critic1.0.w"), before);
+    let second = update::update(&n, &mut opt, &h, &b, &mut rng, &off).unwrap();
+    assert!(second.get("actor").is_some());
+    assert_eq!((opt.critic.t, opt.actor.t), (2, 1));
+    let want: Vec<f64> = value("critic1.0.w")
         .iter()
         .zip(&before)
         .map(|(o, t)| 0.25 * o + 0.75 * t)
         .collect();
-    close(&after, &want, 1e-6);
+    close(&value("target.critic1.0.w"), &want, 1e-6);
 }
 
 /// Small f64 networks with a hidden layer, a batch of 5 and a teacher.
-fn fd_setup(normalize: bool) -> (Learner, Td3Nets, Tensor, Tensor) {
+fn fd_setup() -> (Td3Nets, Td3Policy, Tensor, Tensor) {
     let shape = Shape {
         obs: 2,
         feats: 1,
@@ -186,51 +183,53 @@ fn fd_setup(normalize: bool) -> (Learner, Td3Nets, Tensor, Tensor) {
     let nets = Td3Nets::new(&shape, DType::F64, &mut rng_for(3, &[])).unwrap();
     let teacher = Td3Nets::new(&shape, DType::F64, &mut rng_for(4, &[])).unwrap();
     let mut rng = rng_for(5, &[]);
-    let obs = super::update::standard_normal(&[5, 2], DType::F64, &mut rng).unwrap();
-    let feats = super::update::standard_normal(&[5, 1], DType::F64, &mut rng).unwrap();
-    (
-        Learner::new(nets, hyper(normalize), 1e-3, 1e-8).unwrap(),
-        teacher,
-        obs,
-        feats,
-    )
+    let obs = update::standard_normal(&[5, 2], DType::F64, &mut rng).unwrap();
+    let feats = update::standard_normal(&[5, 1], DType::F64, &mut rng).unwrap();
+    (nets, Td3Policy { nets: teacher }, obs, feats)
 }
 
 /// The actor's parameters' gradients of the actor loss, flattened in name order.
-fn actor_grads(
-    l: &Learner,
-    obs: &Tensor,
-    feats: &Tensor,
-    sig: Signal,
-    guide: Option<&Guide>,
-) -> Vec<f64> {
-    let al = l.actor_loss(obs, feats, sig, guide).unwrap();
+fn actor_grads(n: &Td3Nets, h: &Hyper, obs: &Tensor, feats: &Tensor, terms: &Terms) -> Vec<f64> {
+    let al = actor_loss(n, h, obs, feats, terms).unwrap();
     let grads = al.loss.backward().unwrap();
-    l.nets
-        .params_of(&["actor"])
+    n.params_of(&["actor"])
         .iter()
         .flat_map(|(_, v)| col(grads.get(v).unwrap()))
         .collect()
 }
 
+/// The teacher's actions on `obs` as the update sees them (through the
+/// guide: f32 observations in, f32 actions out).
+fn teacher_targets(teacher: &Td3Policy, obs: &Tensor) -> Tensor {
+    let flat = obs.to_dtype(DType::F32).unwrap().flatten_all().unwrap();
+    let n = obs.dim(0).unwrap();
+    let a = teacher.guide_targets(&flat.to_vec1().unwrap(), n).unwrap();
+    Tensor::from_vec(a, (n, 2), &Device::Cpu)
+        .unwrap()
+        .to_dtype(DType::F64)
+        .unwrap()
+}
+
 #[test]
 fn actor_loss_gradient_matches_central_finite_differences() {
     for normalize in [true, false] {
-        let (l, teacher, obs, feats) = fd_setup(normalize);
-        let sig = Signal {
-            weights: &[0.7, -1.3],
-            lambda: 0.4,
-        };
+        let (n, teacher, obs, feats) = fd_setup();
+        let h = hyper(normalize);
+        let weights = [0.7, -1.3];
         let guide = Guide {
-            targets: teacher.act(&obs).unwrap(),
             coef: 0.3,
+            actor: &teacher,
         };
-        let al = l.actor_loss(&obs, &feats, sig, Some(&guide)).unwrap();
+        let terms = Terms {
+            guide: Some(&guide),
+            ..push(&weights, 0.4)
+        };
+        let al = actor_loss(&n, &h, &obs, &feats, &terms).unwrap();
         let (c_r, c_d) = al.scales;
         assert!(c_r > 0.0 && c_d > 0.0);
         // L with the scales held at their values (they are detached).
-        let n = &l.nets;
-        let w = t(sig.weights, (2, 1), DType::F64);
+        let w = t(&weights, (2, 1), DType::F64);
+        let targets = teacher_targets(&teacher, &obs);
         let loss = || -> f64 {
             let a = n.act(&obs).unwrap();
             let qr = q(&n.critic1, &obs, &a).unwrap().mean_all().unwrap();
@@ -240,14 +239,9 @@ fn actor_loss_gradient_matches_central_finite_differences() {
                 .unwrap()
                 .mean_all()
                 .unwrap();
-            let pull = (&a - teacher.act(&obs).unwrap())
-                .unwrap()
-                .sqr()
-                .unwrap()
-                .mean_all()
-                .unwrap();
+            let pull = (&a - &targets).unwrap().sqr().unwrap().mean_all().unwrap();
             let s = |x: Tensor| x.to_scalar::<f64>().unwrap();
-            -c_r * s(qr) - sig.lambda * c_d * s(d) + guide.coef * s(pull)
+            -c_r * s(qr) - 0.4 * c_d * s(d) + guide.coef * s(pull)
         };
         assert!(
             (al.value - loss()).abs() < 1e-12,
@@ -255,9 +249,9 @@ fn actor_loss_gradient_matches_central_finite_differences() {
             al.value,
             loss()
         );
-        let analytic = actor_grads(&l, &obs, &feats, sig, Some(&guide));
+        let analytic = actor_grads(&n, &h, &obs, &feats, &terms);
         let mut k = 0;
-        let h = 1e-6;
+        let step = 1e-6;
         for (name, var) in n.params_of(&["actor"]) {
             let base = col(var.as_tensor());
             for i in 0..base.len() {
@@ -268,7 +262,7 @@ fn actor_loss_gradient_matches_central_finite_differences() {
                         .unwrap();
                     loss()
                 };
-                let fd = (shifted(h) - shifted(-h)) / (2.0 * h);
+                let fd = (shifted(step) - shifted(-step)) / (2.0 * step);
                 shifted(0.0);
                 let g = analytic[k];
                 assert!(
@@ -302,63 +296,54 @@ fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn normalized_terms_ignore_the_units_of_rewards_and_bds() {
-    let (l, _, obs, feats) = fd_setup(true);
-    let sig = Signal {
-        weights: &[0.7, -1.3],
-        lambda: 0.4,
-    };
-    let base = actor_grads(&l, &obs, &feats, sig, None);
+    let (n, _, obs, feats) = fd_setup();
+    let h = hyper(true);
+    let sig = push(&[0.7, -1.3], 0.4);
+    let base = actor_grads(&n, &h, &obs, &feats, &sig);
     // Rewards ×100 (+ an offset) and BDs ×1000 (+ an offset): Q_R and Q_B
     // scale with them; the normalized actor gradient does not move.
-    scale_last_layer(&l.nets, "critic1", 100.0, 7.0);
-    scale_last_layer(&l.nets, "q_bd", 1000.0, -3.0);
+    scale_last_layer(&n, "critic1", 100.0, 7.0);
+    scale_last_layer(&n, "q_bd", 1000.0, -3.0);
     close(
-        &actor_grads(&l, &obs, &feats, sig, None),
+        &actor_grads(&n, &h, &obs, &feats, &sig),
         &base,
         1e-9 * (1.0 + base.iter().map(|x| x.abs()).sum::<f64>()),
     );
     // So does a larger ∂f/∂B̂ (only λ sets the diversity term's weight).
-    let big = Signal {
-        weights: &[7.0, -13.0],
-        lambda: 0.4,
-    };
-    assert!(rel_diff(&actor_grads(&l, &obs, &feats, big, None), &base) < 1e-9);
+    let big = push(&[7.0, -13.0], 0.4);
+    assert!(rel_diff(&actor_grads(&n, &h, &obs, &feats, &big), &base) < 1e-9);
     // Without normalization the same rescaling changes the gradient.
-    let (raw, _, obs, feats) = fd_setup(false);
-    let raw_base = actor_grads(&raw, &obs, &feats, sig, None);
-    scale_last_layer(&raw.nets, "critic1", 100.0, 7.0);
-    assert!(rel_diff(&actor_grads(&raw, &obs, &feats, sig, None), &raw_base) > 1.0);
+    let (raw, _, obs, feats) = fd_setup();
+    let h = hyper(false);
+    let raw_base = actor_grads(&raw, &h, &obs, &feats, &sig);
+    scale_last_layer(&raw, "critic1", 100.0, 7.0);
+    assert!(rel_diff(&actor_grads(&raw, &h, &obs, &feats, &sig), &raw_base) > 1.0);
 }
 
 #[test]
 fn without_a_push_q_bd_does_not_touch_the_actor() {
-    let (l, _, obs, feats) = fd_setup(true);
-    let none = Signal {
-        weights: &[0.7, -1.3],
-        lambda: 0.0,
-    };
-    let zero = Signal {
-        weights: &[0.0, 0.0],
-        lambda: 0.4,
-    };
-    let base = actor_grads(&l, &obs, &feats, none, None);
-    scale_last_layer(&l.nets, "q_bd", -50.0, 1.0);
-    assert_eq!(actor_grads(&l, &obs, &feats, none, None), base);
-    assert_eq!(actor_grads(&l, &obs, &feats, zero, None), base);
+    let (n, _, obs, feats) = fd_setup();
+    let h = hyper(true);
+    let (none, zero) = (push(&[0.7, -1.3], 0.0), push(&[0.0, 0.0], 0.4));
+    let base = actor_grads(&n, &h, &obs, &feats, &Terms::default());
+    scale_last_layer(&n, "q_bd", -50.0, 1.0);
+    assert_eq!(actor_grads(&n, &h, &obs, &feats, &none), base);
+    assert_eq!(actor_grads(&n, &h, &obs, &feats, &zero), base);
     // With the push, λ sets the ratio of the two unit-RMS pushes: λ = 1
     // moves the gradient away from the quality-only one.
-    let push = Signal {
-        weights: &[0.7, -1.3],
-        lambda: 1.0,
-    };
-    assert!(rel_diff(&actor_grads(&l, &obs, &feats, push, None), &base) > 0.1);
+    let on = push(&[0.7, -1.3], 1.0);
+    assert!(rel_diff(&actor_grads(&n, &h, &obs, &feats, &on), &base) > 0.1);
 }
 
 #[test]
 fn an_untrained_q_bd_stays_put_and_changes_nothing_else() {
     let run = |train_q_bd: bool| {
-        let (mut l, _, obs, feats) = fd_setup(true);
-        l.hyper.train_q_bd = train_q_bd;
+        let (n, _, obs, feats) = fd_setup();
+        let h = Hyper {
+            train_q_bd,
+            ..hyper(true)
+        };
+        let mut opt = Optimizers::new(&n, 1e-3, 1e-8).unwrap();
         let b = Batch {
             obs: obs.clone(),
             feats: feats.clone(),
@@ -374,26 +359,18 @@ fn an_untrained_q_bd_stays_put_and_changes_nothing_else() {
             next_feats: feats.affine(2.0, 0.0).unwrap(),
             final_bd: t(&[0.3; 10], (5, 2), DType::F64),
         };
-        let sig = Signal {
-            weights: &[0.0, 0.0],
-            lambda: 0.0,
-        };
         let mut rng = rng_for(8, &[]);
         let losses: Vec<_> = (0..4)
-            .map(|_| l.update(&b, &mut rng, sig, None).unwrap())
+            .map(|_| update::update(&n, &mut opt, &h, &b, &mut rng, &Terms::default()).unwrap())
             .collect();
-        (l, losses)
+        (n, losses)
     };
     let (trained, with) = run(true);
     let (untrained, without) = run(false);
-    let value = |l: &Learner, name: &str| col(&l.nets.var(name).unwrap().as_detached_tensor());
+    let value = |n: &Td3Nets, name: &str| col(&n.var(name).unwrap().as_detached_tensor());
+    let fresh = Td3Nets::new(&untrained.shape, DType::F64, &mut rng_for(3, &[])).unwrap();
     for name in ["q_bd.0.w", "q_bd.1.b", "target.q_bd.0.w"] {
-        let fresh = Td3Nets::new(&untrained.nets.shape, DType::F64, &mut rng_for(3, &[])).unwrap();
-        assert_eq!(
-            value(&untrained, name),
-            col(&fresh.var(name).unwrap().as_detached_tensor()),
-            "{name}"
-        );
+        assert_eq!(value(&untrained, name), value(&fresh, name), "{name}");
         assert_ne!(
             value(&trained, name),
             value(&untrained, name),
@@ -410,7 +387,105 @@ fn an_untrained_q_bd_stays_put_and_changes_nothing_else() {
         assert_eq!(value(&trained, name), value(&untrained, name), "{name}");
     }
     for (a, b) in with.iter().zip(&without) {
-        assert_eq!((a.critic, a.actor), (b.critic, b.actor));
-        assert!(a.q_bd.is_some() && b.q_bd.is_none());
+        assert_eq!(
+            (a.get("critic"), a.get("actor")),
+            (b.get("critic"), b.get("actor"))
+        );
+        assert!(a.get("q_bd").is_some() && b.get("q_bd").is_none());
     }
+}
+
+/// DvD's push through the actor loss: the change it makes to the actor's
+/// gradient is −factor · ∂ log det K / ∂θ_j at the actor's current
+/// parameters, against central finite differences of log det K through
+/// the actor.
+#[test]
+fn the_dvd_term_adds_minus_factor_times_the_log_det_gradient() {
+    let sh = Shape {
+        obs: 3,
+        feats: 1,
+        bd: 1,
+        low: vec![-1.0, -2.0],
+        high: vec![1.0, 2.0],
+        hidden: vec![5],
+    };
+    let embed = |nets: &Td3Nets, probes: &Tensor| col(&nets.act(probes).unwrap());
+    let nets: Vec<Td3Nets> = (0..3)
+        .map(|s| Td3Nets::new(&sh, DType::F64, &mut rng_for(10 + s, &[])).unwrap())
+        .collect();
+    let probes: Vec<f32> = (0..12).map(|i| ((i * 7 % 11) as f32 - 5.0) / 3.0).collect();
+    let p = t(
+        &probes.iter().map(|&x| x as f64).collect::<Vec<_>>(),
+        (4, 3),
+        DType::F64,
+    );
+    let e: Vec<Vec<f64>> = nets.iter().map(|n| embed(n, &p)).collect();
+    let bw = bandwidth(&e, None).unwrap();
+    let factor = 0.7;
+    let h = Hyper {
+        policy_delay: 1,
+        ..hyper(true)
+    };
+    let own = &nets[0];
+    let obs = t(&[0.3, -0.2, 0.1, 0.5, 0.4, -0.6], (2, 3), DType::F64);
+    let feats = Tensor::zeros((2, 1), DType::F64, &Device::Cpu).unwrap();
+    let dvd = DvdPush {
+        probes: &probes,
+        n: 4,
+        embeddings: &e,
+        agent: 0,
+        bandwidth: bw,
+        factor,
+    };
+    let with = Terms {
+        dvd: Some(Dvd::new(dvd, 3, DType::F64).unwrap()),
+        ..Terms::default()
+    };
+    let step = 1e-6;
+    let mut checked = 0;
+    // At the round's parameters, and again after the actor has moved away
+    // from them within the round (the push follows the current policy
+    // against the others' embeddings as the round began).
+    for pass in 0..2 {
+        if pass == 1 {
+            for (_, var) in own.params_of(&["actor"]) {
+                let moved: Vec<f64> = col(var.as_tensor())
+                    .iter()
+                    .enumerate()
+                    .map(|(i, x)| x + 0.1 * (i as f64).sin())
+                    .collect();
+                var.set(&Tensor::from_vec(moved, var.dims(), &Device::Cpu).unwrap())
+                    .unwrap();
+            }
+        }
+        let g0 = actor_grads(own, &h, &obs, &feats, &Terms::default());
+        let g1 = actor_grads(own, &h, &obs, &feats, &with);
+        let mut k = 0;
+        for (name, var) in own.params_of(&["actor"]) {
+            let base = col(var.as_tensor());
+            for x in 0..base.len() {
+                let at = |d: f64| {
+                    let mut v = base.clone();
+                    v[x] += d;
+                    var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    let mut pe = e.clone();
+                    pe[0] = embed(own, &p);
+                    log_det_and_grad(&pe, bw).unwrap().0
+                };
+                let fd = (at(step) - at(-step)) / (2.0 * step);
+                var.set(&Tensor::from_vec(base.clone(), var.dims(), &Device::Cpu).unwrap())
+                    .unwrap();
+                let push = g1[k] - g0[k];
+                assert!(
+                    (push + factor * fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                    "pass {pass} {name}[{x}]: push {push}, −factor·fd {}",
+                    -factor * fd
+                );
+                k += 1;
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked > 40, "{checked}");
 }

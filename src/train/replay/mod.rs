@@ -1,12 +1,20 @@
-//! One agent's replay buffer: a ring of transitions in flat `f32` columns
-//! (one allocation per field, grown on demand up to the capacity, so a
-//! 10⁶-transition default costs only what has been stored), and seeded
-//! uniform sampling into a mini-batch of tensors.
+//! An off-policy agent's replay buffer (TD3's today; any backbone that
+//! learns from stored transitions can keep one): a ring of transitions in
+//! flat `f32` columns (one allocation per field, grown on demand up to the
+//! capacity, so a 10⁶-transition default costs only what has been stored),
+//! filled from the population loop's [`Step`]s, and seeded uniform sampling
+//! into a mini-batch of tensors. [`io`] persists it for `--resume`.
 //!
-//! Every transition keeps both episode flags: `terminated` (the MDP ended:
-//! Q_R does not bootstrap) and `ended` (terminated or cut by the time limit:
-//! the episode's BD is defined there, so Q_B's target is the final BD).
+//! Every transition keeps what a quality critic and a BD estimator need:
+//! the encoder features before and after the step, and both episode flags:
+//! `terminated` (the MDP ended: a return estimate does not bootstrap) and
+//! `ended` (terminated or cut by the time limit: the episode's BD is
+//! defined there, so a BD estimator's target is the final BD).
 
+pub mod io;
+
+use crate::env::Action;
+use crate::train::experience::Step;
 use candle_core::{Device, Result, Tensor};
 use rand::rngs::ChaCha8Rng;
 use rand::RngExt;
@@ -162,6 +170,59 @@ impl ReplayBuffer {
         }
         if t.ended != t.final_bd.is_some() {
             return Err("replay transition: a final BD comes exactly with an episode's end".into());
+        }
+        Ok(())
+    }
+
+    /// Stores one vector step of the population loop, a transition per env
+    /// in env order. `cut_is_terminal`: a time-limit cut also counts as
+    /// `terminated` (no bootstrap from the cut state, for tasks whose
+    /// observation holds the time). Actions must be continuous, of the
+    /// buffer's width.
+    pub fn push_step(
+        &mut self,
+        step: &Step,
+        cut_is_terminal: bool,
+    ) -> std::result::Result<(), String> {
+        let (o, f, n) = (self.widths.obs, self.widths.feats, step.envs);
+        let rows = [
+            ("obs", step.obs.len(), n * o),
+            ("feats", step.feats.len(), n * f),
+            ("next_obs", step.next_obs.len(), n * o),
+            ("next_feats", step.next_feats.len(), n * f),
+            ("actions", step.actions.len(), n),
+            ("rewards", step.rewards.len(), n),
+            ("terminated", step.terminated.len(), n),
+            ("truncated", step.truncated.len(), n),
+            ("final_bd", step.final_bd.len(), n),
+        ];
+        if let Some((name, got, want)) = rows.iter().find(|(_, g, w)| g != w) {
+            return Err(format!(
+                "a step of {n} envs has {got} {name} values, expected {want}"
+            ));
+        }
+        for k in 0..n {
+            let Action::Continuous(action) = &step.actions[k] else {
+                return Err(
+                    "the replay buffer stores continuous actions, got a discrete one".into(),
+                );
+            };
+            let action: Vec<f32> = action.iter().map(|&x| x as f32).collect();
+            let final_bd: Option<Vec<f32>> = step.final_bd[k]
+                .as_ref()
+                .map(|b| b.iter().map(|&x| x as f32).collect());
+            let ended = step.done(k);
+            self.push(&Transition {
+                obs: &step.obs[k * o..(k + 1) * o],
+                feats: &step.feats[k * f..(k + 1) * f],
+                action: &action,
+                reward: step.rewards[k] as f32,
+                terminated: step.terminated[k] || (ended && cut_is_terminal),
+                ended,
+                next_obs: &step.next_obs[k * o..(k + 1) * o],
+                next_feats: &step.next_feats[k * f..(k + 1) * f],
+                final_bd: final_bd.as_deref(),
+            })?;
         }
         Ok(())
     }

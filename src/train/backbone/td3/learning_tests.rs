@@ -1,18 +1,176 @@
-//! TD3 on `testbed/torque` through the real encoder and env: without a
-//! push, Q_B never reaches the actor (training is bit-identical to the
-//! quality-only one), and pushing the BD `torque[0]` up through eq. 8
-//! raises it above the same agent pushed down (docs/training.md, "TD3").
-//! `reach_tests` shows eq. 8 on a task with an immediate action effect.
+//! TD3 and eq. 8 learning real tasks, through the agent's own terms
+//! (`Td3::learn_from` with [`Terms`]): a reach task where the action's
+//! effect is immediate, so the critics resolve their action slopes within
+//! a unit test's budget, and `testbed/torque` through the real encoder and
+//! env (docs/training.md, "TD3").
 
-use super::agent::Td3Agent;
-use super::config::Td3Config;
 use super::nets::Shape;
-use super::replay::Transition;
-use super::update::Signal;
+use super::update::{Diversity, Terms};
+use super::{Td3, Td3Config};
 use crate::compile::Encoder;
 use crate::env::{make, Action, Env, EnvOptions, Space};
+use crate::train::backbone::Backbone;
+use crate::train::experience::Step;
+use crate::train::nets::{rng_for, unit_f32};
 use crate::train::rows::RowLayout;
 
+/// Eq. 8's push with the weights `w` and λ.
+fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
+    Terms {
+        diversity: Some(Diversity { weights, lambda }),
+        ..Terms::default()
+    }
+}
+
+/// The agent's action in state `obs`: its exploration (training) or the
+/// deterministic actor (`greedy`).
+fn act(agent: &mut Td3, obs: &[f32], feats: &[f32], greedy: bool) -> Vec<f64> {
+    let mut rng = rng_for(0, &[]);
+    let acts = match greedy {
+        true => agent.actor().act(obs, 1, &mut rng, true).unwrap(),
+        false => Backbone::act(agent, obs, feats, 1, &mut rng).unwrap(),
+    };
+    let Action::Continuous(a) = &acts[0] else {
+        unreachable!()
+    };
+    a.clone()
+}
+
+/// One env's step for the agent.
+#[allow(clippy::too_many_arguments)]
+fn one_env_step(
+    obs: &[f32],
+    feats: &[f32],
+    action: &[f64],
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+    next_obs: &[f32],
+    next_feats: &[f32],
+    final_bd: Option<Vec<f64>>,
+) -> Step {
+    Step {
+        envs: 1,
+        obs: obs.to_vec(),
+        feats: feats.to_vec(),
+        actions: vec![Action::Continuous(action.to_vec())],
+        rewards: vec![reward],
+        terminated: vec![terminated],
+        truncated: vec![truncated],
+        next_obs: next_obs.to_vec(),
+        next_feats: next_feats.to_vec(),
+        final_bd: vec![final_bd],
+    }
+}
+
+// The reach task: a point `x` moved by the mean of two "motors",
+// `x' = x + 0.2·(a0 + a1)/2`, rewarded for staying at 0, `r = −|x'|`,
+// 20-step episodes from a random start. Like `testbed/torque` the reward
+// sees only the sum, so the mix is free; the BD is the first motor's mean
+// action, and the encoder-style features are `[t / T, mean of a0 so far]`.
+
+const T: usize = 20;
+
+fn reach_agent(seed: u64) -> Td3 {
+    let shape = Shape {
+        obs: 1,
+        feats: 2,
+        bd: 1,
+        low: vec![-1.0, -1.0],
+        high: vec![1.0, 1.0],
+        hidden: vec![64, 64],
+    };
+    let cfg = Td3Config {
+        learning_rate: 1e-3,
+        gamma: 0.9,
+        batch_size: 64,
+        buffer_size: 20_000,
+        learning_starts: 400,
+        hidden: shape.hidden.clone(),
+        ..Td3Config::default()
+    };
+    Td3::seeded(&cfg, shape, true, seed).unwrap()
+}
+
+/// Runs `episodes` reach episodes (learning unless `greedy`); returns the
+/// mean return and the mean BD (mean a0) of the episodes.
+fn reach(agent: &mut Td3, episodes: usize, terms: &Terms, greedy: bool, seed: u64) -> (f64, f64) {
+    let mut rng = rng_for(seed, &[]);
+    let (mut ret, mut bd) = (0.0, 0.0);
+    for _ in 0..episodes {
+        let mut x = 2.0 * unit_f32(&mut rng) - 1.0;
+        let mut sum0 = 0.0f32;
+        for t in 0..T {
+            let feats = [
+                t as f32 / T as f32,
+                if t == 0 { 0.0 } else { sum0 / t as f32 },
+            ];
+            let a = act(agent, &[x], &feats, greedy);
+            let (a0, a1) = (a[0] as f32, a[1] as f32);
+            let nx = x + 0.2 * (a0 + a1) / 2.0;
+            let r = -nx.abs();
+            sum0 += a0;
+            ret += r as f64;
+            let next_feats = [(t + 1) as f32 / T as f32, sum0 / (t + 1) as f32];
+            let ended = t + 1 == T;
+            if !greedy {
+                let final_bd = ended.then(|| vec![(sum0 / T as f32) as f64]);
+                let s = one_env_step(
+                    &[x],
+                    &feats,
+                    &a,
+                    r as f64,
+                    false,
+                    ended,
+                    &[nx],
+                    &next_feats,
+                    final_bd,
+                );
+                agent.learn_from(&s, terms).unwrap();
+            }
+            x = nx;
+        }
+        bd += (sum0 / T as f32) as f64;
+    }
+    (ret / episodes as f64, bd / episodes as f64)
+}
+
+#[test]
+fn td3_learns_to_reach() {
+    let mut a = reach_agent(1);
+    let off = Terms::default();
+    let (before, _) = reach(&mut a, 20, &off, true, 7);
+    reach(&mut a, 100, &off, false, 1);
+    let (after, _) = reach(&mut a, 20, &off, true, 7);
+    eprintln!("reach: greedy return {before:.2} -> {after:.2}");
+    // A start at |x| <= 1 costs about 1.3 if held at 0 in 5 steps, ~10 if never moved.
+    assert!(after > -2.5 && after > before + 1.0, "{before} -> {after}");
+}
+
+#[test]
+fn pushing_the_bd_through_eq8_moves_it_and_nothing_else_does() {
+    for seed in [1, 2] {
+        let mut out = Vec::new();
+        for w in [1.0, 0.0, -1.0] {
+            let mut a = reach_agent(seed);
+            reach(&mut a, 100, &push(&[w], 2.0), false, seed);
+            out.push(reach(&mut a, 20, &Terms::default(), true, 7));
+        }
+        eprintln!(
+            "seed {seed}: (return, mean a0) pushed up {:?}, none {:?}, down {:?}",
+            out[0], out[1], out[2]
+        );
+        let (up, none, down) = (out[0].1, out[1].1, out[2].1);
+        assert!(
+            up > none + 0.2 && down < none - 0.2,
+            "seed {seed}: {up} / {none} / {down}"
+        );
+    }
+}
+
+// `testbed/torque`: without a push, Q_B never reaches the actor (training
+// is bit-identical to the quality-only one), and pushing the BD
+// `torque[0]` up through eq. 8 raises it above the same agent pushed down.
 struct Episode {
     env: Box<dyn Env>,
     encoder: Encoder,
@@ -59,10 +217,10 @@ fn f32s(v: &[f64]) -> Vec<f32> {
 /// Runs `steps` env steps of `agent` (learning unless `greedy`) and returns
 /// the final BDs of the episodes that ended.
 fn run(
-    agent: &mut Td3Agent,
+    agent: &mut Td3,
     ep: &mut Episode,
     steps: usize,
-    signal: Signal,
+    terms: &Terms,
     greedy: bool,
     seed: u64,
 ) -> Vec<Vec<f64>> {
@@ -76,31 +234,31 @@ fn run(
     for _ in 0..steps {
         ep.encoder.features(&mut feats);
         let o = f32s(&obs);
-        let a = agent.act(&o, 1, greedy).unwrap();
+        let a = act(agent, &o, &feats, greedy);
         let action = Action::Continuous(a.clone());
         let step = ep.env.step(&action).unwrap();
         ep.layout.fill(&mut row, &action, &obs, &step).unwrap();
         ep.encoder.update(&row);
         ep.encoder.features(&mut next_feats);
         let ended = step.terminated || step.truncated;
-        let final_bd = ended.then(|| f32s(&ep.encoder.finalize().unwrap()));
+        let final_bd = ended.then(|| ep.encoder.finalize().unwrap());
         if !greedy {
-            let t = Transition {
-                obs: &o,
-                feats: &feats,
-                action: &f32s(&a),
-                reward: step.reward as f32,
-                terminated: step.terminated,
-                ended,
-                next_obs: &f32s(&step.obs),
-                next_feats: &next_feats,
-                final_bd: final_bd.as_deref(),
-            };
-            agent.observe(&[t], signal, None).unwrap();
+            let s = one_env_step(
+                &o,
+                &feats,
+                &a,
+                step.reward,
+                step.terminated,
+                step.truncated,
+                &f32s(&step.obs),
+                &next_feats,
+                final_bd.clone(),
+            );
+            agent.learn_from(&s, terms).unwrap();
         }
         obs = step.obs;
         if let Some(bd) = final_bd {
-            bds.push(bd.iter().map(|&x| x as f64).collect());
+            bds.push(bd);
             ep.encoder.reset();
             obs = ep.env.reset(None).unwrap();
         }
@@ -108,18 +266,11 @@ fn run(
     bds
 }
 
-fn agent(ep: &Episode, seed: u64) -> Td3Agent {
-    let cfg = Td3Config {
-        batch_size: 64,
-        buffer_size: 20_000,
-        learning_starts: 500,
-        hidden: vec![64, 64],
-        ..Td3Config::default()
-    };
-    agent_with(ep, seed, &cfg)
+fn agent(ep: &Episode, seed: u64) -> Td3 {
+    agent_with(ep, seed, &push_config())
 }
 
-fn agent_with(ep: &Episode, seed: u64, cfg: &Td3Config) -> Td3Agent {
+fn agent_with(ep: &Episode, seed: u64, cfg: &Td3Config) -> Td3 {
     let Space::Box { low, high } = ep.env.action_space() else {
         unreachable!()
     };
@@ -131,7 +282,7 @@ fn agent_with(ep: &Episode, seed: u64, cfg: &Td3Config) -> Td3Agent {
         high,
         hidden: cfg.hidden.clone(),
     };
-    Td3Agent::new(&shape, cfg, seed, 0).unwrap()
+    Td3::seeded(cfg, shape, true, seed).unwrap()
 }
 
 #[test]
@@ -144,20 +295,9 @@ fn a_zero_push_leaves_training_bit_identical() {
     let mut ones = vec![0.0; ep.bds];
     ones[ep.first] = 1.0;
     let zeros = vec![0.0; ep.bds];
-    let lambda_off = Signal {
-        weights: &ones,
-        lambda: 0.0,
-    };
-    let grad_off = Signal {
-        weights: &zeros,
-        lambda: 1.0,
-    };
-    run(&mut a, &mut ep, 800, lambda_off, false, 3);
-    run(&mut b, &mut ep, 800, grad_off, false, 3);
-    let (ta, tb) = (
-        a.learner.nets.named_tensors(),
-        b.learner.nets.named_tensors(),
-    );
+    run(&mut a, &mut ep, 800, &push(&ones, 0.0), false, 3);
+    run(&mut b, &mut ep, 800, &push(&zeros, 1.0), false, 3);
+    let (ta, tb) = (a.parameters(), b.parameters());
     for ((na, x), (_, y)) in ta.iter().zip(&tb) {
         let d = (x - y)
             .unwrap()
@@ -189,16 +329,8 @@ fn pushed_torque0(seed: u64, steps: usize, w: f64) -> f64 {
     let mut a = agent_with(&ep, seed, &push_config());
     let mut weights = vec![0.0; ep.bds];
     weights[ep.first] = w;
-    let push = Signal {
-        weights: &weights,
-        lambda: 1.0,
-    };
-    run(&mut a, &mut ep, steps, push, false, seed);
-    let off = Signal {
-        weights: &weights,
-        lambda: 0.0,
-    };
-    let bds = run(&mut a, &mut ep, 500, off, true, 99);
+    run(&mut a, &mut ep, steps, &push(&weights, 1.0), false, seed);
+    let bds = run(&mut a, &mut ep, 500, &Terms::default(), true, 99);
     mean_entry(&bds, ep.first)
 }
 
@@ -259,16 +391,8 @@ fn torque_push_sweep() {
             scale_init(&a, var("TORQUE_INIT_SCALE", 1.0));
             let mut weights = vec![0.0; ep.bds];
             weights[ep.first] = w;
-            let sig = Signal {
-                weights: &weights,
-                lambda,
-            };
-            run(&mut a, &mut ep, steps, sig, false, seed);
-            let off = Signal {
-                weights: &weights,
-                lambda: 0.0,
-            };
-            let bds = run(&mut a, &mut ep, 5 * t, off, true, 99);
+            run(&mut a, &mut ep, steps, &push(&weights, lambda), false, seed);
+            let bds = run(&mut a, &mut ep, 5 * t, &Terms::default(), true, 99);
             let s = slopes(&a, ep.first);
             line += &format!(
                 " w={w:+}: t0 {:.3} t1 {:.3} t2 {:.3} score {:.3} [{s}] |",
@@ -286,12 +410,12 @@ fn torque_push_sweep() {
 /// saturated first-motor actions, tanh' there, Q_R's slope in a0 where the
 /// speed is above / below target, and Q_B's slope of `torque[first]` in a0
 /// (mean, share > 0) at a = π(s).
-fn slopes(agent: &Td3Agent, first: usize) -> String {
+fn slopes(agent: &Td3, first: usize) -> String {
     use super::nets::{q, q_bd};
     use candle_core::{Var, D};
     let mut rng = crate::train::nets::rng_for(5, &[]);
     let b = agent.buffer.sample(2000, &mut rng).unwrap();
-    let n = &agent.learner.nets;
+    let n = &agent.nets;
     let pre = n.actor.forward(&b.obs).unwrap();
     let a = n.act(&b.obs).unwrap();
     let a_in = Var::from_tensor(&a.detach()).unwrap();
@@ -338,11 +462,11 @@ fn slopes(agent: &Td3Agent, first: usize) -> String {
 /// so targets stay copies) by `k`: `k = 1/sqrt(3)` turns qsd's LeCun
 /// uniform init (variance 1/fan_in) into PyTorch's `nn.Linear` default
 /// (variance 1/(3 fan_in)).
-fn scale_init(agent: &Td3Agent, k: f64) {
+fn scale_init(agent: &Td3, k: f64) {
     if k == 1.0 {
         return;
     }
-    let n = &agent.learner.nets;
+    let n = &agent.nets;
     for m in [
         &n.actor,
         &n.critic1,

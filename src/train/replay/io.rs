@@ -6,7 +6,7 @@
 //! and every tensor's byte range on load: a torn or foreign file is an
 //! error that names it, never a silently shorter buffer.
 
-use super::replay::{ReplayBuffer, Widths};
+use super::{ReplayBuffer, Widths};
 use candle_core::{DType, Device, Tensor};
 use std::collections::HashMap;
 use std::path::Path;
@@ -92,7 +92,7 @@ pub fn load(path: &Path, widths: Widths, capacity: usize) -> Result<ReplayBuffer
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::backbone::td3::replay::Transition;
+    use crate::train::replay::Transition;
 
     const W: Widths = Widths {
         obs: 2,
