@@ -60,9 +60,32 @@ const MOVED_KEYS: [(&[&str], &str); 2] = [
     (&["ppo", "bd_gae_lambda"], "bd_estimator.gae_lambda"),
 ];
 
+/// The sections that size or weigh PPO's networks, which `backbone: td3`
+/// does not read: (key, why, and what to write instead). TD3's nets are
+/// Table 9's ReLU MLPs on flat observations (no CNN, no activation to
+/// choose), and Q_B trains with the critics (no loss weight, no GAE), so
+/// reading `network:` would offer only its widths, a second place for
+/// `td3.hidden`.
+const PPO_ONLY_SECTIONS: [(&str, &str); 2] = [
+    (
+        "network",
+        "sizes PPO's networks, but `backbone: td3` sizes its actor, critics and Q_B with \
+         `td3.hidden` (ReLU, Table 9): move the widths there \
+         (`td3: { hidden: [256, 256] }`) and remove `network:`",
+    ),
+    (
+        "bd_estimator",
+        "configures PPO's V_B, but `backbone: td3` trains its BD estimator Q_B beside \
+         its critics, with `td3.hidden` and `td3.learning_rate` (no loss weight, no GAE): \
+         remove `bd_estimator:`",
+    ),
+];
+
 /// A backbone's section belongs to that backbone: `td3:` with `backbone:
 /// ppo` (the default) or `ppo:` with `backbone: td3` is an error at the
-/// section; the `td3:` values are checked (`Td3Config::problems`).
+/// section, and so are `network:` and `bd_estimator:` with `backbone:
+/// td3` ([`PPO_ONLY_SECTIONS`]); the `td3:` values are checked
+/// (`Td3Config::problems`).
 pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
     let c = &l.config;
     let (own, other) = match c.backbone {
@@ -84,6 +107,12 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
         ));
     }
     if c.backbone == Backbone::Td3 {
+        if let Some((key, why)) = PPO_ONLY_SECTIONS
+            .into_iter()
+            .find(|(key, _)| yaml::locate_key(&l.src, &[key]).is_some())
+        {
+            return Err(l.error_at(&[key], format!("`{key}:` {why}")));
+        }
         let td3 = c.td3.clone().unwrap_or_default();
         if let Some((key, msg)) = td3.problems(c.total_steps.0).into_iter().next() {
             // An absent section has only defaults: the fix is in the run's size.
@@ -202,5 +231,33 @@ mod tests {
         assert!(e.contains("c.yaml:8:") && e.contains("tau"), "{e}");
         let e = err(&format!("{OK}backbone: sac\n"));
         assert!(e.contains("c.yaml:5:") && e.contains("`td3`"), "{e}");
+    }
+
+    /// `network:` and `bd_estimator:` size PPO's nets; under `backbone: td3`,
+    /// which reads neither, they are errors at the section that say where
+    /// TD3's widths go.
+    #[test]
+    fn ppo_network_sections_are_refused_under_td3() {
+        let td3 = |extra: &str| {
+            format!("{OK}backbone: td3\ntd3:\n  learning_starts: 100\n  hidden: [32]\n{extra}")
+        };
+        assert!(parse(&td3(""), "c.yaml", ".".into()).is_ok());
+        let e = err(&td3("network:\n  hidden: [64, 64]\n"));
+        assert!(
+            e.starts_with("c.yaml:9:1:")
+                && e.contains("`network:` sizes PPO's networks")
+                && e.contains("`td3.hidden`"),
+            "{e}"
+        );
+        let e = err(&td3("bd_estimator: { coef: 0.2 }\n"));
+        assert!(
+            e.starts_with("c.yaml:9:1:")
+                && e.contains("`bd_estimator:` configures PPO's V_B")
+                && e.contains("remove `bd_estimator:`"),
+            "{e}"
+        );
+        // Under PPO both stay what they are.
+        let ppo = format!("{OK}network: {{ hidden: [8] }}\nbd_estimator: {{ coef: 0.2 }}\n");
+        assert!(parse(&ppo, "c.yaml", ".".into()).is_ok());
     }
 }
