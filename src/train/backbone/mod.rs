@@ -8,6 +8,8 @@
 //!
 //! `ppo` is today's PPO; a TD3 backbone (issue 11) goes beside it.
 
+#[cfg(test)]
+mod contract_tests;
 pub mod ppo;
 pub mod td3;
 
