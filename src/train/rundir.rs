@@ -446,12 +446,8 @@ mod experience_tests {
         }
     }
 
-    fn agent(byte: u8) -> Box<dyn Backbone> {
-        let yaml = "env: { id: testbed/tunnel }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 100\n";
-        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
-            .unwrap()
-            .config;
-        let dims = Dims {
+    fn agent_dims() -> Dims {
+        Dims {
             obs: 2,
             feats: 0,
             bds: 1,
@@ -461,8 +457,15 @@ mod experience_tests {
             bd_hidden: vec![4],
             bd_act: Activation::Tanh,
             kind: NetKind::Mlp,
-        };
-        let ppo = Ppo::new(&cfg, dims, 1, &mut rng_for(1, &[])).unwrap();
+        }
+    }
+
+    fn agent(byte: u8) -> Box<dyn Backbone> {
+        let yaml = "env: { id: testbed/tunnel }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 100\n";
+        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        let ppo = Ppo::new(&cfg, agent_dims(), 1, &mut rng_for(1, &[])).unwrap();
         Box::new(Buffered {
             ppo,
             buffer: vec![byte; 3],
@@ -482,6 +485,59 @@ mod experience_tests {
                 .collect(),
             experience: vec![],
         }
+    }
+
+    /// The backbone's counters go through the resume state by name and
+    /// exactly (f64 tensors, not JSON text): a TD3 agent's fractional count
+    /// of owed updates comes back bit for bit.
+    #[test]
+    fn counters_come_back_exactly_from_the_resume_state() {
+        let yaml = "env: { id: testbed/torque }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\n\
+                    total_steps: 1000\nbackbone: td3\ntd3: { hidden: [4], learning_starts: 10 }\n";
+        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        let dims = Dims {
+            space: ActSpace::Continuous {
+                low: vec![-1.0],
+                high: vec![1.0],
+            },
+            ..agent_dims()
+        };
+        let td3 = |seed| {
+            crate::train::backbone::build(&cfg, dims.clone(), 1, &mut rng_for(seed, &[])).unwrap()
+        };
+        let mut a = td3(1);
+        let params: HashMap<String, Tensor> = a
+            .parameters()
+            .into_iter()
+            .map(|(n, t)| (n, t.copy().unwrap()))
+            .collect();
+        let mut opt = a.optimizer_state();
+        let owed = 0.1 + 0.2;
+        opt.counters.insert("owed_updates".into(), owed);
+        opt.counters.insert("env_steps".into(), 12345.0);
+        a.load(&params, Some(&opt)).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let agents = vec![a];
+        save_state(d.path(), &agents, state(1, &agents)).unwrap();
+        let mut fresh = vec![td3(2)];
+        load_state(d.path(), &mut fresh).unwrap();
+        let back = fresh[0].optimizer_state().counters;
+        assert_eq!(back["owed_updates"].to_bits(), owed.to_bits());
+        assert_eq!(back["env_steps"], 12345.0);
+        // A resume state without them (an earlier qsd's) is refused with the reason.
+        let sdir = d.path().join("state");
+        let tensors = sdir.join("state-1.safetensors");
+        let mut map = crate::train::nets::load_tensors(&tensors).unwrap();
+        map.retain(|k, _| !k.starts_with("a0.counter."));
+        let kept: Vec<(String, Tensor)> = map.into_iter().collect();
+        save_tensors(&tensors, &kept).unwrap();
+        let e = load_state(d.path(), &mut fresh).unwrap_err();
+        assert!(
+            e.contains("counter `env_steps`") && e.contains("earlier qsd"),
+            "{e}"
+        );
     }
 
     /// The experience files are listed in state.json, the previous resume
