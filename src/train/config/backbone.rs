@@ -18,6 +18,9 @@ pub enum Backbone {
 }
 
 impl Backbone {
+    /// Every backbone, each with its own config section named [`Backbone::name`].
+    pub const ALL: [Backbone; 2] = [Backbone::Ppo, Backbone::Td3];
+
     pub fn name(self) -> &'static str {
         match self {
             Backbone::Ppo => "ppo",
@@ -88,11 +91,12 @@ const PPO_ONLY_SECTIONS: [(&str, &str); 2] = [
 /// (`Td3Config::problems`).
 pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
     let c = &l.config;
-    let (own, other) = match c.backbone {
-        Backbone::Ppo => ("ppo", "td3"),
-        Backbone::Td3 => ("td3", "ppo"),
-    };
-    if yaml::locate_key(&l.src, &[other]).is_some() {
+    let own = c.backbone.name();
+    let other = Backbone::ALL
+        .map(Backbone::name)
+        .into_iter()
+        .find(|&other| other != own && yaml::locate_key(&l.src, &[other]).is_some());
+    if let Some(other) = other {
         return Err(l.error_at(
             &[other],
             format!(
