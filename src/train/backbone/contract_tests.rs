@@ -1,6 +1,7 @@
 //! The `Backbone` trait's own tests: what the population loop, PBT and
 //! `--resume` rely on from any backbone, checked the same way for each
-//! ([`backbone_contract`]). A new backbone adds one `#[test]` here.
+//! ([`backbone_contract`]). A new backbone calls it from its own tests,
+//! with [`config`] and [`dims`] for a small agent.
 
 use super::{build, ActSpace, Backbone, Dims, OptimizerState, Round};
 use crate::env::Action;
@@ -194,7 +195,8 @@ fn check_experience(b: &mut dyn Backbone) {
     b.load_experience(&prefix).unwrap();
 }
 
-fn config(extra: &str) -> TrainConfig {
+/// A small run's config (`testbed/tunnel`, 1000 steps) with `extra` appended.
+pub(super) fn config(extra: &str) -> TrainConfig {
     let yaml = format!(
         "env: {{ id: testbed/tunnel }}\nbd: x.bd\ndiversity: {{ measure: mean_pairwise }}\n\
          total_steps: 1000\n{extra}"
@@ -202,7 +204,8 @@ fn config(extra: &str) -> TrainConfig {
     parse(&yaml, "c.yaml", ".".into()).unwrap().config
 }
 
-fn dims(space: ActSpace) -> Dims {
+/// A small agent's shapes (3 observation values, 2 features, 2 BDs, 8 hidden) in `space`.
+pub(super) fn dims(space: ActSpace) -> Dims {
     Dims {
         obs: 3,
         feats: 2,
