@@ -150,6 +150,28 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// Every column of `step` holds a row per env, of this buffer's widths.
+    fn check_step(&self, step: &Step) -> std::result::Result<(), String> {
+        let (o, f, n) = (self.widths.obs, self.widths.feats, step.envs);
+        let rows = [
+            ("obs", step.obs.len(), n * o),
+            ("feats", step.feats.len(), n * f),
+            ("next_obs", step.next_obs.len(), n * o),
+            ("next_feats", step.next_feats.len(), n * f),
+            ("actions", step.actions.len(), n),
+            ("rewards", step.rewards.len(), n),
+            ("terminated", step.terminated.len(), n),
+            ("truncated", step.truncated.len(), n),
+            ("final_bd", step.final_bd.len(), n),
+        ];
+        match rows.iter().find(|(_, got, want)| got != want) {
+            Some((name, got, want)) => Err(format!(
+                "a step of {n} envs has {got} {name} values, expected {want}"
+            )),
+            None => Ok(()),
+        }
+    }
+
     fn check(&self, t: &Transition) -> std::result::Result<(), String> {
         let w = self.widths;
         let fields = [
@@ -175,7 +197,7 @@ impl ReplayBuffer {
     }
 
     /// Stores one vector step of the population loop, a transition per env
-    /// in env order. `cut_is_terminal`: a time-limit cut also counts as
+    /// in env order, or none of them if one is inconsistent. `cut_is_terminal`: a time-limit cut also counts as
     /// `terminated` (no bootstrap from the cut state, for tasks whose
     /// observation holds the time). Actions must be continuous, of the
     /// buffer's width.
@@ -184,47 +206,41 @@ impl ReplayBuffer {
         step: &Step,
         cut_is_terminal: bool,
     ) -> std::result::Result<(), String> {
+        self.check_step(step)?;
         let (o, f, n) = (self.widths.obs, self.widths.feats, step.envs);
-        let rows = [
-            ("obs", step.obs.len(), n * o),
-            ("feats", step.feats.len(), n * f),
-            ("next_obs", step.next_obs.len(), n * o),
-            ("next_feats", step.next_feats.len(), n * f),
-            ("actions", step.actions.len(), n),
-            ("rewards", step.rewards.len(), n),
-            ("terminated", step.terminated.len(), n),
-            ("truncated", step.truncated.len(), n),
-            ("final_bd", step.final_bd.len(), n),
-        ];
-        if let Some((name, got, want)) = rows.iter().find(|(_, g, w)| g != w) {
-            return Err(format!(
-                "a step of {n} envs has {got} {name} values, expected {want}"
-            ));
-        }
-        for k in 0..n {
-            let Action::Continuous(action) = &step.actions[k] else {
+        let mut actions = Vec::with_capacity(n);
+        for a in &step.actions {
+            let Action::Continuous(a) = a else {
                 return Err(
                     "the replay buffer stores continuous actions, got a discrete one".into(),
                 );
             };
-            let action: Vec<f32> = action.iter().map(|&x| x as f32).collect();
-            let final_bd: Option<Vec<f32>> = step.final_bd[k]
-                .as_ref()
-                .map(|b| b.iter().map(|&x| x as f32).collect());
-            let ended = step.done(k);
-            self.push(&Transition {
-                obs: &step.obs[k * o..(k + 1) * o],
-                feats: &step.feats[k * f..(k + 1) * f],
-                action: &action,
-                reward: step.rewards[k] as f32,
-                terminated: step.terminated[k] || (ended && cut_is_terminal),
-                ended,
-                next_obs: &step.next_obs[k * o..(k + 1) * o],
-                next_feats: &step.next_feats[k * f..(k + 1) * f],
-                final_bd: final_bd.as_deref(),
-            })?;
+            actions.push(a.iter().map(|&x| x as f32).collect::<Vec<f32>>());
         }
-        Ok(())
+        let finals: Vec<Option<Vec<f32>>> = step
+            .final_bd
+            .iter()
+            .map(|b| b.as_ref().map(|b| b.iter().map(|&x| x as f32).collect()))
+            .collect();
+        let transitions: Vec<Transition> = (0..n)
+            .map(|k| {
+                let ended = step.done(k);
+                Transition {
+                    obs: &step.obs[k * o..(k + 1) * o],
+                    feats: &step.feats[k * f..(k + 1) * f],
+                    action: &actions[k],
+                    reward: step.rewards[k] as f32,
+                    terminated: step.terminated[k] || (ended && cut_is_terminal),
+                    ended,
+                    next_obs: &step.next_obs[k * o..(k + 1) * o],
+                    next_feats: &step.next_feats[k * f..(k + 1) * f],
+                    final_bd: finals[k].as_deref(),
+                }
+            })
+            .collect();
+        // All or nothing: a bad env's transition stores none of the step.
+        transitions.iter().try_for_each(|t| self.check(t))?;
+        transitions.iter().try_for_each(|t| self.push(t))
     }
 
     /// `batch` slots drawn uniformly with replacement from the stored ones
@@ -480,6 +496,57 @@ mod tests {
             .push(&t)
             .unwrap_err()
             .contains("terminated but not ended"));
+        assert!(buf.is_empty());
+    }
+
+    /// A loop's vector step becomes one transition per env, in env order:
+    /// a cut ends the episode (its BD is the target) and stops the
+    /// bootstrap only when asked; a discrete action or a short column is
+    /// an error that says which.
+    #[test]
+    fn a_vector_step_is_one_transition_per_env() {
+        let step = Step {
+            envs: 2,
+            obs: vec![1.0, 2.0, 3.0, 4.0],
+            feats: vec![0.5, 0.25],
+            actions: vec![
+                Action::Continuous(vec![0.1]),
+                Action::Continuous(vec![-0.1]),
+            ],
+            rewards: vec![1.5, -1.5],
+            terminated: vec![false, false],
+            truncated: vec![false, true],
+            next_obs: vec![5.0, 6.0, 7.0, 8.0],
+            next_feats: vec![0.75, 1.0],
+            final_bd: vec![None, Some(vec![0.5, -0.5])],
+        };
+        for cut_is_terminal in [false, true] {
+            let mut buf = ReplayBuffer::new(W, 4);
+            buf.push_step(&step, cut_is_terminal).unwrap();
+            let b = buf.gather(&[0, 1]).unwrap();
+            let col = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            assert_eq!(col(&b.obs), [1.0, 2.0, 3.0, 4.0]);
+            assert_eq!(col(&b.next_feats), [0.75, 1.0]);
+            assert_eq!(col(&b.action), [0.1, -0.1]);
+            assert_eq!(col(&b.reward), [1.5, -1.5]);
+            assert_eq!(col(&b.ended), [0.0, 1.0]);
+            let cut = if cut_is_terminal { 1.0 } else { 0.0 };
+            assert_eq!(col(&b.terminated), [0.0, cut]);
+            assert_eq!(col(&b.final_bd), [0.0, 0.0, 0.5, -0.5]);
+        }
+        let mut buf = ReplayBuffer::new(W, 4);
+        let discrete = Step {
+            actions: vec![Action::Discrete(1), Action::Discrete(0)],
+            ..step.clone()
+        };
+        let e = buf.push_step(&discrete, false).unwrap_err();
+        assert!(e.contains("continuous"), "{e}");
+        let short = Step {
+            rewards: vec![1.0],
+            ..step
+        };
+        let e = buf.push_step(&short, false).unwrap_err();
+        assert!(e.contains("1 rewards values, expected 2"), "{e}");
         assert!(buf.is_empty());
     }
 
