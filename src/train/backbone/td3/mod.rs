@@ -36,9 +36,9 @@ use update::{Diversity, Dvd, Hyper, Optimizers, Terms};
 const INIT_STREAM: u64 = 0x7d3_0000;
 const ACT_STREAM: u64 = 0x7d3_0001;
 const UPDATE_STREAM: u64 = 0x7d3_0002;
-/// The second label of every stream: an agent index from when one seed
-/// served several agents. Each agent now draws its own seed, so it is 0;
-/// it stays so that every stream, and so every run, is what it was.
+/// The second label of every stream, a slot for an agent index. Each agent
+/// draws its own seed ([`Td3::new`]), so it is always 0; it stays so that
+/// every stream, and so every run, is what it was.
 const AGENT_SLOT: u64 = 0;
 
 /// The optimizers' names in [`OptimizerState`].
