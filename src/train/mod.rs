@@ -20,6 +20,7 @@ pub mod limits;
 pub mod nn;
 pub mod policy;
 pub mod population;
+pub mod replay;
 pub mod rows;
 pub mod rundir;
 pub mod setup;

@@ -6,7 +6,7 @@
 //! RUN/archive.jsonl        `qsd score`'s format, one record per agent per archive point
 //! RUN/ckpt/aJ_sSTEP.safetensors   the checkpoints the archive references
 //! RUN/state/state.json     the resume point (written last, atomically)
-//! RUN/state/state-K.safetensors   every agent's parameters and optimizer moments at it, by name
+//! RUN/state/state-K.safetensors   every agent's parameters, optimizer moments and counters at it, by name
 //! RUN/spec.ir              the spec's canonical form, for `--resume` to compare
 //! RUN/lock                 the writer's pid; an OS lock while a run is active
 //! ```
@@ -110,7 +110,7 @@ pub fn state_path(dir: &Path) -> PathBuf {
 pub fn save_state(dir: &Path, agents: &[Box<dyn Backbone>], state: State) -> Result<(), String> {
     let mut tensors: Vec<(String, Tensor)> = Vec::new();
     for (j, a) in agents.iter().enumerate() {
-        tensors.extend(state_tensors(j, a.as_ref()));
+        tensors.extend(state_tensors(j, a.as_ref())?);
     }
     let experience = save_experience(dir, state.iteration, agents, 0)?;
     save_state_tensors(dir, tensors, state, experience)
@@ -141,18 +141,28 @@ pub fn save_experience(
 }
 
 /// Agent `j`'s tensors as the resume state names them: parameters
-/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`.
-pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Vec<(String, Tensor)> {
+/// `aJ.NAME`, optimizer moments `aJ.opt.NAME`, the backbone's counters
+/// `aJ.counter.NAME` (f64, exact). A parameter's name never starts with
+/// `opt.` or `counter.`.
+pub fn state_tensors(j: usize, agent: &dyn Backbone) -> Result<Vec<(String, Tensor)>, String> {
     let mut out: Vec<(String, Tensor)> = agent
         .parameters()
         .into_iter()
         .map(|(n, t)| (format!("a{j}.{n}"), t))
         .collect();
-    for (n, t) in agent.optimizer_state().moments {
+    let opt = agent.optimizer_state();
+    let counters = opt
+        .counter_tensors(&format!("a{j}.{COUNTER}"))
+        .map_err(|e| format!("agent {j}'s counters: {e}"))?;
+    for (n, t) in opt.moments {
         out.push((format!("a{j}.opt.{n}"), t));
     }
-    out
+    out.extend(counters);
+    Ok(out)
 }
+
+/// The prefix of a counter's name in the resume state, after `aJ.`.
+const COUNTER: &str = "counter.";
 
 /// [`save_state`] from tensors already named by [`state_tensors`] (rank 0
 /// of a run across ranks, which gathered them) and the experience files the
@@ -255,7 +265,7 @@ pub fn restore(
             .agents
             .get(j)
             .ok_or_else(|| format!("agent {j} is not in the resume state"))?;
-        let (params, opt) = agent_tensors(map, j, s);
+        let (params, opt) = agent_tensors(map, j, s).map_err(|e| format!("agent {j}: {e}"))?;
         a.load(&params, Some(&opt))
             .map_err(|e| format!("agent {j}: {e}"))?;
         for (name, v) in &s.hyper {
@@ -268,12 +278,12 @@ pub fn restore(
 }
 
 /// Agent `j`'s parameters (`aJ.NAME`) and optimizer state (`aJ.opt.NAME`,
-/// step counts from `s`) out of a resume state's tensors.
+/// `aJ.counter.NAME`, step counts from `s`) out of a resume state's tensors.
 fn agent_tensors(
     map: &HashMap<String, Tensor>,
     j: usize,
     s: &AgentState,
-) -> (HashMap<String, Tensor>, OptimizerState) {
+) -> Result<(HashMap<String, Tensor>, OptimizerState), String> {
     let prefix = format!("a{j}.");
     let mut params = HashMap::new();
     let mut opt = OptimizerState {
@@ -282,20 +292,21 @@ fn agent_tensors(
             .iter()
             .map(|(k, v)| (k.clone(), *v))
             .collect(),
-        moments: Vec::new(),
+        ..OptimizerState::default()
     };
     for (k, t) in map {
         let Some(name) = k.strip_prefix(&prefix) else {
             continue;
         };
-        match name.strip_prefix("opt.") {
-            Some(m) => opt.moments.push((m.to_string(), t.clone())),
-            None => {
-                params.insert(name.to_string(), t.clone());
-            }
+        if let Some(m) = name.strip_prefix("opt.") {
+            opt.moments.push((m.to_string(), t.clone()));
+        } else if let Some(c) = name.strip_prefix(COUNTER) {
+            opt.insert_counter(c, t)?;
+        } else {
+            params.insert(name.to_string(), t.clone());
         }
     }
-    (params, opt)
+    Ok((params, opt))
 }
 
 /// Keeps only the lines of a JSONL file whose `step` is at most `max_step`
@@ -455,18 +466,21 @@ mod experience_tests {
         }
     }
 
+    fn agent_dims() -> Dims {
+        Dims {
+            obs: 2,
+            feats: 0,
+            bds: 1,
+            space: ActSpace::Discrete(2),
+        }
+    }
+
     fn agent(byte: u8) -> Box<dyn Backbone> {
         let yaml = "env: { id: testbed/tunnel }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\ntotal_steps: 100\n";
         let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
             .unwrap()
             .config;
-        let dims = Dims {
-            obs: 2,
-            feats: 0,
-            bds: 1,
-            space: ActSpace::Discrete(2),
-        };
-        let ppo = Ppo::new(&cfg, dims, 1, &mut rng_for(1, &[])).unwrap();
+        let ppo = Ppo::new(&cfg, agent_dims(), 1, &mut rng_for(1, &[])).unwrap();
         Box::new(Buffered {
             ppo,
             buffer: vec![byte; 3],
@@ -487,6 +501,59 @@ mod experience_tests {
             method: Default::default(),
             legacy_next_exploit: None,
         }
+    }
+
+    /// The backbone's counters go through the resume state by name and
+    /// exactly (f64 tensors, not JSON text): a TD3 agent's fractional count
+    /// of owed updates comes back bit for bit.
+    #[test]
+    fn counters_come_back_exactly_from_the_resume_state() {
+        let yaml = "env: { id: testbed/torque }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\n\
+                    total_steps: 1000\nbackbone: td3\ntd3: { hidden: [4], learning_starts: 10 }\n";
+        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        let dims = Dims {
+            space: ActSpace::Continuous {
+                low: vec![-1.0],
+                high: vec![1.0],
+            },
+            ..agent_dims()
+        };
+        let td3 = |seed| {
+            crate::train::backbone::build(&cfg, dims.clone(), 1, Default::default(), &mut rng_for(seed, &[])).unwrap()
+        };
+        let mut a = td3(1);
+        let params: HashMap<String, Tensor> = a
+            .parameters()
+            .into_iter()
+            .map(|(n, t)| (n, t.copy().unwrap()))
+            .collect();
+        let mut opt = a.optimizer_state();
+        let owed = 0.1 + 0.2;
+        opt.counters.insert("owed_updates".into(), owed);
+        opt.counters.insert("env_steps".into(), 12345.0);
+        a.load(&params, Some(&opt)).unwrap();
+        let d = tempfile::tempdir().unwrap();
+        let agents = vec![a];
+        save_state(d.path(), &agents, state(1, &agents)).unwrap();
+        let mut fresh = vec![td3(2)];
+        load_state(d.path(), &mut fresh).unwrap();
+        let back = fresh[0].optimizer_state().counters;
+        assert_eq!(back["owed_updates"].to_bits(), owed.to_bits());
+        assert_eq!(back["env_steps"], 12345.0);
+        // A resume state without them (an earlier qsd's) is refused with the reason.
+        let sdir = d.path().join("state");
+        let tensors = sdir.join("state-1.safetensors");
+        let mut map = crate::train::nn::load_tensors(&tensors).unwrap();
+        map.retain(|k, _| !k.starts_with("a0.counter."));
+        let kept: Vec<(String, Tensor)> = map.into_iter().collect();
+        save_tensors(&tensors, &kept).unwrap();
+        let e = load_state(d.path(), &mut fresh).unwrap_err();
+        assert!(
+            e.contains("counter `env_steps`") && e.contains("earlier qsd"),
+            "{e}"
+        );
     }
 
     /// The experience files are listed in state.json, the previous resume

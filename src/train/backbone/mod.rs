@@ -9,6 +9,8 @@
 //! `ppo` (on-policy, rollouts) and `td3` (off-policy, a replay buffer) are
 //! the two; ARCHITECTURE.md's "Adding a backbone" lists what a third touches.
 
+#[cfg(test)]
+mod contract_tests;
 pub mod ppo;
 pub mod td3;
 
