@@ -6,6 +6,9 @@
 //! the same archive on 1, 2 and 4 ranks, the errors, kill -9 and resume.
 #![cfg(feature = "mpi")]
 
+#[path = "common/reference.rs"]
+mod reference;
+
 use qsd::comm::{tensors, Comm, CommError, Split};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Stdio};
@@ -572,4 +575,27 @@ fn td3_replay_buffers_of_every_rank_persist_and_resume_on_any_layout() {
             "resumed on {k} ranks differs from resumed on 2"
         );
     }
+}
+
+/// `tests/data/ref_mpi.yaml` on 2 ranks against its reference (made on 2
+/// ranks before the population methods became types, issue 20): the
+/// archive byte for byte, the metrics without their timing fields.
+#[test]
+fn a_run_on_2_ranks_matches_its_reference() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("ref_mpi.yaml");
+    let src = std::fs::read_to_string("tests/data/ref_mpi.yaml").unwrap();
+    let spec = std::fs::canonicalize("bd_specs/tunnel_style.bd").unwrap();
+    let src = src.replace("../../bd_specs/tunnel_style.bd", &spec.display().to_string());
+    std::fs::write(
+        &cfg,
+        format!(
+            "{src}\nout_dir: {}\nname: mpi\n",
+            d.path().join("runs").display()
+        ),
+    )
+    .unwrap();
+    let (status, log) = run(qsd_train(2, &[cfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| s.success()), "{log}");
+    reference::compare_run(&d.path().join("runs").join("mpi"), "ref_mpi.yaml", "mpi");
 }
