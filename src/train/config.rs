@@ -11,7 +11,7 @@ use super::backbone::ppo::nets::NatureCnn;
 pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
 use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
-use backbone::{check_backbone, check_moved_keys};
+use backbone::check_moved_keys;
 pub use backbone::{Backbone, BdEstimatorConfig};
 pub use dvd::{Dvd, DvdConfig};
 use serde::{Deserialize, Serialize};
@@ -415,10 +415,36 @@ pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError>
 }
 
 /// Value and cross-field checks, located by key path.
+/// One thing wrong with a config: the key it is at, and what is wrong.
+/// Every check of the config produces these (this module's and its
+/// sections': `backbone::problems`, `dvd::problems`, `limits::problems`,
+/// `Td3Config::problems`), and [`validate`] alone turns the first into a
+/// located error.
+pub type KeyProblem = (Vec<&'static str>, String);
+
+/// The config's checks, in the order their errors take precedence: each
+/// value on its own, its limits, then the checks across sections.
 fn validate(l: &Loaded) -> Result<(), ConfigError> {
-    let c = &l.config;
+    let checks: [&dyn Fn(&Loaded) -> Vec<KeyProblem>; 6] = [
+        &|l| value_problems(&l.config),
+        &super::limits::problems,
+        &method_problems,
+        &backbone::problems,
+        &dvd::problems,
+        &|l| shape_problems(&l.config),
+    ];
+    for check in checks {
+        if let Some((key, message)) = check(l).into_iter().next() {
+            return Err(l.error_at(&key, message));
+        }
+    }
+    Ok(())
+}
+
+/// Each number in its domain (the checked newtypes' `check`).
+fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
     let p = &c.ppo;
-    let mut checks: Vec<(Vec<&str>, Result<(), String>)> = vec![
+    let mut checks: Vec<(Vec<&'static str>, Result<(), String>)> = vec![
         (vec!["population"], c.population.check()),
         (vec!["total_steps"], c.total_steps.check()),
         (vec!["env", "num_envs"], c.env.num_envs.check()),
@@ -478,56 +504,63 @@ fn validate(l: &Loaded) -> Result<(), ConfigError> {
             Err("expected a finite number".into()),
         ));
     }
-    for (key, r) in checks {
-        if let Err(m) = r {
-            return Err(l.error_at(&key, m));
-        }
-    }
-    super::limits::check(l)?;
-    if c.population.0 < 2 && c.method != Method::Independent {
-        return Err(l.error_at(
-            &["population"],
+    checks
+        .into_iter()
+        .filter_map(|(key, r)| r.err().map(|m| (key, m)))
+        .collect()
+}
+
+/// A population method with cross-agent steps needs two agents.
+fn method_problems(l: &Loaded) -> Vec<KeyProblem> {
+    let c = &l.config;
+    match c.population.0 < 2 && c.method != Method::Independent {
+        true => vec![(
+            vec!["population"],
             format!(
                 "method `{}` needs a population of at least 2",
                 c.method.name()
             ),
-        ));
+        )],
+        false => Vec::new(),
     }
-    check_backbone(l)?;
-    dvd::check_dvd(l)?;
+}
+
+/// The networks' and lists' shapes, and the run's name.
+fn shape_problems(c: &TrainConfig) -> Vec<KeyProblem> {
+    let mut out: Vec<KeyProblem> = Vec::new();
     if c.bd_estimator.hidden.as_ref().is_some_and(Vec::is_empty) {
-        return Err(l.error_at(
-            &["bd_estimator", "hidden"],
+        out.push((
+            vec!["bd_estimator", "hidden"],
             "give at least one hidden layer width (or leave `hidden` out for `network.hidden`)"
                 .into(),
         ));
     }
     if c.network.hidden.is_empty() {
-        return Err(l.error_at(
-            &["network", "hidden"],
+        out.push((
+            vec!["network", "hidden"],
             "give at least one hidden layer width".into(),
         ));
     }
     if c.network.kind == NetworkKind::NatureCnn
         && NatureCnn::flat_size(c.network.frame.map(|f| f.0)).is_none()
     {
-        return Err(l.error_at(
-            &["network", "frame"],
+        out.push((
+            vec!["network", "frame"],
             "`nature_cnn` needs frames of at least 36×36 (its kernels)".into(),
         ));
     }
     if c.pbt.perturb.is_empty() {
-        return Err(l.error_at(
-            &["pbt", "perturb"],
+        out.push((
+            vec!["pbt", "perturb"],
             "give at least one perturbation factor".into(),
         ));
     }
     if let Some(name) = &c.name {
         if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
-            return Err(l.error_at(&["name"], format!("`{name}` is not a plain directory name")));
+            out.push((vec!["name"], format!("`{name}` is not a plain directory name")));
         }
     }
-    Ok(())
+    out
 }
 
 /// The location of a key path in YAML text, if found (for errors after parsing).

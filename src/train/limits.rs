@@ -3,8 +3,7 @@
 //! (docs/training.md, "Reading and limits"), so a typo (`population:
 //! 1000000`) is an error at its line, not an abort or a hang.
 
-use super::config::{Count, Loaded};
-use crate::yaml::ConfigError;
+use super::config::{Count, KeyProblem, Loaded};
 
 /// Agents (the paper's populations are 5 to 10).
 pub const POPULATION: usize = 256;
@@ -34,14 +33,14 @@ pub const WIDTH: usize = 4096;
 /// Hidden layers per MLP.
 pub const LAYERS: usize = 16;
 
-/// Each value against its limit, located at its key.
-pub(super) fn check(l: &Loaded) -> Result<(), ConfigError> {
+/// Each value past its limit, at its key.
+pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
     let c = &l.config;
     let p = &c.ppo;
     let (n, e, t) = (c.population.0, c.env.num_envs.0, p.rollout_steps.0);
     let max_steps = c.env.max_episode_steps.map_or(0, |m| m.0);
     let widest = |v: &[Count]| v.iter().map(|c| c.0).max().unwrap_or(0);
-    let checks: [(&[&str], &str, usize, usize); 15] = [
+    let checks: [(&[&'static str], &str, usize, usize); 15] = [
         (&["population"], "population", n, POPULATION),
         (&["env", "num_envs"], "env.num_envs", e, NUM_ENVS),
         (
@@ -118,13 +117,14 @@ pub(super) fn check(l: &Loaded) -> Result<(), ConfigError> {
             WIDTH,
         ),
     ];
-    for (key, what, value, limit) in checks {
-        if value > limit {
+    checks
+        .into_iter()
+        .filter(|&(_, _, value, limit)| value > limit)
+        .map(|(key, what, value, limit)| {
             let msg = format!(
                 "{what} is {value}, past the limit of {limit} (docs/training.md, \"Limits\")"
             );
-            return Err(l.error_at(key, msg));
-        }
-    }
-    Ok(())
+            (key.to_vec(), msg)
+        })
+        .collect()
 }

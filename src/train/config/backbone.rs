@@ -2,7 +2,7 @@
 //! own section (`bd_estimator:`), and the checks that keep a backbone's
 //! section with its backbone and say where keys moved out of `ppo:` went.
 
-use super::{Activation, Count, Loaded, NonNeg, Unit};
+use super::{Activation, Count, KeyProblem, Loaded, NonNeg, Unit};
 use crate::yaml::{self, ConfigError, Problem};
 use serde::{Deserialize, Serialize};
 
@@ -89,7 +89,7 @@ const PPO_ONLY_SECTIONS: [(&str, &str); 2] = [
 /// section, and so are `network:` and `bd_estimator:` with `backbone:
 /// td3` ([`PPO_ONLY_SECTIONS`]); the `td3:` values are checked
 /// (`Td3Config::problems`).
-pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
+pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
     let c = &l.config;
     let own = c.backbone.name();
     let other = Backbone::ALL
@@ -97,8 +97,8 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
         .into_iter()
         .find(|&other| other != own && yaml::locate_key(&l.src, &[other]).is_some());
     if let Some(other) = other {
-        return Err(l.error_at(
-            &[other],
+        return vec![(
+            vec![other],
             format!(
                 "`{other}:` configures `backbone: {other}`, but this config trains with \
                  `backbone: {own}`{}; remove the section or set `backbone: {other}`",
@@ -108,27 +108,26 @@ pub(super) fn check_backbone(l: &Loaded) -> Result<(), ConfigError> {
                     ""
                 }
             ),
-        ));
+        )];
     }
     if c.backbone == Backbone::Td3 {
         if let Some((key, why)) = PPO_ONLY_SECTIONS
             .into_iter()
             .find(|(key, _)| yaml::locate_key(&l.src, &[key]).is_some())
         {
-            return Err(l.error_at(&[key], format!("`{key}:` {why}")));
+            return vec![(vec![key], format!("`{key}:` {why}"))];
         }
         let td3 = c.td3.clone().unwrap_or_default();
         if let Some((key, msg)) = td3.problems(c.total_steps.0).into_iter().next() {
             // An absent section has only defaults: the fix is in the run's size.
-            let at: &[&str] = if c.td3.is_some() {
-                &["td3", key]
-            } else {
-                &["total_steps"]
+            let at = match c.td3.is_some() {
+                true => vec!["td3", key],
+                false => vec!["total_steps"],
             };
-            return Err(l.error_at(at, format!("td3.{key}: {msg}")));
+            return vec![(at, format!("td3.{key}: {msg}"))];
         }
     }
-    Ok(())
+    Vec::new()
 }
 
 /// A key that moved out of `ppo:` is an error at the key that says where it went.

@@ -3,8 +3,8 @@
 //! backbone (Table 9: TD3, factor 0.5 on 256 states; Table 10: PPO, 0.1 on
 //! 512), and the checks that keep the section with its method.
 
-use super::{Backbone, Loaded, Method};
-use crate::yaml::{self, ConfigError};
+use super::{Backbone, KeyProblem, Loaded, Method};
+use crate::yaml;
 use serde::{Deserialize, Serialize};
 
 /// The most probe states: every agent embeds them every round, and the
@@ -52,60 +52,60 @@ impl DvdConfig {
 }
 
 /// The section belongs to `method: dvd`, and its numbers are usable.
-pub(super) fn check_dvd(l: &Loaded) -> Result<(), ConfigError> {
+pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
     let c = &l.config;
     if c.method != Method::Dvd {
         if yaml::locate_key(&l.src, &["dvd"]).is_some() {
-            return Err(l.error_at(
-                &["dvd"],
+            return vec![(
+                vec!["dvd"],
                 format!(
                     "`dvd:` configures `method: dvd`, but this config trains with `method: {}`; \
                      remove the section or set `method: dvd`",
                     c.method.name()
                 ),
-            ));
+            )];
         }
-        return Ok(());
+        return Vec::new();
     }
     let d = c.dvd.clone().unwrap_or_default();
     if let Some(f) = d.factor {
         if !(f.is_finite() && f >= 0.0) {
-            return Err(l.error_at(
-                &["dvd", "factor"],
+            return vec![(
+                vec!["dvd", "factor"],
                 format!(
                     "expected a finite number >= 0, got {f}; the DvD loss is −factor · log det K \
                      (Table 9: 0.5, Table 10: 0.1)"
                 ),
-            ));
+            )];
         }
     }
     if let Some(p) = d.probe_states.filter(|&p| p > MAX_PROBES) {
-        return Err(l.error_at(
-            &["dvd", "probe_states"],
+        return vec![(
+            vec!["dvd", "probe_states"],
             format!(
                 "{p} probe states is more than the {MAX_PROBES} a round's embedding holds; \
                  the paper uses 256 (Table 9) and 512 (Table 10)"
             ),
-        ));
+        )];
     }
     if d.probe_states == Some(0) {
-        return Err(l.error_at(
-            &["dvd", "probe_states"],
+        return vec![(
+            vec!["dvd", "probe_states"],
             "expected an integer >= 1, got 0; the embeddings are the policies' actions on this \
              many shared states (Table 9: 256, Table 10: 512)"
                 .into(),
-        ));
+        )];
     }
     if let Some(s) = d.length_scale {
         if !(s.is_finite() && s > 0.0) {
-            return Err(l.error_at(
-                &["dvd", "length_scale"],
+            return vec![(
+                vec!["dvd", "length_scale"],
                 format!(
                     "expected a finite number > 0, got {s}; or leave it out for the median \
                      heuristic"
                 ),
-            ));
+            )];
         }
     }
-    Ok(())
+    Vec::new()
 }
