@@ -90,9 +90,9 @@ fn check_actions(b: &mut dyn Backbone, dims: &Dims) {
     assert_eq!(frozen.act(&obs, 3, &mut rng, true).unwrap(), greedy);
     let targets = b.actor().guide_targets(&obs, 3).unwrap();
     assert_eq!(frozen.guide_targets(&obs, 3).unwrap(), targets);
-    assert!(!targets.is_empty() && targets.len() % 3 == 0);
+    assert!(!targets.is_empty() && targets.len().is_multiple_of(3));
     let e = b.embed(&obs, 3).unwrap();
-    assert!(!e.is_empty() && e.len() % 3 == 0);
+    assert!(!e.is_empty() && e.len().is_multiple_of(3));
     assert_eq!(b.embed(&obs[..dims.obs], 1).unwrap().len() * 3, e.len());
 }
 
