@@ -2,7 +2,7 @@
 //! policy) and recording every schema stream: what `qsd rollout` writes and
 //! what `qsd cross-eval` evaluates, one loop so both see the same episodes.
 
-use crate::env::{self, Action, Env, EnvRng, Space, StreamValue};
+use crate::env::{self, Action, Env, EnvRng, Space, StepValue, StreamSource};
 use crate::schema::{Schema, StreamType};
 use crate::train::policy::Policy;
 use crate::traj::{Column, ColumnData, TrajSet};
@@ -131,7 +131,8 @@ fn random_action(rng: &mut EnvRng, space: &Space) -> Action {
 
 /// Builds the columns step by step, in schema order.
 struct Recorder {
-    cols: Vec<(String, Column)>,
+    /// Each column's name, where its value comes from, and its data.
+    cols: Vec<(String, StreamSource, Column)>,
     lengths: Vec<usize>,
 }
 
@@ -139,7 +140,7 @@ impl Recorder {
     /// One column per schema stream, plus `obs` (of `obs_width`) when the
     /// schema has none, so every recording carries the observations.
     fn new(schema: &Schema, obs_width: usize) -> Self {
-        let mut cols: Vec<(String, Column)> = schema
+        let mut cols: Vec<(String, StreamSource, Column)> = schema
             .streams
             .iter()
             .map(|s| {
@@ -148,24 +149,18 @@ impl Recorder {
                     StreamType::Bool => ColumnData::Bool(Vec::new()),
                     _ => ColumnData::F64(Vec::new()),
                 };
+                let width = s.ty.width();
                 (
                     s.name.clone(),
-                    Column {
-                        width: s.ty.width(),
-                        data,
-                    },
+                    StreamSource::of(&s.name),
+                    Column { width, data },
                 )
             })
             .collect();
         if schema.stream("obs").is_none() {
             let data = ColumnData::F64(Vec::new());
-            cols.push((
-                "obs".into(),
-                Column {
-                    width: obs_width,
-                    data,
-                },
-            ));
+            let width = obs_width;
+            cols.push(("obs".into(), StreamSource::Obs, Column { width, data }));
         }
         Recorder {
             cols,
@@ -180,33 +175,17 @@ impl Recorder {
         obs: &[f64],
         step: &env::Step,
     ) -> Result<(), String> {
-        for (name, col) in &mut self.cols {
-            let value = match name.as_str() {
-                // An env may report the action it played (Atari: the ALE id).
-                "action" => match step.info.iter().find(|(n, _)| *n == "action") {
-                    Some((_, v)) => v.clone(),
-                    None => match action {
-                        Action::Discrete(a) => StreamValue::Id(*a as i64),
-                        Action::Continuous(v) => StreamValue::Vector(v.clone()),
-                    },
-                },
-                "obs" => StreamValue::Vector(obs.to_vec()),
-                "reward" => StreamValue::Number(step.reward),
-                other => match step.info.iter().find(|(n, _)| *n == other) {
-                    Some((_, v)) => v.clone(),
-                    None => {
-                        return Err(format!(
-                            "env `{}` did not report stream `{other}`",
-                            schema.name
-                        ))
-                    }
-                },
-            };
+        for (name, src, col) in &mut self.cols {
+            let value = src
+                .value(action, obs, step)
+                .ok_or_else(|| format!("env `{}` did not report stream `{name}`", schema.name))?;
             match (&mut col.data, value) {
-                (ColumnData::F64(d), StreamValue::Number(x)) if col.width == 1 => d.push(x),
-                (ColumnData::F64(d), StreamValue::Vector(v)) if v.len() == col.width => d.extend(v),
-                (ColumnData::I64(d), StreamValue::Id(x)) => d.push(x),
-                (ColumnData::Bool(d), StreamValue::Bool(b)) => d.push(b),
+                (ColumnData::F64(d), StepValue::Number(x)) if col.width == 1 => d.push(x),
+                (ColumnData::F64(d), StepValue::Vector(v)) if v.len() == col.width => {
+                    d.extend_from_slice(v)
+                }
+                (ColumnData::I64(d), StepValue::Id(x)) => d.push(x),
+                (ColumnData::Bool(d), StepValue::Bool(b)) => d.push(b),
                 (_, v) => {
                     return Err(format!(
                         "stream `{name}`: value {v:?} does not fit its schema type"
@@ -220,7 +199,7 @@ impl Recorder {
     fn finish(self) -> TrajSet {
         TrajSet {
             episode_lengths: self.lengths,
-            columns: self.cols.into_iter().collect(),
+            columns: self.cols.into_iter().map(|(n, _, c)| (n, c)).collect(),
         }
     }
 }

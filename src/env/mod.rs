@@ -17,6 +17,7 @@ mod cartpole;
 #[cfg(feature = "mujoco")]
 mod mujoco;
 mod registry;
+mod stream;
 mod torque;
 mod tunnel;
 mod vec_env;
@@ -28,6 +29,7 @@ pub use cartpole::CartPole;
 #[cfg(feature = "mujoco")]
 pub use mujoco::Mujoco;
 pub use registry::{list, make, EnvInfo};
+pub use stream::{StepValue, StreamSource};
 pub use torque::Torque;
 pub use tunnel::Tunnel;
 pub use vec_env::{VecEnv, VecStep};

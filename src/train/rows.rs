@@ -2,21 +2,13 @@
 //! streaming encoder and the exact evaluator read them.
 
 use crate::compile::{Batch, Column, ColumnRef, EvalError, Evaluator};
-use crate::env::{Action, StreamValue};
+use crate::env::{Action, StreamSource};
 use crate::schema::{Schema, StreamType};
-
-/// Where each schema stream of a step row comes from.
-#[derive(Debug, Clone)]
-enum Source {
-    Action,
-    Reward,
-    Obs,
-    Info(String),
-}
 
 #[derive(Debug, Clone)]
 pub struct RowLayout {
-    fields: Vec<(Source, usize, usize)>,
+    /// Each stream's source, offset and width in the row, in schema order.
+    fields: Vec<(StreamSource, usize, usize)>,
     pub width: usize,
     schema: Schema,
 }
@@ -28,14 +20,8 @@ impl RowLayout {
             .streams
             .iter()
             .map(|s| {
-                let src = match s.name.as_str() {
-                    "action" => Source::Action,
-                    "reward" => Source::Reward,
-                    "obs" => Source::Obs,
-                    other => Source::Info(other.to_string()),
-                };
                 let w = s.ty.width();
-                let f = (src, off, w);
+                let f = (StreamSource::of(&s.name), off, w);
                 off += w;
                 f
             })
@@ -55,42 +41,14 @@ impl RowLayout {
         obs: &[f64],
         step: &crate::env::Step,
     ) -> Result<(), String> {
-        for (src, off, w) in &self.fields {
-            let dst = &mut row[*off..*off + *w];
-            let put = |dst: &mut [f64], v: &[f64]| -> Result<(), String> {
-                if v.len() != dst.len() {
-                    return Err(format!(
-                        "a stream has width {}, expected {}",
-                        v.len(),
-                        dst.len()
-                    ));
-                }
-                dst.copy_from_slice(v);
-                Ok(())
-            };
-            match src {
-                // The env's own report wins: Atari maps a minimal-set index to its
-                // ALE id, and the `.bd` schema speaks ALE ids (`action has LEFT`).
-                Source::Action => match (step.info.iter().find(|(n, _)| *n == "action"), action) {
-                    (Some((_, StreamValue::Id(id))), _) => put(dst, &[*id as f64])?,
-                    (_, Action::Discrete(a)) => put(dst, &[*a as f64])?,
-                    (_, Action::Continuous(v)) => put(dst, v)?,
-                },
-                Source::Reward => put(dst, &[step.reward])?,
-                Source::Obs => put(dst, obs)?,
-                Source::Info(name) => match step.info.iter().find(|(n, _)| n == name) {
-                    Some((_, StreamValue::Number(x))) => put(dst, &[*x])?,
-                    Some((_, StreamValue::Bool(b))) => put(dst, &[f64::from(u8::from(*b))])?,
-                    Some((_, StreamValue::Id(i))) => put(dst, &[*i as f64])?,
-                    Some((_, StreamValue::Vector(v))) => put(dst, v)?,
-                    None => {
-                        return Err(format!(
-                            "env `{}` did not report stream `{name}`",
-                            self.schema.name
-                        ))
-                    }
-                },
-            }
+        for ((src, off, w), stream) in self.fields.iter().zip(&self.schema.streams) {
+            let value = src.value(action, obs, step).ok_or_else(|| {
+                format!(
+                    "env `{}` did not report stream `{}`",
+                    self.schema.name, stream.name
+                )
+            })?;
+            value.write_f64(&mut row[*off..*off + *w])?;
         }
         Ok(())
     }
@@ -152,6 +110,7 @@ impl RowLayout {
 #[cfg(test)]
 mod row_tests {
     use super::*;
+    use crate::env::StreamValue;
 
     #[test]
     fn the_env_reported_action_id_is_recorded() {
