@@ -110,6 +110,45 @@ fn hand_built_archive_gives_the_exact_sum_dpp_from_a_training_config() {
     assert!(dpp_laplacian_l1(&INTERVALS[2]).abs() < 1e-15);
 }
 
+#[test]
+fn bd_selection_on_archives_scores_the_named_bds_and_refuses_empty_names() {
+    let dir = tempfile::tempdir().unwrap();
+    // No `weights:` (one for torque would name a BD the selection drops).
+    let config = write(dir.path(), "d.yaml", "measure: mean_pairwise\nnorm: l2\n");
+    let archive = data("hand_built.jsonl");
+    let (archive, config) = (archive.to_str().unwrap(), config.to_str().unwrap());
+    let base = [archive, "--diversity", config, "--intervals", "4"];
+    let run = |extra: &[&str]| qsd(&[&base[..], extra].concat());
+    // `speed` alone (weight 1): the mean of the three pairwise |a - b|.
+    let v = json_of(&run(&["--bd", " speed", "--format", "json"]));
+    assert_eq!(v[0]["bds"], serde_json::json!(["speed"]));
+    for (m, iv) in v[0]["score"]["intervals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+    {
+        let p = &INTERVALS[m];
+        let d = |i: usize, j: usize| (p[i][0] - p[j][0]).abs();
+        let expected = (d(0, 1) + d(0, 2) + d(1, 2)) / 3.0;
+        let got = iv["div"].as_f64().unwrap();
+        assert!(
+            (got - expected).abs() <= 1e-12,
+            "interval {m}: {got} vs {expected}"
+        );
+    }
+    for (list, at) in [("speed,", 2), (",speed", 1), ("speed,,torque[0]", 2)] {
+        let out = run(&["--bd", list]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{list}: {err}");
+        let says = format!("error: empty BD name in --bd at position {at} (`--bd {list}`)");
+        assert!(err.contains(&says), "{list}: {err}");
+    }
+    let out = run(&["--bd", "speed,nope"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no BD named `nope`"));
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();

@@ -239,6 +239,24 @@ fn per_bd_scores_each_bd_alone_and_a_named_subset() {
     let out = qsd(&[&dirs[0], "--bd", "z", "--rmax", "10"]);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no BD named `z`"));
+    // Spaces around names are trimmed; the same table as `--bd y`.
+    assert_eq!(score_json(&dirs, &["--bd", " y "]), v);
+}
+
+#[test]
+fn an_empty_bd_name_is_a_usage_error_as_for_archives() {
+    let (_tmp, dirs) = setup();
+    for (list, at) in [("y,", 2), (",y", 1), ("x,,y", 2)] {
+        let out = qsd(&[&dirs[0], "--bd", list, "--rmax", "10"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{list}: {err}");
+        let says = format!("error: empty BD name in --bd at position {at} (`--bd {list}`)");
+        assert!(err.contains(&says), "{list}: {err}");
+    }
+    let out = qsd(&[&dirs[0], "--bd", "y,y", "--rmax", "10"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("BD `y` is named twice in --bd"), "{err}");
 }
 
 #[test]

@@ -12,7 +12,6 @@ pub mod lsp;
 mod play;
 pub mod rollout;
 pub mod score;
-mod score_runs;
 pub mod train;
 
 use clap::{Parser, Subcommand};

@@ -3,11 +3,12 @@
 //! seeds with one R_max per task, "#step" from `metrics.jsonl`, the per-BD
 //! decomposition (B.3), and the Div-per-interval plot with ± std bands.
 
-use super::score::{Error, GroupBy, ScoreArgs};
+use super::select::{self, Selection};
+use super::{agents, fmt_num, Error, Format, GroupBy, ScoreArgs};
 use crate::diversity::{self, LoadedConfig};
 use crate::score::{self, MethodRow, Run, RunScore, ScoreParams, Stat};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// One task: runs of one env and one spec, scored with one R_max.
 struct Task {
@@ -19,8 +20,7 @@ struct Task {
 
 /// A table: every task scored on one selection of BDs.
 struct Table {
-    /// `None`: every BD of the spec.
-    bds: Option<Vec<String>>,
+    bds: Selection,
     tasks: Vec<(usize, Vec<RunScore>, Vec<MethodRow>)>,
 }
 
@@ -52,10 +52,10 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         }
     }
     let mut tables = Vec::new();
-    for bds in selections(args, &runs[0])? {
+    for bds in select::selections(args, &runs[0].archive.bd_names)? {
         let mut scored = Vec::new();
         for (k, t) in tasks.iter().enumerate() {
-            let rs = score_task(args, &config, t, &runs, bds.as_deref())?;
+            let rs = score_task(args, &config, t, &runs, &bds)?;
             let rows = score::by_method(&rs);
             scored.push((k, rs, rows));
         }
@@ -65,8 +65,8 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         write_plots(plot, &tasks, &tables)?;
     }
     Ok(match args.format {
-        super::score::Format::Json => json(args, &tasks, &tables),
-        super::score::Format::Table => text(args, &tasks, &tables),
+        Format::Json => json(args, &tasks, &tables),
+        Format::Table => text(args, &tasks, &tables),
     })
 }
 
@@ -185,30 +185,12 @@ fn task_rmax(args: &ScoreArgs, t: &Task, runs: &[Run]) -> Result<f64, Error> {
         })
 }
 
-/// The BD selections to score: all BDs, `--bd A,B`, or each BD alone (`--per-bd`).
-fn selections(args: &ScoreArgs, first: &Run) -> Result<Vec<Option<Vec<String>>>, Error> {
-    if args.per_bd {
-        return Ok(first
-            .archive
-            .bd_names
-            .iter()
-            .map(|n| Some(vec![n.clone()]))
-            .collect());
-    }
-    Ok(vec![args.bd.as_ref().map(|s| {
-        s.split(',')
-            .map(|n| n.trim().to_string())
-            .filter(|n| !n.is_empty())
-            .collect()
-    })])
-}
-
 fn score_task(
     args: &ScoreArgs,
     config: &LoadedConfig,
     t: &Task,
     runs: &[Run],
-    bds: Option<&[String]>,
+    bds: &Selection,
 ) -> Result<Vec<RunScore>, Error> {
     if !(args.rmin.is_finite() && t.rmax.is_finite() && args.rmin < t.rmax) {
         return Err(Error::Invalid(format!(
@@ -219,19 +201,13 @@ fn score_task(
     let mut out = Vec::new();
     for &i in &t.runs {
         let run = &runs[i];
-        let archive = match bds {
-            Some(names) => score::select_bds(&run.archive, names)
-                .map_err(|m| Error::Invalid(format!("{}: {m}", run.dir.display())))?,
-            None => run.archive.clone(),
-        };
+        let archive = select::apply(&run.archive, bds, &run.dir)?;
         let measure = config.build(&archive.bd_names)?;
         let params = ScoreParams {
             intervals: args.intervals,
             rmin: args.rmin,
             rmax: t.rmax,
-            population: args
-                .population
-                .unwrap_or_else(|| super::score::agents(&archive)),
+            population: args.population.unwrap_or_else(|| agents(&archive)),
             samples: args.samples,
             reduce: args.reduce,
             seed: args.seed,
@@ -293,10 +269,10 @@ fn text(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
                 out,
                 "{}: spec {spec}, R_max {}, M = {}, {} runs; #step: env steps per agent until the mean quality reaches 0.9 R_max = {}",
                 t.label,
-                super::score::fmt_num(t.rmax),
+                fmt_num(t.rmax),
                 args.intervals,
                 rs.len(),
-                super::score::fmt_num(0.9 * t.rmax)
+                fmt_num(0.9 * t.rmax)
             );
         }
         let several = table.tasks.len() > 1;
@@ -408,18 +384,14 @@ fn json(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
 /// `-TASK` / `-BD` inserted before the extension for several.
 fn write_plots(plot: &Path, tasks: &[Task], tables: &[Table]) -> Result<(), Error> {
     let many_tasks = tasks.len() > 1;
-    let many_tables = tables.len() > 1;
     for table in tables {
         for (k, _, rows) in &table.tasks {
             let mut suffix = String::new();
             if many_tasks {
                 suffix.push('-');
-                suffix.push_str(&sanitize(&tasks[*k].label));
+                suffix.push_str(&select::sanitize(&tasks[*k].label));
             }
-            if let (true, Some(b)) = (many_tables, &table.bds) {
-                suffix.push('-');
-                suffix.push_str(&sanitize(&b.join("+")));
-            }
+            suffix.push_str(&select::plot_suffix(&table.bds, tables.len()));
             let curves: Vec<score::Curve> = rows
                 .iter()
                 .map(|r| score::Curve {
@@ -432,34 +404,8 @@ fn write_plots(plot: &Path, tasks: &[Task], tables: &[Table]) -> Result<(), Erro
                 })
                 .collect();
             let svg = score::render_curves(&curves).map_err(Error::Invalid)?;
-            score::write_atomic(&with_suffix(plot, &suffix), svg.as_bytes())?;
+            score::write_atomic(&select::with_suffix(plot, &suffix), svg.as_bytes())?;
         }
     }
     Ok(())
-}
-
-pub(super) fn sanitize(s: &str) -> String {
-    s.chars()
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '_' || c == '.' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect()
-}
-
-pub(super) fn with_suffix(p: &Path, suffix: &str) -> PathBuf {
-    if suffix.is_empty() {
-        return p.to_path_buf();
-    }
-    let stem = p
-        .file_stem()
-        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
-    let name = match p.extension() {
-        Some(e) => format!("{stem}{suffix}.{}", e.to_string_lossy()),
-        None => format!("{stem}{suffix}"),
-    };
-    p.with_file_name(name)
 }
