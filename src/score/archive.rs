@@ -112,93 +112,12 @@ pub fn read(path: &Path) -> Result<Archive, ArchiveError> {
             break;
         }
         no += 1;
-        // Only the last line can lack its newline: a writer interrupted mid-line.
-        let last_without_newline = raw.last() != Some(&b'\n');
-        let bad = |message: String| ArchiveError::Invalid {
+        let record = read_line(&raw, &mut bd_names).map_err(|message| ArchiveError::Invalid {
             path: path.to_path_buf(),
             line: no,
             message,
-        };
-        let text = std::str::from_utf8(&raw).map_err(|e| bad(format!("not UTF-8: {e}")))?;
-        let text = text.trim_end_matches(['\n', '\r']);
-        if text.trim().is_empty() {
-            continue;
-        }
-        let line: Line = serde_json::from_str(text).map_err(|e| {
-            // serde_json's own "at line 1 column C" is about this one line.
-            let what = e.to_string().replacen(
-                &format!(" at line {} column {}", e.line(), e.column()),
-                "",
-                1,
-            );
-            let mut m = match e.classify() {
-                serde_json::error::Category::Data => {
-                    format!("invalid record (column {}): {what}", e.column())
-                }
-                _ => format!("bad JSON (column {}): {what}", e.column()),
-            };
-            if ["NaN", "Infinity"].iter().any(|t| text.contains(t)) {
-                m.push_str(" (JSON has no NaN or Infinity: quality and bd must be finite numbers)");
-            } else if last_without_newline && e.is_eof() {
-                m.push_str(
-                    " (the last line is incomplete: was the writer interrupted? remove the line)",
-                );
-            }
-            bad(m)
         })?;
-        if let Some(names) = line.bd_names {
-            match &bd_names {
-                Some(prev) if *prev != names => {
-                    return Err(bad(format!(
-                        "bd_names {names:?} differ from the earlier {prev:?}"
-                    )));
-                }
-                _ => bd_names = Some(names),
-            }
-            if line.agent.is_none()
-                && line.step.is_none()
-                && line.quality.is_none()
-                && line.bd.is_none()
-            {
-                continue; // a header line
-            }
-        }
-        let missing = |f: &str| {
-            bad(format!(
-                "missing field `{f}` (a record needs agent, step, quality, bd)"
-            ))
-        };
-        let agent = line.agent.ok_or_else(|| missing("agent"))?;
-        let step = line.step.ok_or_else(|| missing("step"))?;
-        let quality =
-            finite(&line.quality.ok_or_else(|| missing("quality"))?, "quality").map_err(bad)?;
-        let bd_raw = line.bd.ok_or_else(|| missing("bd"))?;
-        let names = bd_names.as_ref().ok_or_else(|| {
-            bad(
-                "no bd_names yet: add a header line {\"bd_names\": [...]} before the first record"
-                    .into(),
-            )
-        })?;
-        if bd_raw.len() != names.len() {
-            return Err(bad(format!(
-                "bd has {} entries, expected {} (bd_names {names:?})",
-                bd_raw.len(),
-                names.len()
-            )));
-        }
-        let bd = bd_raw
-            .iter()
-            .enumerate()
-            .map(|(k, v)| finite(v, &format!("bd[{k}] ({})", names[k])))
-            .collect::<Result<Vec<f64>, String>>()
-            .map_err(bad)?;
-        records.push(Record {
-            agent,
-            step,
-            quality,
-            bd,
-            checkpoint: line.checkpoint,
-        });
+        records.extend(record);
     }
     let bd_names = bd_names.ok_or_else(|| ArchiveError::Inconsistent {
         path: path.to_path_buf(),
@@ -206,6 +125,94 @@ pub fn read(path: &Path) -> Result<Archive, ArchiveError> {
             .into(),
     })?;
     Ok(Archive { bd_names, records })
+}
+
+/// One line as read (its newline included, if any): a record, or `None`
+/// for a blank or header line; the header's names go to `bd_names`.
+fn read_line(raw: &[u8], bd_names: &mut Option<Vec<String>>) -> Result<Option<Record>, String> {
+    // Only the last line can lack its newline: a writer interrupted mid-line.
+    let torn = raw.last() != Some(&b'\n');
+    let text = std::str::from_utf8(raw).map_err(|e| format!("not UTF-8: {e}"))?;
+    let text = text.trim_end_matches(['\n', '\r']);
+    if text.trim().is_empty() {
+        return Ok(None);
+    }
+    let mut line: Line = serde_json::from_str(text).map_err(|e| json_error(&e, text, torn))?;
+    if let Some(names) = line.bd_names.take() {
+        match bd_names {
+            Some(prev) if *prev != names => {
+                return Err(format!(
+                    "bd_names {names:?} differ from the earlier {prev:?}"
+                ));
+            }
+            _ => *bd_names = Some(names),
+        }
+        if line.agent.is_none()
+            && line.step.is_none()
+            && line.quality.is_none()
+            && line.bd.is_none()
+        {
+            return Ok(None); // a header line
+        }
+    }
+    record(line, bd_names.as_deref()).map(Some)
+}
+
+/// serde_json's error on one line, worded for the archive: its column, and
+/// a hint for NaN / Infinity and for a torn last line.
+fn json_error(e: &serde_json::Error, text: &str, torn: bool) -> String {
+    // serde_json's own "at line 1 column C" is about this one line.
+    let what = e.to_string().replacen(
+        &format!(" at line {} column {}", e.line(), e.column()),
+        "",
+        1,
+    );
+    let mut m = match e.classify() {
+        serde_json::error::Category::Data => {
+            format!("invalid record (column {}): {what}", e.column())
+        }
+        _ => format!("bad JSON (column {}): {what}", e.column()),
+    };
+    if ["NaN", "Infinity"].iter().any(|t| text.contains(t)) {
+        m.push_str(" (JSON has no NaN or Infinity: quality and bd must be finite numbers)");
+    } else if torn && e.is_eof() {
+        m.push_str(" (the last line is incomplete: was the writer interrupted? remove the line)");
+    }
+    m
+}
+
+/// A record line's fields, checked against the archive's `names` (none
+/// before the header).
+fn record(line: Line, names: Option<&[String]>) -> Result<Record, String> {
+    let missing =
+        |f: &str| format!("missing field `{f}` (a record needs agent, step, quality, bd)");
+    let agent = line.agent.ok_or_else(|| missing("agent"))?;
+    let step = line.step.ok_or_else(|| missing("step"))?;
+    let quality = finite(&line.quality.ok_or_else(|| missing("quality"))?, "quality")?;
+    let bd_raw = line.bd.ok_or_else(|| missing("bd"))?;
+    let names = names.ok_or_else(|| {
+        "no bd_names yet: add a header line {\"bd_names\": [...]} before the first record"
+            .to_string()
+    })?;
+    if bd_raw.len() != names.len() {
+        return Err(format!(
+            "bd has {} entries, expected {} (bd_names {names:?})",
+            bd_raw.len(),
+            names.len()
+        ));
+    }
+    let bd = bd_raw
+        .iter()
+        .enumerate()
+        .map(|(k, v)| finite(v, &format!("bd[{k}] ({})", names[k])))
+        .collect::<Result<Vec<f64>, String>>()?;
+    Ok(Record {
+        agent,
+        step,
+        quality,
+        bd,
+        checkpoint: line.checkpoint,
+    })
 }
 
 /// Checks a record before it is written, so that what the writer writes the
