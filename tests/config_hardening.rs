@@ -69,7 +69,7 @@ fn a_second_document_is_refused_at_its_line() {
 }
 
 #[test]
-fn an_alias_bomb_is_refused_at_its_first_alias() {
+fn an_alias_bomb_is_refused_at_the_alias_past_the_expansion_limit() {
     let mut src =
         String::from("diversity: { measure: mean_pairwise }\na: &a [x, x, x, x, x, x, x, x, x]\n");
     let names: Vec<char> = ('b'..='k').collect();
@@ -78,13 +78,51 @@ fn an_alias_bomb_is_refused_at_its_first_alias() {
         src.push_str(&format!("{n}: &{n} [*{prev}, *{prev}, *{prev}, *{prev}, *{prev}, *{prev}, *{prev}, *{prev}, *{prev}]\n"));
         prev = *n;
     }
-    let [train, diversity] = both_errors(src.as_bytes());
-    // The diversity file is parsed as a whole first: the expansion hits the limit.
-    let text = diversity.to_string();
-    assert!(text.contains("repetition limit"), "{text}");
-    assert_eq!(place(&diversity), (3, 8), "{text}");
-    // The training config stops earlier, at the first key it does not know.
-    assert_eq!(place(&train), (2, 1), "{train}");
+    // Anchors of 10, 91, 820, 7,381 and 66,430 nodes: the first `*e` on
+    // line 7 (f) takes the aliases past 100,000 added nodes.
+    for e in both_errors(src.as_bytes()) {
+        let text = e.to_string();
+        assert!(
+            text.contains("aliases expand the document past 100000 nodes"),
+            "{text}"
+        );
+        assert_eq!(place(&e), (7, 8), "{text}");
+    }
+}
+
+/// The bomb that peaked at 1 GB RSS before the alias limit (505 MB in the
+/// last notes' mutated 17 KB variant): one anchor of 3,000 scalars aliased
+/// 3,000 times in one flow sequence, 15 KB, 9 million nodes replayed and far
+/// below serde_yaml's own replay limit (100 × the document's events).
+fn wide_bomb() -> String {
+    let ones = vec!["1"; 3000].join(",");
+    let aliases = vec!["*a"; 3000].join(",");
+    format!("measure: mean_pairwise\na: &a [{ones}]\nb: [{aliases}]\n")
+}
+
+#[test]
+fn a_wide_alias_bomb_is_refused_before_serde_yaml_replays_it() {
+    let src = wide_bomb();
+    let start = Instant::now();
+    let e = qsd::diversity::parse_str(&src, "d.yaml").expect_err("refused");
+    // A hang bound, not a speed claim (the replay took 0.7 s in release).
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        start.elapsed()
+    );
+    let text = e.to_string();
+    assert!(text.contains("past 100000 nodes"), "{text}");
+    // 3,001 nodes per alias (the `[` and 3,000 scalars): the 34th passes.
+    let (line, column) = place(&e);
+    assert_eq!((line, column), (3, 5 + 33 * 3), "{text}");
+    // The corpus holds it for the fuzz harness.
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fuzz_corpus/diversity/repro-alias-bomb-wide.yaml");
+    assert_eq!(std::fs::read_to_string(corpus).expect("in the corpus"), src);
+    // An ordinary use of aliases is untouched.
+    let ok = "measure: mean_pairwise\nnorm: l2\nweights: &w { a: 1, b: 2 }\n";
+    assert!(qsd::diversity::parse_str(ok, "d.yaml").is_ok());
 }
 
 #[test]

@@ -6,9 +6,11 @@
 //! [`MAX_BYTES`] (read no further), UTF-8 (else the byte offset and line of
 //! the first bad byte), one document, nesting at most [`MAX_DEPTH`] deep
 //! (a linear pre-scan, `scan`; libyaml's own limit costs quadratic time
-//! first). Every error names the file and, where the text has one, the line
+//! first), aliases adding at most [`MAX_ALIAS_NODES`] nodes (counted by the
+//! same scan, `anchors`; serde_yaml would replay them first). Every error names the file and, where the text has one, the line
 //! and column. Messages are data ([`Problem`]), worded in `Display`.
 
+mod anchors;
 mod scan;
 
 use serde::de::DeserializeOwned;
@@ -22,6 +24,18 @@ pub const MAX_BYTES: usize = 1 << 20;
 /// Deepest nesting of mappings and sequences: configs nest at most 4 deep
 /// (`diversity.kernel.bandwidth` is 3).
 pub const MAX_DEPTH: usize = 32;
+
+/// Most nodes that aliases may add to a document: what serde_yaml replays
+/// for them. Configs use a few aliases or none; this is 5 copies of a
+/// `weights:` table for the spec limit of 10,000 BDs, about 10 MB of parsed
+/// YAML, where a 17 KB alias bomb expanded to millions of nodes (505 MB).
+pub const MAX_ALIAS_NODES: u64 = 100_000;
+
+/// What the pre-scan enforces.
+const LIMITS: scan::Limits = scan::Limits {
+    max_depth: MAX_DEPTH,
+    max_alias_nodes: MAX_ALIAS_NODES,
+};
 
 /// Most candidates an "unknown name" message lists; the rest are counted.
 pub const MAX_LISTED: usize = 12;
@@ -203,7 +217,7 @@ pub fn check_text(src: &str, file: &str) -> Result<(), ConfigError> {
             }),
         });
     }
-    let found = scan::scan(src, MAX_DEPTH);
+    let found = scan::scan(src, LIMITS);
     if let Some(at) = found.too_deep {
         let message = format!(
             "YAML nested more than {MAX_DEPTH} levels deep here; configs nest a few levels"
@@ -214,6 +228,13 @@ pub fn check_text(src: &str, file: &str) -> Result<(), ConfigError> {
         let message = "a second YAML document starts here; a config is one document \
                        (remove the `---` or `...` line, or split the file)"
             .to_string();
+        return Err(ConfigError::at_offset(file, src, at, message));
+    }
+    if let Some(at) = found.alias_expansion {
+        let message = format!(
+            "aliases expand the document past {MAX_ALIAS_NODES} nodes at this one (an alias \
+             bomb?); configs need few aliases: write the values out, or alias smaller anchors"
+        );
         return Err(ConfigError::at_offset(file, src, at, message));
     }
     Ok(())
@@ -244,7 +265,7 @@ pub fn error_in(src: &str, file: &str, e: serde_yaml::Error) -> ConfigError {
             };
         }
     }
-    let alias = (limit.then(|| scan::scan(src, MAX_DEPTH).first_alias)).flatten();
+    let alias = (limit.then(|| scan::scan(src, LIMITS).first_alias)).flatten();
     if let (Some(alias), ConfigError::Invalid { at, problem, .. }) = (alias, &mut err) {
         if at.is_none() {
             if let Problem::Other { message } = &mut **problem {
