@@ -1,10 +1,16 @@
 //! JSON Lines trajectories: one episode per line, an object mapping stream
 //! names to per-step arrays.
 //!
-//! Each line is deserialized straight from the file into the requested
-//! columns (serde seeds over a reader that ends at the line's newline), and
-//! every other field is skipped without being built, so memory is the
-//! requested columns and a read buffer, whatever the file or a line holds.
+//! Each line is deserialized straight into the requested columns (serde
+//! seeds), and every other field is skipped without being built, so memory
+//! is the requested columns and a read buffer, whatever the file or a line
+//! holds. A line of up to [`SLICE_LINE`] bytes is read whole into a reused
+//! buffer and parsed from the slice; a longer one is parsed from the
+//! reader as it streams past (its first [`SLICE_LINE`] bytes, then the
+//! rest of the line). serde_json's reader path pulls one byte at a time
+//! through `Read`, which cost 2.2× the CPU of a slice parse on a file of
+//! many 95 KB lines; the slice path bounds the buffer, and the streaming
+//! one keeps a line of any length from being held whole.
 
 use super::{check_lengths, closest, validate_values, Column, ColumnData, TrajError, TrajSet};
 use crate::schema::StreamType;
@@ -17,7 +23,20 @@ use std::path::Path;
 
 const FORMAT: &str = "JSON Lines";
 
+/// The longest line parsed from a buffer of its own (8 MiB: 500,000 numbers
+/// or so); longer lines stream.
+pub(super) const SLICE_LINE: usize = 8 << 20;
+
 pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSet, TrajError> {
+    read_lines(path, wanted, SLICE_LINE)
+}
+
+/// [`read`], with lines longer than `slice_line` bytes streamed.
+fn read_lines(
+    path: &Path,
+    wanted: &[(&str, &StreamType)],
+    slice_line: usize,
+) -> Result<TrajSet, TrajError> {
     let file = File::open(path).map_err(|e| TrajError::Io {
         path: path.into(),
         message: e.to_string(),
@@ -38,6 +57,7 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
     // lines[e] is the 1-based line number of episode e (blank lines are skipped).
     let mut lines = Vec::new();
     let mut lineno = 0;
+    let mut buf = Vec::new();
     loop {
         lineno += 1;
         let io_err = |e: io::Error| TrajError::Io {
@@ -58,17 +78,21 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
             line: lineno,
             err: &err,
         };
-        let mut line = LineReader {
-            inner: &mut reader,
-            done: false,
-        };
-        let mut de = serde_json::Deserializer::from_reader(&mut line);
-        let parsed = EpisodeSeed {
+        let whole = read_line_prefix(&mut reader, &mut buf, slice_line).map_err(io_err)?;
+        let seed = EpisodeSeed {
             at: &at,
             cols: &mut cols,
-        }
-        .deserialize(&mut de)
-        .and_then(|len| de.end().map(|()| len));
+        };
+        let parsed = if whole {
+            parse(&mut serde_json::Deserializer::from_slice(&buf), seed)
+        } else {
+            let rest = LineReader {
+                inner: &mut reader,
+                done: false,
+            };
+            let line = io::Read::chain(&buf[..], rest);
+            parse(&mut serde_json::Deserializer::from_reader(line), seed)
+        };
         let len = match parsed {
             Ok(len) => len,
             Err(e) => return Err(err.into_inner().unwrap_or_else(|| syntax(path, lineno, &e))),
@@ -87,6 +111,42 @@ pub(super) fn read(path: &Path, wanted: &[(&str, &StreamType)]) -> Result<TrajSe
         set.columns.insert(name.to_string(), col);
     }
     Ok(set)
+}
+
+/// One line's episode, and nothing after it but spaces.
+fn parse<'de, R: serde_json::de::Read<'de>>(
+    de: &mut serde_json::Deserializer<R>,
+    seed: EpisodeSeed,
+) -> serde_json::Result<usize> {
+    let len = seed.deserialize(&mut *de)?;
+    de.end()?;
+    Ok(len)
+}
+
+/// Moves the line's bytes into `buf` (cleared first), at most `limit` of
+/// them; `true` when that was the whole line, its newline consumed and not
+/// kept. Past `limit` the rest of the line is left in `r`.
+fn read_line_prefix(r: &mut impl BufRead, buf: &mut Vec<u8>, limit: usize) -> io::Result<bool> {
+    buf.clear();
+    loop {
+        let chunk = r.fill_buf()?;
+        if chunk.is_empty() {
+            return Ok(true);
+        }
+        let room = limit - buf.len();
+        let (n, newline) = match chunk.iter().take(room).position(|&b| b == b'\n') {
+            Some(i) => (i, true),
+            None => (chunk.len().min(room), false),
+        };
+        buf.extend_from_slice(&chunk[..n]);
+        r.consume(n + usize::from(newline));
+        if newline {
+            return Ok(true);
+        }
+        if buf.len() == limit {
+            return Ok(false);
+        }
+    }
 }
 
 /// A JSON syntax error, located by line and column (serde_json counts lines
@@ -626,5 +686,52 @@ impl<'de> Visitor<'de> for ItemSeed<'_, '_, '_> {
     }
     fn visit_unit<E: de::Error>(self) -> Result<(), E> {
         self.value(Scalar::Null)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::schema::builtin;
+
+    /// Lines parsed from the slice and streamed give the same set and the
+    /// same errors, columns included.
+    #[test]
+    fn streamed_and_sliced_lines_read_alike() {
+        let schema = builtin("cartpole").expect("cartpole");
+        let obs = schema.stream("obs").expect("obs");
+        let action = schema.stream("action").expect("action");
+        let wanted = [("obs", &obs.ty), ("action", &action.ty)];
+        let dir = tempfile::tempdir().expect("tempdir");
+        let step = "[0.1, 0.2, 0.3, 0.4]";
+        let good = format!(
+            "{{\"obs\": [{step}, {step}], \"big\": [[1, 2], {{\"a\": 3}}], \"action\": [0, 1]}}\r\n\n  \
+             {{\"action\": [1], \"obs\": [{step}]}}"
+        );
+        let cases = [
+            good.clone(),
+            format!("{good}\n{{\"obs\": [{step}], \"action\": [2.5]}}\n"),
+            format!("{good}\n{{\"obs\": [{step}], \"action\": [1]}} x\n"),
+            format!("{good}\n{{\"obs\": [{step}], \"action\": [1]\n"),
+        ];
+        for (k, text) in cases.iter().enumerate() {
+            let path = dir.path().join(format!("t{k}.jsonl"));
+            std::fs::write(&path, text).expect("write");
+            let sliced = read_lines(&path, &wanted, SLICE_LINE);
+            for limit in [1, 7, 40, 64] {
+                let streamed = read_lines(&path, &wanted, limit);
+                match (&sliced, &streamed) {
+                    (Ok(a), Ok(b)) => assert_eq!(a, b, "case {k}, limit {limit}"),
+                    (Err(a), Err(b)) => {
+                        assert_eq!(a.to_string(), b.to_string(), "case {k}, limit {limit}")
+                    }
+                    _ => panic!("case {k}, limit {limit}: {sliced:?} vs {streamed:?}"),
+                }
+            }
+            if k == 0 {
+                let set = sliced.expect("the good file reads");
+                assert_eq!(set.episode_lengths, vec![2, 1]);
+            }
+        }
     }
 }
