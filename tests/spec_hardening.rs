@@ -224,3 +224,48 @@ fn read_spec_stops_one_byte_past_the_limit() {
     let bytes = qsd::lang::read_spec(&path).expect("read");
     assert_eq!(bytes.len(), limits::MAX_SPEC_BYTES + 1);
 }
+
+#[test]
+fn a_wide_spec_evaluates_in_shorter_chunks_to_the_same_numbers() {
+    use qsd::compile::plan::{chunk_for, CHUNK, CHUNK_VALUES};
+    use qsd::compile::{Batch, Column, ColumnRef, Evaluator};
+    let narrow = check_source("env cartpole\nbd b = mean(reward)\n").program;
+    assert_eq!(chunk_for(&narrow.expect("valid")), CHUNK);
+    // 60,000+ values per step (v and five products): 1,024 steps of them
+    // would be 480 MiB per thread.
+    let ks = [1.5, 2.5, 3.5, 4.5, 5.5];
+    let terms: Vec<String> = ks.iter().map(|k| format!("norm(v * {k})")).collect();
+    let src = format!(
+        "streams {{ v: vector(10000) }}\nbd b = mean({})\nbd l = last(v[7])\n",
+        terms.join(" + ")
+    );
+    let program = check_source(&src).program.expect("valid");
+    let chunk = chunk_for(&program);
+    assert!(chunk <= CHUNK_VALUES / 60_000, "{chunk}");
+    let (steps, width) = (300, 10_000);
+    let v: Vec<f64> = (0..steps * width)
+        .map(|x| ((x / width) % 7 + x % 3) as f64 / 10.0)
+        .collect();
+    let batch = Batch {
+        episode_lengths: &[steps],
+        columns: vec![Some(Column {
+            data: ColumnRef::F64(&v),
+            width,
+        })],
+    };
+    let rows = Evaluator::new(program).evaluate(&batch).expect("evaluates");
+    let norm = |t: usize, k: f64| {
+        let row = &v[t * width..(t + 1) * width];
+        row.iter().map(|x| (x * k) * (x * k)).sum::<f64>().sqrt()
+    };
+    let mean = (0..steps)
+        .map(|t| ks.iter().map(|&k| norm(t, k)).sum::<f64>())
+        .sum::<f64>()
+        / steps as f64;
+    assert!(
+        (rows[0][0] - mean).abs() <= 1e-9 * mean,
+        "{} vs {mean}",
+        rows[0][0]
+    );
+    assert_eq!(rows[0][1], v[(steps - 1) * width + 7]);
+}

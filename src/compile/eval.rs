@@ -3,7 +3,7 @@
 
 use super::check::{load, load_checked, Check};
 use super::kernel::{Fault, State};
-use super::plan::{Plan, CHUNK};
+use super::plan::{chunk_for, Plan};
 use super::EvalError;
 use crate::diag::codes::Code;
 use crate::ir::{Id, Level, Program, Term};
@@ -40,8 +40,9 @@ pub struct Evaluator {
 
 impl Evaluator {
     pub fn new(program: Program) -> Evaluator {
+        let chunk = chunk_for(&program);
         Evaluator {
-            plan: Plan::new(program, CHUNK),
+            plan: Plan::new(program, chunk),
         }
     }
 

@@ -98,6 +98,24 @@ pub fn state_size(kind: AccKind, w: usize) -> usize {
 /// stay in cache, large enough to amortize the per-node dispatch.
 pub const CHUNK: usize = 1024;
 
+/// Most values a chunk's step-level buffers hold per worker thread (32 MiB):
+/// a spec at the front end's limit of 65,536 values per step
+/// (`lang::limits::MAX_CELLS`) would hold 512 MiB in chunks of [`CHUNK`].
+pub const CHUNK_VALUES: usize = 1 << 22;
+
+/// The evaluator's steps per chunk for `program`: [`CHUNK`], or fewer when
+/// its step-level values per step would pass [`CHUNK_VALUES`]. Results do
+/// not depend on it: accumulators fold step by step in episode order.
+pub fn chunk_for(program: &Program) -> usize {
+    let per_step: usize = program
+        .nodes
+        .iter()
+        .filter(|n| n.level == Level::Step)
+        .map(|n| n.ty.width())
+        .sum();
+    (CHUNK_VALUES / per_step.max(1)).clamp(1, CHUNK)
+}
+
 /// A compiled spec, shared by the evaluator and the encoder.
 #[derive(Debug)]
 pub struct Plan {

@@ -24,9 +24,10 @@ pub const MAX_BDS: usize = 10_000;
 pub const MAX_INDEX: usize = 1 << 53;
 
 /// Most values the program's non-constant nodes hold per step (the sum of
-/// their widths). The evaluator keeps a chunk of 1,024 steps of each step
-/// node per worker, so this bounds that at 512 MiB; a Humanoid spec with
-/// twenty vector expressions and a family over the observation needs ~10,000.
+/// their widths): the checker's and the encoder's work per step. A Humanoid
+/// spec with twenty vector expressions and a family over the observation
+/// needs ~10,000. The evaluator's chunk buffers are bounded separately
+/// (`compile::plan::CHUNK_VALUES`: shorter chunks for wide specs).
 pub const MAX_CELLS: usize = 1 << 16;
 
 /// The `bd::limit` diagnostic: `what` exceeded, by how much, where.
