@@ -166,6 +166,15 @@ fn rollout_errors() {
     assert!(err.contains("--features atari"), "{err}");
     let (code, _, _) = qsd(&["rollout", "cartpole", "--out", "x.csv"]);
     assert_eq!(code, 2);
+    // A recording is held whole until written: --steps is bounded by 2^30 values.
+    let (code, _, err) = qsd(&["rollout", "cartpole", "--steps", "10000000000", "--out", o]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("--steps 10000000000 is past the limit of")
+            && err.contains("steps for `cartpole`: a recording holds at most 1073741824 values"),
+        "{err}"
+    );
+    assert!(!out.exists());
     let (code, _, _) = qsd(&[
         "rollout",
         "cartpole",

@@ -41,8 +41,23 @@ pub(super) struct Played {
     pub steps: usize,
 }
 
+/// Most values a recording holds (8 GiB as f64): the bound on what
+/// `qsd rollout --steps` and episodes that never end can ask for, since the
+/// whole recording is in memory until it is written. The longest built-in
+/// episode fits: Atari's 27,000 agent steps of 28,355 values (the 28,224
+/// observation recorded beside its 131 stream values: 766 million).
+pub(super) const MAX_RECORDED_VALUES: usize = 1 << 30;
+
+/// The most steps of `env` a recording may hold: [`MAX_RECORDED_VALUES`]
+/// over the values one step records, and that width.
+pub(super) fn step_limit(env: &dyn Env) -> (usize, usize) {
+    let width = Recorder::new(&env.schema(), env.observation_space().size()).width();
+    (MAX_RECORDED_VALUES / width.max(1), width)
+}
+
 /// Plays from `reset(Some(seed))` until `max_steps` steps or `max_episodes`
 /// episodes (later episodes continue the env's RNG), or a file runs out.
+/// Reaching [`step_limit`] first is an error.
 pub(super) fn play(
     env: &mut dyn Env,
     source: &mut Source,
@@ -51,15 +66,36 @@ pub(super) fn play(
     max_episodes: usize,
     greedy: bool,
 ) -> Result<Played, Fail> {
+    let ends = (max_steps, max_episodes, MAX_RECORDED_VALUES);
+    play_within(env, source, seed, ends, greedy)
+}
+
+/// [`play`] with the ends as (steps, episodes, recorded values).
+fn play_within(
+    env: &mut dyn Env,
+    source: &mut Source,
+    seed: u64,
+    (max_steps, max_episodes, max_values): (usize, usize, usize),
+    greedy: bool,
+) -> Result<Played, Fail> {
     let invalid = |e: &dyn std::fmt::Display| (1u8, e.to_string());
     let schema = env.schema();
     let space = env.action_space();
     let mut rec = Recorder::new(&schema, env.observation_space().size());
+    let limit = max_values / rec.width().max(1);
     let mut obs = env.reset(Some(seed)).map_err(|e| invalid(&e))?;
     let mut returns = vec![0.0];
     let mut ep_len = 0usize;
     let mut t = 0usize;
     while t < max_steps && rec.lengths.len() < max_episodes {
+        if t == limit {
+            return Err(past_limit(
+                &schema.name,
+                (limit, max_values),
+                rec.width(),
+                max_steps,
+            ));
+        }
         let action = match source {
             Source::File(v) => match v.get(t) {
                 Some(a) => a.clone(),
@@ -106,6 +142,24 @@ pub(super) fn play(
         returns,
         steps: t,
     })
+}
+
+/// The error for a recording that reached its [`step_limit`] with steps or
+/// episodes still to play.
+fn past_limit(env: &str, (limit, values): (usize, usize), width: usize, max_steps: usize) -> Fail {
+    let asked = if max_steps == usize::MAX {
+        "its episodes had not ended".to_string()
+    } else {
+        format!("--steps asked for {max_steps}")
+    };
+    (
+        2,
+        format!(
+            "the recording reached the limit of {limit} steps of `{env}` ({width} values each, \
+             {values} values in all) and {asked}; give fewer --steps or \
+             --episodes, or a --max-episode-steps"
+        ),
+    )
 }
 
 fn random_action(rng: &mut EnvRng, space: &Space) -> Action {
@@ -168,6 +222,11 @@ impl Recorder {
         }
     }
 
+    /// The values one step records.
+    fn width(&self) -> usize {
+        self.cols.iter().map(|(_, _, c)| c.width).sum()
+    }
+
     fn push(
         &mut self,
         schema: &Schema,
@@ -201,5 +260,31 @@ impl Recorder {
             episode_lengths: self.lengths,
             columns: self.cols.into_iter().map(|(n, _, c)| (n, c)).collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_stops_with_an_error_at_its_value_limit() {
+        let opts = env::EnvOptions::default();
+        let mut tunnel = env::make("testbed/tunnel", &opts).expect("tunnel");
+        let mut source = Source::File(vec![Action::Discrete(0); 500]);
+        let (_, width) = step_limit(tunnel.as_ref());
+        // Room for 10 steps: the tunnel's episodes last 128.
+        let ends = (usize::MAX, 1, 10 * width);
+        let err = play_within(tunnel.as_mut(), &mut source, 0, ends, false)
+            .err()
+            .expect("past the limit");
+        assert_eq!(err.0, 2);
+        let says =
+            format!("reached the limit of 10 steps of `testbed/tunnel` ({width} values each");
+        assert!(err.1.contains(&says), "{}", err.1);
+        assert!(err.1.contains("its episodes had not ended"), "{}", err.1);
+        let mut source = Source::File(vec![Action::Discrete(0); 500]);
+        let ten = play_within(tunnel.as_mut(), &mut source, 0, (10, 1, 10 * width), false);
+        assert_eq!(ten.map(|p| p.steps).ok(), Some(10));
     }
 }

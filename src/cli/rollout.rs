@@ -118,6 +118,18 @@ fn rollout(args: &Args) -> Result<String, Fail> {
     if max_steps == 0 || max_episodes == 0 {
         return Err((2, "--steps and --episodes must be at least 1".into()));
     }
+    let (limit, width) = super::play::step_limit(env.as_ref());
+    if let Some(steps) = args.steps.filter(|&s| s > limit) {
+        return Err((
+            2,
+            format!(
+                "--steps {steps} is past the limit of {limit} steps for `{}`: a recording holds \
+                 at most {} values (8 GiB) and each step records {width}",
+                args.env_id,
+                super::play::MAX_RECORDED_VALUES
+            ),
+        ));
+    }
 
     let played = super::play::play(
         env.as_mut(),
