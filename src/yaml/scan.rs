@@ -333,7 +333,7 @@ mod tests {
     #[test]
     fn alias_expansion_past_the_limit_is_found_at_the_alias() {
         // 10 x's aliased: each alias adds the anchor's 11 nodes (its `[`).
-        let anchor = format!("a: &a [{}]\n", vec!["x"; 10].join(", "));
+        let anchor = format!("a: &a [{}]\n", ["x"; 10].join(", "));
         let aliases = |n: usize| format!("b: [{}]\n", vec!["*a"; n].join(", "));
         let ok = format!("{anchor}{}", aliases(90));
         assert_eq!(scan(&ok, depth(8)).alias_expansion, None);
