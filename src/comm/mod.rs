@@ -16,6 +16,7 @@
 //! assert_eq!(rows, vec![vec![1.0], vec![2.0], vec![3.0]]);
 //! ```
 
+pub mod chunks;
 mod launch;
 #[cfg(feature = "mpi")]
 mod mpi_world;
