@@ -83,16 +83,7 @@ fn read_lines(
             at: &at,
             cols: &mut cols,
         };
-        let parsed = if whole {
-            parse(&mut serde_json::Deserializer::from_slice(&buf), seed)
-        } else {
-            let rest = LineReader {
-                inner: &mut reader,
-                done: false,
-            };
-            let line = io::Read::chain(&buf[..], rest);
-            parse(&mut serde_json::Deserializer::from_reader(line), seed)
-        };
+        let parsed = parse_line(whole, &buf, &mut reader, seed);
         let len = match parsed {
             Ok(len) => len,
             Err(e) => return Err(err.into_inner().unwrap_or_else(|| syntax(path, lineno, &e))),
@@ -111,6 +102,27 @@ fn read_lines(
         set.columns.insert(name.to_string(), col);
     }
     Ok(set)
+}
+
+/// One line's episode: from `buf` when it holds the `whole` line, else
+/// from `buf` and then the rest of the line in `reader`.
+fn parse_line(
+    whole: bool,
+    buf: &[u8],
+    reader: &mut impl BufRead,
+    seed: EpisodeSeed,
+) -> serde_json::Result<usize> {
+    if whole {
+        return parse(&mut serde_json::Deserializer::from_slice(buf), seed);
+    }
+    let rest = LineReader {
+        inner: reader,
+        done: false,
+    };
+    parse(
+        &mut serde_json::Deserializer::from_reader(buf.chain(rest)),
+        seed,
+    )
 }
 
 /// One line's episode, and nothing after it but spaces.
