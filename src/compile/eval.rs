@@ -1,8 +1,8 @@
 //! The exact evaluator: whole trajectories in (columnar), BD vectors out,
 //! episodes in parallel.
 
-use super::check::{load, load_checked, Check};
 use super::kernel::{Fault, State};
+use super::load::{load, load_checked, Check};
 use super::plan::{Plan, CHUNK};
 use super::EvalError;
 use crate::diag::codes::Code;

@@ -10,10 +10,10 @@
 //! the same arithmetic in the same order, so
 //! `finalize(fold(encoder, τ)) == evaluate(τ)` holds bit for bit.
 
-pub mod check;
 pub mod encoder;
 pub mod eval;
 pub mod kernel;
+pub mod load;
 pub mod plan;
 pub mod unit;
 

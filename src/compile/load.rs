@@ -1,5 +1,7 @@
-//! The input check fused into the evaluator's load of each chunk
-//! ([`Evaluator::evaluate_checked`](super::Evaluator::evaluate_checked)).
+//! The evaluator's load of each chunk into its stream buffers: the plain
+//! copy ([`load`]) and the same copy with the input check fused in
+//! ([`load_checked`], for
+//! [`Evaluator::evaluate_checked`](super::Evaluator::evaluate_checked)).
 //!
 //! The evaluator already reads every value of every stream its plan uses
 //! once, copying it into an f64 stream buffer; checking the copy in the same
