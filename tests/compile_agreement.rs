@@ -93,21 +93,27 @@ fn vec_expr() -> BoxedStrategy<String> {
     .boxed()
 }
 
+/// Every aggregate of one numeric argument in the language's table (the
+/// accumulator kinds and `mean`, `std`), so a new kind is tested here
+/// without an edit: `count` (a bool) and `discounted` (a constant) apart.
+fn numeric_aggregates() -> Vec<&'static str> {
+    use qsd::ir::acc::ArgRule;
+    use qsd::lang::functions::{all, Form};
+    all()
+        .filter(|f| match f.form {
+            Form::Aggregate(a) => a.arg != ArgRule::Bool && a.params.is_empty(),
+            Form::Derived(_) => true,
+            _ => false,
+        })
+        .map(|f| f.name)
+        .collect()
+}
+
 fn aggregate() -> impl Strategy<Value = String> {
     let x = num_expr();
     let p = bool_expr(num_expr());
     let filter = prop::option::of(bool_expr(num_leaf().boxed()));
-    let agg = prop_oneof![
-        Just("sum"),
-        Just("mean"),
-        Just("min"),
-        Just("max"),
-        Just("var"),
-        Just("std"),
-        Just("first"),
-        Just("last"),
-        Just("changes"),
-    ];
+    let agg = prop::sample::select(numeric_aggregates());
     prop_oneof![
         (agg.clone(), x.clone(), filter.clone()).prop_map(|(f, x, w)| match w {
             Some(w) => format!("{f}({x} where {w})"),

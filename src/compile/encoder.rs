@@ -5,7 +5,8 @@
 //! C.4) and can finalize them into the BD vector at any step.
 //!
 //! **Features.** [`Encoder::features`] maps the accumulator state to `f32`s
-//! whose scale does not grow with the episode:
+//! whose scale does not grow with the episode (each kind's
+//! `Accumulator::feature`, in its file of [`crate::ir::acc`]):
 //!
 //! | feature | value |
 //! |---|---|
@@ -21,7 +22,7 @@ use super::plan::Plan;
 use super::unit::UnitProgram;
 use super::EvalError;
 use crate::diag::codes::Code;
-use crate::ir::{AccKind, Program};
+use crate::ir::Program;
 use std::sync::Arc;
 
 #[derive(Debug, Clone)]
@@ -35,10 +36,6 @@ pub struct Encoder {
     row_width: usize,
     log_horizon: f64,
     bds: Vec<f64>,
-}
-
-fn slog(x: f64) -> f64 {
-    x.signum() * x.abs().ln_1p()
 }
 
 impl Encoder {
@@ -99,12 +96,7 @@ impl Encoder {
 
     /// Number of features [`Encoder::features`] writes.
     pub fn num_features(&self) -> usize {
-        1 + self
-            .plan
-            .accs
-            .iter()
-            .map(|a| self.plan.shape(a.id).width)
-            .sum::<usize>()
+        1 + self.plan.accs.iter().map(|a| a.width).sum::<usize>()
     }
 
     /// The normalized accumulator features (see the module docs).
@@ -114,21 +106,8 @@ impl Encoder {
         let mut j = 1;
         for a in &self.plan.accs {
             let st = &self.state.acc[a.state..];
-            let w = self.plan.shape(a.id).width;
-            for k in 0..w {
-                let v = match a.kind {
-                    AccKind::Count | AccKind::Changes => st[k] / t.max(1.0),
-                    AccKind::Sum => slog(st[k] / t.max(1.0)),
-                    AccKind::Discounted(_) => slog(st[k]),
-                    AccKind::Var if st[0] > 0.0 => slog(st[1 + a.width + k] / st[0]),
-                    AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last
-                        if st[a.width] > 0.0 =>
-                    {
-                        slog(st[k])
-                    }
-                    _ => 0.0,
-                };
-                out[j] = v as f32;
+            for k in 0..a.width {
+                out[j] = a.kind.feature(st, a.width, k, t) as f32;
                 j += 1;
             }
         }

@@ -4,14 +4,16 @@
 //!
 //! The evaluator runs it with chunks of [`super::plan::CHUNK`] steps. The
 //! encoder steps through its own single-step lowering ([`super::unit`]) but
-//! folds with the same [`fold_step`] and finalizes here, with the same fold
-//! order (step by step, in episode order), so the two agree bit for bit.
+//! folds with the same per-kind arithmetic ([`crate::ir::acc`]) and
+//! finalizes here, with the same fold order (step by step, in episode
+//! order), so the two agree bit for bit.
 //!
 //! Each node owns a buffer. Scalar nodes, the common case, run through
 //! slice loops the compiler can vectorize; vectors take a strided path.
 
 use super::plan::{member, AccPlan, Plan, Shape};
-use crate::ir::{AccKind, Id, Op1, Op2, Term};
+use crate::ir::acc::{Count, Rows, Selection};
+use crate::ir::{Id, Op1, Op2, Term};
 
 /// Why finalize could not produce a value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,14 +62,8 @@ impl State {
     pub fn reset(&mut self, plan: &Plan) {
         self.t = 0;
         for a in &plan.accs {
-            let st = &mut self.acc[a.state..a.state + super::plan::state_size(a.kind, a.width)];
-            st.fill(0.0);
-            match a.kind {
-                AccKind::Min => st[..a.width].fill(f64::INFINITY),
-                AccKind::Max => st[..a.width].fill(f64::NEG_INFINITY),
-                AccKind::Discounted(_) => st[a.width] = 1.0,
-                _ => {}
-            }
+            let st = &mut self.acc[a.state..a.state + a.kind.words(a.width)];
+            a.kind.init(st, a.width);
         }
         for &(id, off) in &plan.prevs {
             let Term::Prev(_, d) = &plan.program.node(id).term else {
@@ -151,7 +147,8 @@ impl State {
             }
         }
         for (state, ids) in &h.members {
-            self.acc[*state] += ids.iter().map(|&i| hist[i] as u64).sum::<u64>() as f64;
+            self.acc[*state + Count::total(0)] +=
+                ids.iter().map(|&i| hist[i] as u64).sum::<u64>() as f64;
         }
     }
 
@@ -188,15 +185,12 @@ impl State {
         for a in &plan.accs {
             let st = &self.acc[a.state..];
             let w = a.width;
-            if a.kind.needs_a_step() && st[if a.kind == AccKind::Var { 0 } else { w }] == 0.0 {
+            if a.kind.selected_none(st, w) {
                 return Err(Fault::NoSteps(a.id));
             }
             let out = &mut self.bufs[a.id.index()];
             for (k, o) in out.iter_mut().enumerate() {
-                *o = match a.kind {
-                    AccKind::Var => st[1 + w + k] / st[0],
-                    _ => st[k],
-                };
+                *o = a.kind.value(st, w, k);
             }
         }
         for &id in &plan.episode_nodes {
@@ -242,15 +236,6 @@ impl State {
     }
 }
 
-/// Which steps of a chunk an accumulator folds.
-#[derive(Clone, Copy)]
-enum Sel<'a> {
-    All,
-    Nothing,
-    Column(&'a [f64]),
-}
-
-/// Folds `n` steps into one accumulator's state.
 /// Adds one to each step's bin, or the step's filter value (0 or 1) when
 /// there is a filter.
 fn count_into(
@@ -268,141 +253,44 @@ fn count_into(
     }
 }
 
+/// Folds `n` steps into one accumulator's state: a fused count here (its
+/// argument is read through the table), every other kind by its own
+/// [`crate::ir::AccKind::fold_rows`].
 fn fold(bufs: &[Vec<f64>], st: &mut [f64], plan: &Plan, a: &AccPlan, n: usize, t0: usize) {
-    let w = a.width;
     let sel = match a.filter {
-        None => Sel::All,
+        None => Selection::All,
         Some(f) if plan.shape(f).step_stride == 0 => {
             // A constant filter (`where true`): the same for every step.
             if bufs[f.index()][0] != 0.0 {
-                Sel::All
+                Selection::All
             } else {
-                Sel::Nothing
+                Selection::Nothing
             }
         }
-        Some(f) => Sel::Column(&bufs[f.index()][..n]),
-    };
-    let selected = |i: usize| match sel {
-        Sel::All => true,
-        Sel::Nothing => false,
-        Sel::Column(c) => c[i] != 0.0,
+        Some(f) => Selection::Column(&bufs[f.index()][..n]),
     };
     if let Some((s, table)) = &a.fused {
         let xs = &bufs[s.index()][..n];
         let hits = match sel {
-            Sel::All => xs.iter().filter(|&&x| member(table, x)).count(),
-            Sel::Nothing => 0,
-            Sel::Column(f) => xs
+            Selection::All => xs.iter().filter(|&&x| member(table, x)).count(),
+            Selection::Nothing => 0,
+            Selection::Column(f) => xs
                 .iter()
                 .zip(f)
                 .filter(|(&x, &p)| p != 0.0 && member(table, x))
                 .count(),
         };
-        st[0] += hits as f64;
+        st[Count::total(0)] += hits as f64;
         return;
     }
     let shape = plan.shape(a.arg);
-    let arg = &bufs[a.arg.index()];
-    match a.kind {
-        AccKind::Count if shape.step_stride == 0 && matches!(sel, Sel::All) => {
-            // `len` and other counts of a constant: every step counts the same.
-            for k in 0..w {
-                st[k] += f64::from(arg[shape.at(0, k)] != 0.0) * n as f64;
-            }
-        }
-        AccKind::Sum if shape.is_scalar_column() => {
-            let xs = &arg[..n];
-            match sel {
-                Sel::All => xs.iter().for_each(|x| st[0] += x),
-                Sel::Nothing => {}
-                Sel::Column(f) => xs
-                    .iter()
-                    .zip(f)
-                    .filter(|(_, &p)| p != 0.0)
-                    .for_each(|(x, _)| st[0] += x),
-            }
-        }
-        AccKind::Changes if shape.is_scalar_column() && matches!(sel, Sel::All) => {
-            let xs = &arg[..n];
-            let first = u64::from(t0 > 0 && xs[0] != st[1]);
-            let rest = xs.windows(2).filter(|p| p[0] != p[1]).count() as u64;
-            st[0] += (first + rest) as f64;
-            st[1] = xs[n - 1];
-        }
-        kind => {
-            for i in 0..n {
-                fold_step(kind, w, st, selected(i), t0 + i, |k| arg[shape.at(i, k)]);
-            }
-        }
-    }
-}
-
-/// Folds one step into an accumulator's state (layout: [`super::plan::state_size`]):
-/// the arithmetic of every aggregate, shared by the evaluator's general paths
-/// and the encoder, so the two agree bit for bit. `x(k)` is entry `k` of the
-/// argument at step `t`; `selected` is the `where` filter's value there.
-#[inline(always)]
-pub fn fold_step(
-    kind: AccKind,
-    w: usize,
-    st: &mut [f64],
-    selected: bool,
-    t: usize,
-    x: impl Fn(usize) -> f64,
-) {
-    match kind {
-        AccKind::Count if selected => {
-            for (k, s) in st[..w].iter_mut().enumerate() {
-                *s += f64::from(x(k) != 0.0);
-            }
-        }
-        AccKind::Sum if selected => {
-            for (k, s) in st[..w].iter_mut().enumerate() {
-                *s += x(k);
-            }
-        }
-        AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last if selected => {
-            let first = st[w] == 0.0;
-            for (k, s) in st[..w].iter_mut().enumerate() {
-                let v = x(k);
-                *s = match kind {
-                    AccKind::Min => s.min(v),
-                    AccKind::Max => s.max(v),
-                    AccKind::First if !first => *s,
-                    _ => v,
-                };
-            }
-            st[w] += 1.0;
-        }
-        AccKind::Changes => {
-            // The previous value moves on every step; only selected steps count.
-            let counted = t > 0 && selected;
-            for k in 0..w {
-                let v = x(k);
-                st[k] += f64::from(counted && v != st[w + k]);
-                st[w + k] = v;
-            }
-        }
-        AccKind::Discounted(g) => {
-            if selected {
-                for k in 0..w {
-                    st[k] += st[w] * x(k);
-                }
-            }
-            st[w] *= g.0;
-        }
-        AccKind::Var if selected => {
-            st[0] += 1.0;
-            let count = st[0];
-            for k in 0..w {
-                let v = x(k);
-                let delta = v - st[1 + k];
-                st[1 + k] += delta / count;
-                st[1 + w + k] += delta * (v - st[1 + k]);
-            }
-        }
-        _ => {}
-    }
+    let rows = Rows {
+        data: &bufs[a.arg.index()],
+        step: shape.step_stride,
+        entry: shape.entry_stride,
+        n,
+    };
+    a.kind.fold_rows(st, a.width, sel, t0, rows);
 }
 
 /// A scalar operand over `n` steps: a column, or one value for every step.

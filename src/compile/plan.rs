@@ -57,8 +57,8 @@ pub struct AccPlan {
     pub arg: Id,
     pub filter: Option<Id>,
     pub width: usize,
-    /// Offset of this accumulator's state; its layout depends on `kind`
-    /// (see [`state_size`]).
+    /// Offset of this accumulator's state: `kind.words(width)` words, laid
+    /// out as the kind's file in [`crate::ir::acc`] names them.
     pub state: usize,
     /// `count(s has X)` / `count(s in {..})`: read stream node `s` through the table.
     pub fused: Option<(Id, Table)>,
@@ -75,23 +75,6 @@ pub struct HistPlan {
     pub bins: usize,
     /// Per fused count: its state offset and the ids it counts.
     pub members: Vec<(usize, Vec<usize>)>,
-}
-
-/// State words per accumulator kind, for a width-`w` argument.
-///
-/// - count, sum: `w` totals
-/// - min, max, first, last: `w` values, then the number of selected steps
-/// - changes: `w` counts, `w` previous values
-/// - discounted: `w` totals, then γ^t for the next step
-/// - var: the selected-step count, `w` means, `w` sums of squared deviations (Welford)
-pub fn state_size(kind: AccKind, w: usize) -> usize {
-    match kind {
-        AccKind::Count | AccKind::Sum => w,
-        AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last => w + 1,
-        AccKind::Changes => 2 * w,
-        AccKind::Discounted(_) => w + 1,
-        AccKind::Var => 1 + 2 * w,
-    }
 }
 
 /// Steps per chunk in the evaluator: small enough for a chunk's columns to
@@ -126,56 +109,7 @@ impl Plan {
     /// Plans `program` for chunks of `chunk` steps (1 for the encoder).
     pub fn new(program: Program, chunk: usize) -> Arc<Plan> {
         let n = program.nodes.len();
-        let table = |id: Id| match &program.node(id).term {
-            Term::InSet(_, ids, _) => {
-                let len = ids.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
-                let mut t = vec![false; len];
-                for &i in ids {
-                    t[i as usize] = true;
-                }
-                Some(t.into_boxed_slice())
-            }
-            _ => None,
-        };
-        let fused_of = |id: Id| -> Option<(Id, Table)> {
-            let Term::Acc {
-                kind: AccKind::Count,
-                arg,
-                ..
-            } = &program.node(id).term
-            else {
-                return None;
-            };
-            let Term::InSet(s, ..) = &program.node(*arg).term else {
-                return None;
-            };
-            let step = program.node(*s).level == Level::Step;
-            step.then(|| (*s, table(*arg).expect("an InSet node")))
-        };
-        // Mark what the BDs need; children have smaller ids, so one backward sweep does.
-        let mut needed = vec![false; n];
-        for bd in &program.bds {
-            needed[bd.value.index()] = true;
-        }
-        for i in (0..n).rev() {
-            if !needed[i] {
-                continue;
-            }
-            let id = Id(i as u32);
-            match (fused_of(id), &program.nodes[i].term) {
-                (Some((s, _)), Term::Acc { filter, .. }) => {
-                    needed[s.index()] = true;
-                    if let Some(f) = filter {
-                        needed[f.index()] = true;
-                    }
-                }
-                (_, term) => {
-                    for c in children(term) {
-                        needed[c.index()] = true;
-                    }
-                }
-            }
-        }
+        let needed = needed(&program);
         let mut plan = Plan {
             program: Program {
                 schema: program.schema.clone(),
@@ -194,52 +128,54 @@ impl Plan {
             streams: vec![],
             stream_nodes: vec![],
         };
-        for (i, node) in program.nodes.iter().enumerate() {
-            if !needed[i] {
-                continue;
-            }
-            let id = Id(i as u32);
-            let width = node.ty.width();
-            let step = node.level == Level::Step;
-            plan.shapes[i] = Some(Shape {
-                step_stride: if step { width } else { 0 },
-                entry_stride: usize::from(node.ty.vector.is_some()),
-                width,
-            });
-            plan.tables[i] = table(id);
-            match &node.term {
-                Term::Acc { kind, arg, filter } => {
-                    let w = program.node(*arg).ty.width();
-                    let state = plan.state_len;
-                    plan.state_len += state_size(*kind, w);
-                    let fused = fused_of(id);
-                    plan.accs.push(AccPlan {
-                        id,
-                        kind: *kind,
-                        arg: *arg,
-                        filter: *filter,
-                        width: w,
-                        state,
-                        fused,
-                    });
-                }
-                Term::Prev(..) => {
-                    plan.prevs.push((id, plan.state_len));
-                    plan.state_len += width;
-                    plan.step_nodes.push(id);
-                }
-                Term::Stream(s) => {
-                    plan.streams.push(*s);
-                    plan.stream_nodes.push(id);
-                }
-                Term::Const(_) => {}
-                _ if step => plan.step_nodes.push(id),
-                _ => plan.episode_nodes.push(id),
-            }
+        for i in (0..n).filter(|&i| needed[i]) {
+            plan.place(&program, Id(i as u32));
         }
         plan.hists = histograms(&program, &plan.accs);
         plan.program = program;
         Arc::new(plan)
+    }
+
+    /// Gives a needed node its layout, and its state or its place in the
+    /// step or episode order.
+    fn place(&mut self, program: &Program, id: Id) {
+        let node = program.node(id);
+        let width = node.ty.width();
+        let step = node.level == Level::Step;
+        self.shapes[id.index()] = Some(Shape {
+            step_stride: if step { width } else { 0 },
+            entry_stride: usize::from(node.ty.vector.is_some()),
+            width,
+        });
+        self.tables[id.index()] = table(program, id);
+        match &node.term {
+            Term::Acc { kind, arg, filter } => {
+                let w = program.node(*arg).ty.width();
+                let state = self.state_len;
+                self.state_len += kind.words(w);
+                self.accs.push(AccPlan {
+                    id,
+                    kind: *kind,
+                    arg: *arg,
+                    filter: *filter,
+                    width: w,
+                    state,
+                    fused: fused(program, id),
+                });
+            }
+            Term::Prev(..) => {
+                self.prevs.push((id, self.state_len));
+                self.state_len += width;
+                self.step_nodes.push(id);
+            }
+            Term::Stream(s) => {
+                self.streams.push(*s);
+                self.stream_nodes.push(id);
+            }
+            Term::Const(_) => {}
+            _ if step => self.step_nodes.push(id),
+            _ => self.episode_nodes.push(id),
+        }
     }
 
     pub fn shape(&self, id: Id) -> Shape {
@@ -263,6 +199,68 @@ impl Plan {
             .map(|b| self.program.node(b.value).ty.width())
             .sum()
     }
+}
+
+/// The membership table of an `InSet` node.
+fn table(program: &Program, id: Id) -> Option<Table> {
+    let Term::InSet(_, ids, _) = &program.node(id).term else {
+        return None;
+    };
+    let len = ids.iter().map(|&i| i as usize + 1).max().unwrap_or(0);
+    let mut t = vec![false; len];
+    for &i in ids {
+        t[i as usize] = true;
+    }
+    Some(t.into_boxed_slice())
+}
+
+/// `count(s has X)` of a step-level `s`: the stream node and the table it
+/// is read through.
+fn fused(program: &Program, id: Id) -> Option<(Id, Table)> {
+    let Term::Acc {
+        kind: AccKind::Count(_),
+        arg,
+        ..
+    } = &program.node(id).term
+    else {
+        return None;
+    };
+    let Term::InSet(s, ..) = &program.node(*arg).term else {
+        return None;
+    };
+    let step = program.node(*s).level == Level::Step;
+    step.then(|| (*s, table(program, *arg).expect("an InSet node")))
+}
+
+/// The nodes the BDs need, by id. A fused count needs its stream and filter,
+/// not its membership test. Children have smaller ids, so one backward
+/// sweep marks them all.
+fn needed(program: &Program) -> Vec<bool> {
+    let n = program.nodes.len();
+    let mut needed = vec![false; n];
+    for bd in &program.bds {
+        needed[bd.value.index()] = true;
+    }
+    for i in (0..n).rev() {
+        if !needed[i] {
+            continue;
+        }
+        let id = Id(i as u32);
+        match (fused(program, id), &program.nodes[i].term) {
+            (Some((s, _)), Term::Acc { filter, .. }) => {
+                needed[s.index()] = true;
+                if let Some(f) = filter {
+                    needed[f.index()] = true;
+                }
+            }
+            (_, term) => {
+                for c in children(term) {
+                    needed[c.index()] = true;
+                }
+            }
+        }
+    }
+    needed
 }
 
 /// The operands of a term (see [`Term::children`]).

@@ -18,12 +18,12 @@
 //! | accumulators | one fold; fused counts of one stream share a single id read |
 //!
 //! The arithmetic is the kernel's ([`crate::ir::Op1::apply`], [`crate::ir::Op2::apply`],
-//! [`super::kernel::fold_step`]) in the same order, so the encoder still
-//! agrees with the evaluator bit for bit.
+//! each kind's `fold` in [`crate::ir::acc`]) in the same order, so the
+//! encoder still agrees with the evaluator bit for bit.
 
-use super::kernel::fold_step;
 use super::plan::{member, Plan, Table};
-use crate::ir::{AccKind, Level, Op1, Op2, Term};
+use crate::ir::acc::{Changes, Count, Sum};
+use crate::ir::{AccKind, Id, Level, Op1, Op2, Term};
 
 /// One step-level term. Slots are arena offsets; a stride is 1 for a vector
 /// operand and 0 for a scalar broadcast against a vector result.
@@ -97,6 +97,31 @@ struct MemberCounts {
     inc: Box<[f64]>,
 }
 
+impl MemberCounts {
+    /// The increment table of the counts `(state, table)` over slot `x`.
+    fn new(x: usize, counts: &[(usize, &Table)]) -> MemberCounts {
+        let bins = counts.iter().map(|(_, t)| t.len()).max().unwrap_or(0);
+        let k = counts.len();
+        let mut inc = vec![0.0; (bins + 1) * k];
+        for (j, (_, table)) in counts.iter().enumerate() {
+            for id in (0..table.len()).filter(|&id| table[id]) {
+                inc[id * k + j] = 1.0;
+            }
+        }
+        MemberCounts {
+            x,
+            bins,
+            states: counts.iter().map(|c| c.0).collect(),
+            inc: inc.into_boxed_slice(),
+        }
+    }
+}
+
+/// Whether `id` is a scalar constant true (`count(true)`, `len`, ticks).
+fn is_true(plan: &Plan, id: Id) -> bool {
+    matches!(&plan.program.node(id).term, Term::Const(v) if v.len() == 1 && v[0].0 != 0.0)
+}
+
 /// An accumulator's single-step fold that has no fast form.
 #[derive(Debug, Clone)]
 enum Fold {
@@ -107,7 +132,7 @@ enum Fold {
         filter: Option<usize>,
         st: usize,
     },
-    /// Every other aggregate, through the kernel's [`fold_step`].
+    /// Every other aggregate, through its kind's `fold`.
     General {
         kind: AccKind,
         x: (usize, usize),
@@ -153,7 +178,6 @@ impl UnitProgram {
     pub fn new(plan: &Plan, row_offsets: &[usize]) -> UnitProgram {
         let prog = &plan.program;
         let mut slot: Vec<Option<usize>> = vec![None; prog.nodes.len()];
-        let mut init: Vec<f64> = Vec::new();
         let mut u = UnitProgram {
             init: vec![],
             loads: vec![],
@@ -168,169 +192,137 @@ impl UnitProgram {
             if node.level == Level::Episode {
                 continue;
             }
-            let w = shape.width;
-            let at = |id: &crate::ir::Id| slot[id.index()].expect("operands come first");
-            let with_stride = |id: &crate::ir::Id| (at(id), plan.shape(*id).entry_stride);
-            let s = match &node.term {
-                Term::Const(v) => {
-                    let o = alloc(&mut init, w);
-                    for (k, x) in v.iter().enumerate() {
-                        init[o + k] = x.0;
-                    }
-                    o
-                }
-                Term::Stream(s) => {
-                    let o = alloc(&mut init, w);
-                    u.loads.push((row_offsets[*s], o, w));
-                    o
-                }
-                Term::Index(a, j) => at(a) + j * plan.shape(*a).entry_stride,
-                Term::Slice(a, lo, _) => at(a) + lo * plan.shape(*a).entry_stride,
-                Term::Prev(e, d) => {
-                    let o = alloc(&mut init, w);
-                    for (k, x) in d.iter().enumerate() {
-                        init[o + k] = x.0;
-                    }
-                    u.carries.push((at(e), o, w));
-                    o
-                }
-                term => {
-                    let o = alloc(&mut init, w);
-                    let instr = match term {
-                        Term::StepIndex => Instr::StepIndex { o },
-                        Term::Unary(op @ (Op1::Norm | Op1::Softmax), a) => Instr::Vector {
-                            op: *op,
-                            a: at(a),
-                            wa: plan.shape(*a).width,
-                            o,
-                            wo: w,
-                        },
-                        Term::Unary(op, a) if w == 1 => Instr::Unary1 {
-                            op: *op,
-                            a: at(a),
-                            o,
-                        },
-                        Term::Unary(op, a) => Instr::Unary {
-                            op: *op,
-                            a: at(a),
-                            o,
-                            w,
-                        },
-                        Term::Binary(Op2::Dot, a, b) => Instr::Dot {
-                            a: with_stride(a),
-                            b: with_stride(b),
-                            o,
-                            w: plan.shape(*a).width.max(plan.shape(*b).width),
-                        },
-                        Term::Binary(op, a, b) if w == 1 => Instr::Binary1 {
-                            op: *op,
-                            a: at(a),
-                            b: at(b),
-                            o,
-                        },
-                        Term::Binary(op, a, b) => Instr::Binary {
-                            op: *op,
-                            a: with_stride(a),
-                            b: with_stride(b),
-                            o,
-                            w,
-                        },
-                        Term::Select(c, a, b) => Instr::Select {
-                            c: with_stride(c),
-                            a: with_stride(a),
-                            b: with_stride(b),
-                            o,
-                            w,
-                        },
-                        Term::InSet(a, ..) => Instr::InSet {
-                            a: at(a),
-                            table: plan.tables[i].clone().expect("InSet nodes have a table"),
-                            o,
-                        },
-                        Term::Pack(xs) => {
-                            // All but the last entry as extra copies; the last is the pushed one.
-                            let (last, rest) = xs.split_last().expect("a pack has entries");
-                            for (k, x) in rest.iter().enumerate() {
-                                u.instrs.push(Instr::Copy { a: at(x), o: o + k });
-                            }
-                            Instr::Copy {
-                                a: at(last),
-                                o: o + rest.len(),
-                            }
-                        }
-                        t => unreachable!("not a step-level term: {t:?}"),
-                    };
-                    u.instrs.push(instr);
-                    o
-                }
-            };
-            slot[i] = Some(s);
+            slot[i] = Some(u.lower_node(plan, &slot, Id(i as u32), shape.width, row_offsets));
         }
         u.carries.reverse();
-        u.init = init;
-        let at = |id: crate::ir::Id| slot[id.index()].expect("accumulator operands have slots");
-        // Fused counts per stream slot: (slot, [(state, table)]).
-        let mut members: Vec<(usize, Vec<(usize, &Table)>)> = Vec::new();
-        for a in &plan.accs {
-            // A fused count's argument is not planned: read it only when unfused.
-            let scalar_step = a.fused.is_none() && plan.shape(a.arg).is_scalar_column();
-            let filter = a.filter.map(at);
-            let f = &mut u.folds;
-            let fold = match (&a.fused, a.kind, filter) {
-                (Some((s, table)), _, None) if table.len() <= MAX_MEMBER_IDS => {
-                    let x = at(*s);
-                    match members.iter_mut().find(|(y, _)| *y == x) {
-                        Some((_, counts)) => counts.push((a.state, table)),
-                        None => members.push((x, vec![(a.state, table)])),
-                    }
-                    continue;
+        u.folds = Folds::new(plan, |id| {
+            slot[id.index()].expect("accumulator operands have slots")
+        });
+        u
+    }
+
+    /// The slots of a step-level or constant node of width `w`: an alias, or
+    /// new slots filled at reset, by a load, or by an instruction.
+    fn lower_node(
+        &mut self,
+        plan: &Plan,
+        slot: &[Option<usize>],
+        id: Id,
+        w: usize,
+        row_offsets: &[usize],
+    ) -> usize {
+        let at = |id: &Id| slot[id.index()].expect("operands come first");
+        match &plan.program.node(id).term {
+            Term::Const(v) => {
+                let o = alloc(&mut self.init, w);
+                for (k, x) in v.iter().enumerate() {
+                    self.init[o + k] = x.0;
                 }
-                (Some((s, table)), _, filter) => Fold::Member {
-                    x: at(*s),
-                    table: table.clone(),
-                    filter,
-                    st: a.state,
-                },
-                (None, AccKind::Count, None) if matches!(&prog.node(a.arg).term, Term::Const(v) if v.len() == 1 && v[0].0 != 0.0) =>
-                {
-                    f.ticks.push(a.state);
-                    continue;
+                o
+            }
+            Term::Stream(s) => {
+                let o = alloc(&mut self.init, w);
+                self.loads.push((row_offsets[*s], o, w));
+                o
+            }
+            Term::Index(a, j) => at(a) + j * plan.shape(*a).entry_stride,
+            Term::Slice(a, lo, _) => at(a) + lo * plan.shape(*a).entry_stride,
+            Term::Prev(e, d) => {
+                let o = alloc(&mut self.init, w);
+                for (k, x) in d.iter().enumerate() {
+                    self.init[o + k] = x.0;
                 }
-                (None, AccKind::Sum, None) if scalar_step => {
-                    f.sums.push((at(a.arg), a.state));
-                    continue;
-                }
-                (None, AccKind::Changes, None) if scalar_step => {
-                    f.changes.push((at(a.arg), a.state));
-                    continue;
-                }
-                (None, kind, filter) => Fold::General {
-                    kind,
-                    x: (at(a.arg), plan.shape(a.arg).entry_stride),
-                    w: a.width,
-                    filter,
-                    st: a.state,
-                },
-            };
-            f.rest.push(fold);
+                self.carries.push((at(e), o, w));
+                o
+            }
+            term => {
+                let o = alloc(&mut self.init, w);
+                let instr = self.instr(plan, &at, id, term, o, w);
+                self.instrs.push(instr);
+                o
+            }
         }
-        for (x, counts) in members {
-            let bins = counts.iter().map(|(_, t)| t.len()).max().unwrap_or(0);
-            let k = counts.len();
-            let mut inc = vec![0.0; (bins + 1) * k];
-            for (j, (_, table)) in counts.iter().enumerate() {
-                for id in (0..table.len()).filter(|&id| table[id]) {
-                    inc[id * k + j] = 1.0;
+    }
+
+    /// The instruction computing `term` into slots `o..o + w`. (One arm per
+    /// term, as the [`Instr`] variants; a pack's leading entries are pushed
+    /// here as extra copies.)
+    fn instr(
+        &mut self,
+        plan: &Plan,
+        at: &dyn Fn(&Id) -> usize,
+        id: Id,
+        term: &Term,
+        o: usize,
+        w: usize,
+    ) -> Instr {
+        let with_stride = |id: &Id| (at(id), plan.shape(*id).entry_stride);
+        match term {
+            Term::StepIndex => Instr::StepIndex { o },
+            Term::Unary(op @ (Op1::Norm | Op1::Softmax), a) => Instr::Vector {
+                op: *op,
+                a: at(a),
+                wa: plan.shape(*a).width,
+                o,
+                wo: w,
+            },
+            Term::Unary(op, a) if w == 1 => Instr::Unary1 {
+                op: *op,
+                a: at(a),
+                o,
+            },
+            Term::Unary(op, a) => Instr::Unary {
+                op: *op,
+                a: at(a),
+                o,
+                w,
+            },
+            Term::Binary(Op2::Dot, a, b) => Instr::Dot {
+                a: with_stride(a),
+                b: with_stride(b),
+                o,
+                w: plan.shape(*a).width.max(plan.shape(*b).width),
+            },
+            Term::Binary(op, a, b) if w == 1 => Instr::Binary1 {
+                op: *op,
+                a: at(a),
+                b: at(b),
+                o,
+            },
+            Term::Binary(op, a, b) => Instr::Binary {
+                op: *op,
+                a: with_stride(a),
+                b: with_stride(b),
+                o,
+                w,
+            },
+            Term::Select(c, a, b) => Instr::Select {
+                c: with_stride(c),
+                a: with_stride(a),
+                b: with_stride(b),
+                o,
+                w,
+            },
+            Term::InSet(a, ..) => Instr::InSet {
+                a: at(a),
+                table: plan.tables[id.index()]
+                    .clone()
+                    .expect("InSet nodes have a table"),
+                o,
+            },
+            Term::Pack(xs) => {
+                // All but the last entry as extra copies; the last is the returned one.
+                let (last, rest) = xs.split_last().expect("a pack has entries");
+                for (k, x) in rest.iter().enumerate() {
+                    self.instrs.push(Instr::Copy { a: at(x), o: o + k });
+                }
+                Instr::Copy {
+                    a: at(last),
+                    o: o + rest.len(),
                 }
             }
-            u.folds.members.push(MemberCounts {
-                x,
-                bins,
-                states: counts.iter().map(|c| c.0).collect(),
-                inc: inc.into_boxed_slice(),
-            });
+            t => unreachable!("not a step-level term: {t:?}"),
         }
-        u
     }
 
     /// A fresh arena, as at reset.
@@ -413,10 +405,63 @@ fn alloc(init: &mut Vec<f64>, w: usize) -> usize {
 }
 
 impl Folds {
+    /// Groups the plan's folds by form; `at(id)` is a node's first slot.
+    fn new(plan: &Plan, at: impl Fn(Id) -> usize) -> Folds {
+        let mut f = Folds::default();
+        // Fused counts per stream slot: (slot, [(state, table)]).
+        let mut members: Vec<(usize, Vec<(usize, &Table)>)> = Vec::new();
+        for a in &plan.accs {
+            // A fused count's argument is not planned: read it only when unfused.
+            let scalar_step = a.fused.is_none() && plan.shape(a.arg).is_scalar_column();
+            let filter = a.filter.map(&at);
+            let fold = match (&a.fused, a.kind, filter) {
+                (Some((s, table)), _, None) if table.len() <= MAX_MEMBER_IDS => {
+                    let x = at(*s);
+                    match members.iter_mut().find(|(y, _)| *y == x) {
+                        Some((_, counts)) => counts.push((a.state, table)),
+                        None => members.push((x, vec![(a.state, table)])),
+                    }
+                    continue;
+                }
+                (Some((s, table)), _, filter) => Fold::Member {
+                    x: at(*s),
+                    table: table.clone(),
+                    filter,
+                    st: a.state,
+                },
+                (None, AccKind::Count(_), None) if is_true(plan, a.arg) => {
+                    f.ticks.push(a.state);
+                    continue;
+                }
+                (None, AccKind::Sum(_), None) if scalar_step => {
+                    f.sums.push((at(a.arg), a.state));
+                    continue;
+                }
+                (None, AccKind::Changes(_), None) if scalar_step => {
+                    f.changes.push((at(a.arg), a.state));
+                    continue;
+                }
+                (None, kind, filter) => Fold::General {
+                    kind,
+                    x: (at(a.arg), plan.shape(a.arg).entry_stride),
+                    w: a.width,
+                    filter,
+                    st: a.state,
+                },
+            };
+            f.rest.push(fold);
+        }
+        f.members = members
+            .into_iter()
+            .map(|(x, counts)| MemberCounts::new(x, &counts))
+            .collect();
+        f
+    }
+
     #[inline(always)]
     fn run(&self, v: &[f64], acc: &mut [f64], t: usize) {
         for &st in &self.ticks {
-            acc[st] += 1.0;
+            acc[st + Count::total(0)] += 1.0;
         }
         for m in &self.members {
             let x = v[m.x];
@@ -428,17 +473,14 @@ impl Folds {
             };
             let k = m.states.len();
             for (&st, &d) in m.states.iter().zip(&m.inc[id * k..(id + 1) * k]) {
-                acc[st] += d;
+                acc[st + Count::total(0)] += d;
             }
         }
         for &(x, st) in &self.sums {
-            acc[st] += v[x];
+            Sum::fold_scalar_at(acc, st, v[x]);
         }
         for &(x, st) in &self.changes {
-            let x = v[x];
-            // `&`, not `&&`: on changing ids a branch would mispredict half the time.
-            acc[st] += f64::from((t > 0) & (x != acc[st + 1]));
-            acc[st + 1] = x;
+            Changes::fold_scalar_at(acc, st, v[x], t);
         }
         for f in &self.rest {
             match *f {
@@ -459,7 +501,7 @@ impl Folds {
                     st,
                 } => {
                     let selected = filter.is_none_or(|p| v[p] != 0.0);
-                    fold_step(kind, w, &mut acc[st..], selected, t, |k| v[x.0 + k * x.1]);
+                    kind.fold(&mut acc[st..], w, selected, t, |k| v[x.0 + k * x.1]);
                 }
             }
         }

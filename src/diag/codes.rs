@@ -98,6 +98,12 @@ codes! {
          may not contain another aggregate, `len`, or a `let` that is one. This guarantees \
          every BD is a function of running accumulators, so the encoder exists. \
          `sum(a - mean(a))` needs two passes; write `var(a)` (times `len` for the sum).";
+    NotStreamable = "bd::not-streamable", Error, "an aggregate with no fixed-size running state",
+        "Every aggregate is a fold of a fixed number of running values (a count, a total, \
+         Welford's moments), which is what lets the encoder feed the BD estimators at every step \
+         and the evaluator run in one pass. An order statistic (`median`, `quantile`) has no such \
+         state: it needs every selected step's value, so it is not offered. Use `mean`, \
+         `min`/`max`, or the fraction of steps past a threshold (`count(e > c) / len`).";
     MisplacedFilter = "bd::misplaced-filter", Error, "`where` outside an aggregate's first argument",
         "A `where` filter selects the steps an aggregate folds: `mean(x where t >= 100)`. It \
          may follow only the first argument of an aggregate.";

@@ -7,10 +7,12 @@
 //! insertion, and every node carries its type, level and inferred range.
 //! Both backends (evaluator and encoder, in [`crate::compile`]) read this table.
 
+pub mod acc;
 pub mod interval;
 pub mod ops;
 mod print;
 
+pub use acc::AccKind;
 pub use interval::Interval;
 pub use ops::{Op1, Op2};
 
@@ -84,53 +86,6 @@ impl Eq for F64 {}
 impl std::hash::Hash for F64 {
     fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
         self.0.to_bits().hash(h)
-    }
-}
-
-/// What an accumulator folds. Each is a monoid over the selected steps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum AccKind {
-    /// `count(p)`: Σ [selected ∧ p]; `len` is `count(true)`.
-    Count,
-    /// `sum(e)`
-    Sum,
-    /// one-argument `min(e)`
-    Min,
-    /// one-argument `max(e)`
-    Max,
-    /// `first(e)`
-    First,
-    /// `last(e)`
-    Last,
-    /// `changes(e)`: selected steps t ≥ 1 with e_t ≠ e_{t-1}.
-    Changes,
-    /// `discounted(e, γ)`: Σ γ^t e_t over selected steps, t the episode index.
-    Discounted(F64),
-    /// `var(e)` (and `std` = sqrt of it): Welford's running moments; the
-    /// node's value is the population variance.
-    Var,
-}
-
-impl AccKind {
-    pub fn name(&self) -> &'static str {
-        match self {
-            AccKind::Count => "count",
-            AccKind::Sum => "sum",
-            AccKind::Min => "min",
-            AccKind::Max => "max",
-            AccKind::First => "first",
-            AccKind::Last => "last",
-            AccKind::Changes => "changes",
-            AccKind::Discounted(_) => "discounted",
-            AccKind::Var => "var",
-        }
-    }
-    /// Folds that have no value until a step is selected.
-    pub fn needs_a_step(&self) -> bool {
-        matches!(
-            self,
-            AccKind::Min | AccKind::Max | AccKind::First | AccKind::Last | AccKind::Var
-        )
     }
 }
 

@@ -83,7 +83,7 @@ pub fn display(p: &Program, id: Id) -> String {
             format!("prev({}, {d})", display(p, *a))
         }
         Term::Acc { kind, arg, filter } => {
-            let is_len = *kind == AccKind::Count
+            let is_len = matches!(kind, AccKind::Count(_))
                 && filter.is_none()
                 && matches!(&p.node(*arg).term, Term::Const(v) if v.len() == 1 && v[0].0 == 1.0);
             if is_len {
@@ -94,8 +94,8 @@ pub fn display(p: &Program, id: Id) -> String {
                 s.push_str(" where ");
                 s.push_str(&display(p, *f));
             }
-            if let AccKind::Discounted(g) = kind {
-                s.push_str(&format!(", {}", number(g.0)));
+            for p in kind.params() {
+                s.push_str(&format!(", {}", number(p)));
             }
             s.push(')');
             s
@@ -103,7 +103,7 @@ pub fn display(p: &Program, id: Id) -> String {
         Term::Mean { sum, count } => match &p.node(*sum).term {
             // Printed as written: `mean(e where p)` is `sum(e where p) / count(p)`.
             Term::Acc {
-                kind: AccKind::Sum,
+                kind: AccKind::Sum(_),
                 arg,
                 filter,
             } => match filter {

@@ -11,6 +11,7 @@
 pub mod ast;
 pub mod check;
 pub mod fmt;
+pub mod functions;
 pub mod limits;
 pub mod parse;
 

@@ -5,38 +5,10 @@
 //! the document's last resolved schema and the definitions written above.
 
 use super::document::Document;
-use crate::lang::check::calls::{AGGREGATES, POINTWISE};
 use crate::schema::{Schema, StreamType};
 use lsp_types::{CompletionItem, CompletionItemKind};
 
-/// Signatures of the built-in functions, for the completion detail.
-pub fn signature(f: &str) -> &'static str {
-    match f {
-        "log" => "log(x): natural logarithm, per entry",
-        "exp" => "exp(x)",
-        "sqrt" => "sqrt(x)",
-        "abs" => "abs(x)",
-        "log1p" => "log1p(x): log(1 + x)",
-        "sign" => "sign(x): -1, 0 or 1",
-        "norm" => "norm(v): Euclidean norm of a vector",
-        "softmax" => "softmax(v)",
-        "clamp" => "clamp(x, lo, hi)",
-        "dot" => "dot(u, v)",
-        "prev" => "prev(e, default): e at the previous step, default at t = 0",
-        "sum" => "sum(e [where p]): aggregate",
-        "count" => "count(p [where q]): aggregate, steps where p holds",
-        "mean" => "mean(e [where p]): aggregate, sum / count",
-        "min" => "min(e [where p]): aggregate; min(a, b): pointwise",
-        "max" => "max(e [where p]): aggregate; max(a, b): pointwise",
-        "var" => "var(e [where p]): aggregate, population variance",
-        "std" => "std(e [where p]): aggregate, sqrt(var)",
-        "first" => "first(e [where p]): aggregate",
-        "last" => "last(e [where p]): aggregate",
-        "changes" => "changes(e [where p]): aggregate, steps where e differs from the step before",
-        "discounted" => "discounted(e, gamma): aggregate, sum of gamma^t e_t",
-        _ => "",
-    }
-}
+use crate::lang::functions::signature;
 
 const KEYWORDS: &[&str] = &[
     "env",
@@ -160,11 +132,7 @@ fn general(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<Comple
         };
         out.push(item(name, kind, kw));
     }
-    let functions = POINTWISE
-        .iter()
-        .map(|(n, _)| *n)
-        .chain(AGGREGATES.iter().copied());
-    for f in functions {
+    for f in crate::lang::functions::names() {
         if !out.iter().any(|i| i.label == f) {
             out.push(item(f, CompletionItemKind::FUNCTION, signature(f)));
         }
@@ -218,17 +186,6 @@ fn item(label: &str, kind: CompletionItemKind, detail: &str) -> CompletionItem {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn every_function_has_a_signature() {
-        for f in POINTWISE
-            .iter()
-            .map(|(n, _)| *n)
-            .chain(AGGREGATES.iter().copied())
-        {
-            assert!(signature(f).starts_with(&format!("{f}(")), "{f}");
-        }
-    }
 
     fn labels(text: &str) -> Vec<String> {
         let uri = lsp_types::Url::parse("file:///a.bd").expect("uri");

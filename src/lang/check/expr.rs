@@ -472,7 +472,7 @@ impl Checker {
             });
             vec![total]
         } else if op == Op2::Div {
-            match super::calls::rate_range(self, a, b) {
+            match super::aggregate::rate_range(self, a, b) {
                 Some(r) => r,
                 None => (0..ty.width())
                     .map(|i| op.range(self.entry_range(a, i), self.entry_range(b, i)))
@@ -577,7 +577,7 @@ impl Checker {
     pub(super) fn len(&mut self, span: Span) -> Id {
         let t = self.constant_node(vec![1.0], Ty::BOOL, span);
         let term = Term::Acc {
-            kind: crate::ir::AccKind::Count,
+            kind: crate::ir::AccKind::Count(crate::ir::acc::Count),
             arg: t,
             filter: None,
         };

@@ -6,7 +6,8 @@
 //! reported and poisons only the expression containing it (`None`), so one
 //! run reports every independent error.
 
-pub(crate) mod calls;
+mod aggregate;
+mod calls;
 mod expr;
 mod index;
 mod schema;
