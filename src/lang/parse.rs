@@ -355,10 +355,11 @@ fn boxed(e: Expr) -> Box<Expr> {
     Box::new(e)
 }
 
+/// One expression rule to its AST; chains and postfixes build their trees
+/// in the functions below.
 fn expr(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
     let span = span_of(&p);
-    let rule = p.as_rule();
-    let kind = match rule {
+    let kind = match p.as_rule() {
         Rule::expr => return expr(first(p)),
         Rule::if_expr => {
             let mut i = p.into_inner();
@@ -367,67 +368,13 @@ fn expr(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
             let b = expr(i.next().expect("else"))?;
             ExprKind::If(boxed(c), boxed(a), boxed(b))
         }
-        Rule::or_expr | Rule::and_expr | Rule::add_expr | Rule::mul_expr => {
-            let mut i = p.into_inner();
-            let mut acc = expr(i.next().expect("operand"))?;
-            while let Some(op) = i.next() {
-                let rhs = expr(i.next().expect("rhs"))?;
-                let op = match op.as_str() {
-                    "or" => BinOp::Or,
-                    "and" => BinOp::And,
-                    "+" => BinOp::Add,
-                    "-" => BinOp::Sub,
-                    "*" => BinOp::Mul,
-                    _ => BinOp::Div,
-                };
-                let s = acc.span.to(rhs.span);
-                acc = Expr {
-                    kind: ExprKind::Binary(op, boxed(acc), boxed(rhs)),
-                    span: s,
-                };
-            }
-            return Ok(acc);
-        }
-        Rule::not_expr | Rule::unary => {
-            let mut ops = Vec::new();
-            let mut operand = None;
-            for c in p.into_inner() {
-                match c.as_rule() {
-                    Rule::not_op => ops.push((UnOp::Not, span_of(&c))),
-                    Rule::neg_op => ops.push((UnOp::Neg, span_of(&c))),
-                    _ => operand = Some(expr(c)?),
-                }
-            }
-            let mut acc = operand.expect("operand");
-            for (op, s) in ops.into_iter().rev() {
-                let s = s.to(acc.span);
-                acc = Expr {
-                    kind: ExprKind::Unary(op, boxed(acc)),
-                    span: s,
-                };
-            }
-            return Ok(acc);
-        }
+        Rule::or_expr | Rule::and_expr | Rule::add_expr | Rule::mul_expr => return binary_chain(p),
+        Rule::not_expr | Rule::unary => return prefixed(p),
         Rule::cmp_expr => {
             let mut i = p.into_inner();
             let lhs = expr(i.next().expect("operand"))?;
             let Some(op) = i.next() else { return Ok(lhs) };
-            match op.as_rule() {
-                Rule::has_test => ExprKind::Has(boxed(lhs), ident(first(op))),
-                Rule::in_test => ExprKind::In(boxed(lhs), op.into_inner().map(ident).collect()),
-                _ => {
-                    let rhs = expr(i.next().expect("rhs"))?;
-                    let op = match op.as_str() {
-                        "==" => BinOp::Eq,
-                        "!=" => BinOp::Ne,
-                        "<" => BinOp::Lt,
-                        "<=" => BinOp::Le,
-                        ">" => BinOp::Gt,
-                        _ => BinOp::Ge,
-                    };
-                    ExprKind::Binary(op, boxed(lhs), boxed(rhs))
-                }
-            }
+            comparison(lhs, op, &mut i)?
         }
         Rule::power => {
             let mut i = p.into_inner();
@@ -440,42 +387,117 @@ fn expr(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
                 }
             }
         }
-        Rule::postfix => {
-            let mut i = p.into_inner();
-            let mut acc = expr(i.next().expect("primary"))?;
-            for ix in i {
-                let s = acc.span.to(span_of(&ix));
-                let mut parts = ix.into_inner();
-                let a = expr(parts.next().expect("index"))?;
-                let kind = match parts.next() {
-                    None => ExprKind::Index(boxed(acc), boxed(a)),
-                    Some(_range) => {
-                        let b = expr(parts.next().expect("slice end"))?;
-                        ExprKind::Slice(boxed(acc), boxed(a), boxed(b))
-                    }
-                };
-                acc = Expr { kind, span: s };
-            }
-            return Ok(acc);
-        }
+        Rule::postfix => return postfix(p),
         Rule::number => ExprKind::Number(float(&p)?),
         Rule::boolean => ExprKind::Bool(p.as_str() == "true"),
         Rule::ident => ExprKind::Name(ident(p)),
         Rule::vector_lit => ExprKind::Vector(p.into_inner().map(expr).collect::<Result<_, _>>()?),
-        Rule::call => {
-            let mut i = p.into_inner();
-            let name = ident(i.next().expect("function name"));
-            let args = i
-                .map(|a| {
-                    let mut parts = a.into_inner();
-                    let value = expr(parts.next().expect("argument"))?;
-                    let filter = parts.next().map(expr).transpose()?;
-                    Ok(Arg { value, filter })
-                })
-                .collect::<Result<_, Diagnostic>>()?;
-            ExprKind::Call(name, args)
-        }
+        Rule::call => call(p)?,
         r => unreachable!("not an expression rule: {r:?}"),
     };
     Ok(Expr { kind, span })
+}
+
+/// `a op b op c ...`, left-associative.
+fn binary_chain(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
+    let mut i = p.into_inner();
+    let mut acc = expr(i.next().expect("operand"))?;
+    while let Some(op) = i.next() {
+        let rhs = expr(i.next().expect("rhs"))?;
+        let op = match op.as_str() {
+            "or" => BinOp::Or,
+            "and" => BinOp::And,
+            "+" => BinOp::Add,
+            "-" => BinOp::Sub,
+            "*" => BinOp::Mul,
+            _ => BinOp::Div,
+        };
+        let s = acc.span.to(rhs.span);
+        acc = Expr {
+            kind: ExprKind::Binary(op, boxed(acc), boxed(rhs)),
+            span: s,
+        };
+    }
+    Ok(acc)
+}
+
+/// `not ... x`, `- ... x`: the operators apply innermost first.
+fn prefixed(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
+    let mut ops = Vec::new();
+    let mut operand = None;
+    for c in p.into_inner() {
+        match c.as_rule() {
+            Rule::not_op => ops.push((UnOp::Not, span_of(&c))),
+            Rule::neg_op => ops.push((UnOp::Neg, span_of(&c))),
+            _ => operand = Some(expr(c)?),
+        }
+    }
+    let mut acc = operand.expect("operand");
+    for (op, s) in ops.into_iter().rev() {
+        let s = s.to(acc.span);
+        acc = Expr {
+            kind: ExprKind::Unary(op, boxed(acc)),
+            span: s,
+        };
+    }
+    Ok(acc)
+}
+
+/// `lhs has X`, `lhs in { .. }`, `lhs == rhs`, ...
+fn comparison(
+    lhs: Expr,
+    op: Pair<Rule>,
+    rest: &mut pest::iterators::Pairs<Rule>,
+) -> Result<ExprKind, Diagnostic> {
+    Ok(match op.as_rule() {
+        Rule::has_test => ExprKind::Has(boxed(lhs), ident(first(op))),
+        Rule::in_test => ExprKind::In(boxed(lhs), op.into_inner().map(ident).collect()),
+        _ => {
+            let rhs = expr(rest.next().expect("rhs"))?;
+            let op = match op.as_str() {
+                "==" => BinOp::Eq,
+                "!=" => BinOp::Ne,
+                "<" => BinOp::Lt,
+                "<=" => BinOp::Le,
+                ">" => BinOp::Gt,
+                _ => BinOp::Ge,
+            };
+            ExprKind::Binary(op, boxed(lhs), boxed(rhs))
+        }
+    })
+}
+
+/// `e[i]`, `e[a..b]`, chained.
+fn postfix(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
+    let mut i = p.into_inner();
+    let mut acc = expr(i.next().expect("primary"))?;
+    for ix in i {
+        let s = acc.span.to(span_of(&ix));
+        let mut parts = ix.into_inner();
+        let a = expr(parts.next().expect("index"))?;
+        let kind = match parts.next() {
+            None => ExprKind::Index(boxed(acc), boxed(a)),
+            Some(_range) => {
+                let b = expr(parts.next().expect("slice end"))?;
+                ExprKind::Slice(boxed(acc), boxed(a), boxed(b))
+            }
+        };
+        acc = Expr { kind, span: s };
+    }
+    Ok(acc)
+}
+
+/// `f(a where p, b, ...)`
+fn call(p: Pair<Rule>) -> Result<ExprKind, Diagnostic> {
+    let mut i = p.into_inner();
+    let name = ident(i.next().expect("function name"));
+    let args = i
+        .map(|a| {
+            let mut parts = a.into_inner();
+            let value = expr(parts.next().expect("argument"))?;
+            let filter = parts.next().map(expr).transpose()?;
+            Ok(Arg { value, filter })
+        })
+        .collect::<Result<_, Diagnostic>>()?;
+    Ok(ExprKind::Call(name, args))
 }

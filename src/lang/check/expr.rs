@@ -9,159 +9,178 @@ use crate::schema::StreamType;
 
 impl Checker {
     pub(super) fn lower_expr(&mut self, e: &Expr) -> Option<Id> {
+        let span = e.span;
         match &e.kind {
-            ExprKind::Number(v) => Some(self.constant_node(vec![*v], Ty::NUMBER, e.span)),
-            ExprKind::Bool(b) => Some(self.constant_node(vec![*b as u8 as f64], Ty::BOOL, e.span)),
-            ExprKind::Vector(items) => self.vector_literal(items, e.span),
+            ExprKind::Number(v) => Some(self.constant_node(vec![*v], Ty::NUMBER, span)),
+            ExprKind::Bool(b) => Some(self.constant_node(vec![*b as u8 as f64], Ty::BOOL, span)),
+            ExprKind::Vector(items) => self.vector_literal(items, span),
             ExprKind::Name(id) => self.name(id),
-            ExprKind::Unary(op, a) => {
-                let a_id = self.expr(a)?;
-                let (want, op1) = match op {
-                    UnOp::Neg => (Elem::Number, Op1::Neg),
-                    UnOp::Not => (Elem::Bool, Op1::Not),
-                };
-                self.expect_elem(
-                    a_id,
-                    want,
-                    a.span,
-                    if want == Elem::Number { "`-`" } else { "`not`" },
-                )?;
-                self.unary(op1, a_id, e.span)
-            }
-            ExprKind::Binary(op, a, b) => self.binary_expr(*op, a, b, e.span),
-            ExprKind::If(c, a, b) => {
-                let (c_id, a_id, b_id) = (self.expr(c), self.expr(a), self.expr(b));
-                let (c_id, a_id, b_id) = (c_id?, a_id?, b_id?);
-                self.expect_elem(c_id, Elem::Bool, c.span, "an `if` condition")?;
-                if let Some((da, db)) = self.elem_mismatch(a_id, b_id) {
-                    self.error(
-                        Diagnostic::new(
-                            Code::TypeMismatch,
-                            b.span,
-                            format!("the branches of `if` differ: {da} and {db}"),
-                        )
-                        .label(format!("this is {db}"))
-                        .related(a.span, format!("this is {da}"))
-                        .help("both branches must have the same type"),
-                    );
-                    return None;
-                }
-                let parts = [(c_id, c.span), (a_id, a.span), (b_id, b.span)];
-                let width = self.widths(&parts)?;
-                let level = self.join(&parts)?;
-                let ty = Ty {
-                    elem: self.b.node(a_id).ty.elem,
-                    vector: width,
-                };
-                let range = (0..ty.width())
-                    .map(|i| self.entry_range(a_id, i).hull(self.entry_range(b_id, i)))
-                    .collect();
-                self.mk(Term::Select(c_id, a_id, b_id), ty, level, e.span, range)
-            }
-            ExprKind::Has(a, name) => {
-                let (s, a_id) = self.discrete_operand(a, "has")?;
-                let set = self.discrete_set(s).expect("discrete_operand checked it");
-                if !set.is_component(&name.name) {
-                    let mut comps: Vec<&str> = set
-                        .components
-                        .iter()
-                        .flatten()
-                        .map(|c| c.as_str())
-                        .collect();
-                    comps.sort();
-                    comps.dedup();
-                    let help = match did_you_mean(&name.name, comps.iter().copied()) {
-                        Some(h) => format!("did you mean `{h}`?"),
-                        None => format!("the components are: {}", comps.join(", ")),
-                    };
-                    let stream = self.schema.streams[s].name.clone();
-                    self.error(
-                        Diagnostic::new(
-                            Code::UnknownAction,
-                            name.span,
-                            format!("no value of `{stream}` has the component `{}`", name.name),
-                        )
-                        .label("unknown action name")
-                        .help(help),
-                    );
-                    return None;
-                }
-                let ids = set
-                    .ids_having(&name.name)
-                    .into_iter()
-                    .map(|i| i as u32)
-                    .collect();
-                self.in_set(a_id, ids, format!("has {}", name.name), e.span)
-            }
-            ExprKind::In(a, names) => {
-                let (s, a_id) = self.discrete_operand(a, "in { }")?;
-                let mut ids = Vec::new();
-                for n in names {
-                    ids.push(self.discrete_name(s, n)? as u32);
-                }
-                ids.sort();
-                ids.dedup();
-                let label = format!(
-                    "in {{ {} }}",
-                    names
-                        .iter()
-                        .map(|n| n.name.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                );
-                self.in_set(a_id, ids, label, e.span)
-            }
-            ExprKind::Index(a, i) => {
-                let a_id = self.expr(a)?;
-                let n = self.vector_width(a_id, a.span, "indexed")?;
-                let i_val = self.const_index(i)?;
-                if i_val < 0 || i_val as usize >= n {
-                    self.error(
-                        Diagnostic::new(
-                            Code::IndexRange,
-                            i.span,
-                            format!("index {i_val} is out of range for a vector({n})"),
-                        )
-                        .label(format!("valid indices are 0..{}", n - 1))
-                        .help("indices are 0-based"),
-                    );
-                    return None;
-                }
-                let node = self.b.node(a_id);
-                let ty = Ty {
-                    elem: node.ty.elem,
-                    vector: None,
-                };
-                let (level, range) = (node.level, vec![node.range[i_val as usize]]);
-                self.mk(Term::Index(a_id, i_val as usize), ty, level, e.span, range)
-            }
-            ExprKind::Slice(a, lo, hi) => {
-                let a_id = self.expr(a)?;
-                let n = self.vector_width(a_id, a.span, "sliced")?;
-                let (lo_v, hi_v) = (self.const_index(lo)?, self.const_index(hi)?);
-                if lo_v < 0 || hi_v as usize > n || lo_v >= hi_v {
-                    self.error(
-                        Diagnostic::new(
-                            Code::IndexRange,
-                            lo.span.to(hi.span),
-                            format!("slice {lo_v}..{hi_v} does not fit a vector({n})"),
-                        )
-                        .label("out of range or empty")
-                        .help(format!("slices are half-open: 0 <= a < b <= {n}")),
-                    );
-                    return None;
-                }
-                let (lo_u, hi_u) = (lo_v as usize, hi_v as usize);
-                let node = self.b.node(a_id);
-                let ty = Ty {
-                    elem: node.ty.elem,
-                    vector: Some(hi_u - lo_u),
-                };
-                let (level, range) = (node.level, node.range[lo_u..hi_u].to_vec());
-                self.mk(Term::Slice(a_id, lo_u, hi_u), ty, level, e.span, range)
-            }
-            ExprKind::Call(name, args) => self.call(name, args, e.span),
+            ExprKind::Unary(op, a) => self.unary_expr(*op, a, span),
+            ExprKind::Binary(op, a, b) => self.binary_expr(*op, a, b, span),
+            ExprKind::If(c, a, b) => self.if_expr(c, a, b, span),
+            ExprKind::Has(a, name) => self.has_expr(a, name, span),
+            ExprKind::In(a, names) => self.in_expr(a, names, span),
+            ExprKind::Index(a, i) => self.index_expr(a, i, span),
+            ExprKind::Slice(a, lo, hi) => self.slice_expr(a, lo, hi, span),
+            ExprKind::Call(name, args) => self.call(name, args, span),
         }
+    }
+
+    /// `-a`, `not a`
+    fn unary_expr(&mut self, op: UnOp, a: &Expr, span: Span) -> Option<Id> {
+        let a_id = self.expr(a)?;
+        let (want, op1) = match op {
+            UnOp::Neg => (Elem::Number, Op1::Neg),
+            UnOp::Not => (Elem::Bool, Op1::Not),
+        };
+        self.expect_elem(
+            a_id,
+            want,
+            a.span,
+            if want == Elem::Number { "`-`" } else { "`not`" },
+        )?;
+        self.unary(op1, a_id, span)
+    }
+
+    /// `if c then a else b`, element-wise.
+    fn if_expr(&mut self, c: &Expr, a: &Expr, b: &Expr, span: Span) -> Option<Id> {
+        let (c_id, a_id, b_id) = (self.expr(c), self.expr(a), self.expr(b));
+        let (c_id, a_id, b_id) = (c_id?, a_id?, b_id?);
+        self.expect_elem(c_id, Elem::Bool, c.span, "an `if` condition")?;
+        if let Some((da, db)) = self.elem_mismatch(a_id, b_id) {
+            self.error(
+                Diagnostic::new(
+                    Code::TypeMismatch,
+                    b.span,
+                    format!("the branches of `if` differ: {da} and {db}"),
+                )
+                .label(format!("this is {db}"))
+                .related(a.span, format!("this is {da}"))
+                .help("both branches must have the same type"),
+            );
+            return None;
+        }
+        let parts = [(c_id, c.span), (a_id, a.span), (b_id, b.span)];
+        let width = self.widths(&parts)?;
+        let level = self.join(&parts)?;
+        let ty = Ty {
+            elem: self.b.node(a_id).ty.elem,
+            vector: width,
+        };
+        let range = (0..ty.width())
+            .map(|i| self.entry_range(a_id, i).hull(self.entry_range(b_id, i)))
+            .collect();
+        self.mk(Term::Select(c_id, a_id, b_id), ty, level, span, range)
+    }
+
+    /// `a has NAME`: a component of the discrete value's name.
+    fn has_expr(&mut self, a: &Expr, name: &Ident, span: Span) -> Option<Id> {
+        let (s, a_id) = self.discrete_operand(a, "has")?;
+        let set = self.discrete_set(s).expect("discrete_operand checked it");
+        if !set.is_component(&name.name) {
+            let mut comps: Vec<&str> = set
+                .components
+                .iter()
+                .flatten()
+                .map(|c| c.as_str())
+                .collect();
+            comps.sort();
+            comps.dedup();
+            let help = match did_you_mean(&name.name, comps.iter().copied()) {
+                Some(h) => format!("did you mean `{h}`?"),
+                None => format!("the components are: {}", comps.join(", ")),
+            };
+            let stream = self.schema.streams[s].name.clone();
+            self.error(
+                Diagnostic::new(
+                    Code::UnknownAction,
+                    name.span,
+                    format!("no value of `{stream}` has the component `{}`", name.name),
+                )
+                .label("unknown action name")
+                .help(help),
+            );
+            return None;
+        }
+        let ids = set
+            .ids_having(&name.name)
+            .into_iter()
+            .map(|i| i as u32)
+            .collect();
+        self.in_set(a_id, ids, format!("has {}", name.name), span)
+    }
+
+    /// `a in { A, B }`: exact names.
+    fn in_expr(&mut self, a: &Expr, names: &[Ident], span: Span) -> Option<Id> {
+        let (s, a_id) = self.discrete_operand(a, "in { }")?;
+        let mut ids = Vec::new();
+        for n in names {
+            ids.push(self.discrete_name(s, n)? as u32);
+        }
+        ids.sort();
+        ids.dedup();
+        let label = format!(
+            "in {{ {} }}",
+            names
+                .iter()
+                .map(|n| n.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        self.in_set(a_id, ids, label, span)
+    }
+
+    /// `a[i]`, `i` a constant.
+    fn index_expr(&mut self, a: &Expr, i: &Expr, span: Span) -> Option<Id> {
+        let a_id = self.expr(a)?;
+        let n = self.vector_width(a_id, a.span, "indexed")?;
+        let i_val = self.const_index(i)?;
+        if i_val < 0 || i_val as usize >= n {
+            self.error(
+                Diagnostic::new(
+                    Code::IndexRange,
+                    i.span,
+                    format!("index {i_val} is out of range for a vector({n})"),
+                )
+                .label(format!("valid indices are 0..{}", n - 1))
+                .help("indices are 0-based"),
+            );
+            return None;
+        }
+        let node = self.b.node(a_id);
+        let ty = Ty {
+            elem: node.ty.elem,
+            vector: None,
+        };
+        let (level, range) = (node.level, vec![node.range[i_val as usize]]);
+        self.mk(Term::Index(a_id, i_val as usize), ty, level, span, range)
+    }
+
+    /// `a[lo..hi]`, half-open, constant bounds.
+    fn slice_expr(&mut self, a: &Expr, lo: &Expr, hi: &Expr, span: Span) -> Option<Id> {
+        let a_id = self.expr(a)?;
+        let n = self.vector_width(a_id, a.span, "sliced")?;
+        let (lo_v, hi_v) = (self.const_index(lo)?, self.const_index(hi)?);
+        if lo_v < 0 || hi_v as usize > n || lo_v >= hi_v {
+            self.error(
+                Diagnostic::new(
+                    Code::IndexRange,
+                    lo.span.to(hi.span),
+                    format!("slice {lo_v}..{hi_v} does not fit a vector({n})"),
+                )
+                .label("out of range or empty")
+                .help(format!("slices are half-open: 0 <= a < b <= {n}")),
+            );
+            return None;
+        }
+        let (lo_u, hi_u) = (lo_v as usize, hi_v as usize);
+        let node = self.b.node(a_id);
+        let ty = Ty {
+            elem: node.ty.elem,
+            vector: Some(hi_u - lo_u),
+        };
+        let (level, range) = (node.level, node.range[lo_u..hi_u].to_vec());
+        self.mk(Term::Slice(a_id, lo_u, hi_u), ty, level, span, range)
     }
 
     fn vector_literal(&mut self, items: &[Expr], span: Span) -> Option<Id> {

@@ -70,86 +70,18 @@ pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
     let Some(schema) = schema::resolve(spec, &mut diags) else {
         return (None, diags, Index::default());
     };
-    let mut c = Checker {
-        b: Builder::default(),
-        schema,
-        scope: HashMap::new(),
-        diags,
-        seen: HashSet::new(),
-        aggregate_ctx: Vec::new(),
-        cells: 0,
-        index: index::Recorder::default(),
-    };
-    for s in &c.schema.streams {
-        let span = declared_stream(spec, &s.name);
-        c.index.define(&s.name, DefKind::Stream, span, None);
-    }
-    for (i, s) in c.schema.streams.iter().enumerate() {
-        c.scope.insert(
-            s.name.clone(),
-            Entry {
-                binding: Binding::Stream(i),
-                span: Span::default(),
-                used: true,
-            },
-        );
-    }
+    let mut c = Checker::new(spec, schema, diags);
     let mut bds = Vec::new();
     let mut bd_names: HashMap<String, Span> = HashMap::new();
     for item in &spec.items {
         match item {
             Item::Env(_) | Item::Streams { .. } => {}
-            Item::Const { name, value } => {
-                let id = c.expr(value);
-                if id.is_some_and(|id| c.b.node(id).level != Level::Const) {
-                    c.error(
-                        Diagnostic::new(
-                            Code::NotConstant,
-                            value.span,
-                            format!("`const {}` is not a compile-time constant", name.name),
-                        )
-                        .label("depends on the trajectory")
-                        .help(format!(
-                            "use `let {} = ...` for values computed from streams",
-                            name.name
-                        )),
-                    );
-                    c.define(name, Binding::Invalid);
-                } else {
-                    c.define(name, id.map_or(Binding::Invalid, Binding::Const));
-                }
-            }
+            Item::Const { name, value } => c.const_item(name, value),
             Item::Let { name, value } => {
                 let id = c.expr(value);
                 c.define(name, id.map_or(Binding::Invalid, Binding::Let));
             }
-            Item::Bd(decl) => {
-                if let Some(first) = bd_names.get(&decl.name.name) {
-                    c.error(
-                        Diagnostic::new(
-                            Code::DuplicateName,
-                            decl.name.span,
-                            format!("BD `{}` is defined twice", decl.name.name),
-                        )
-                        .label("second definition")
-                        .related(*first, "first defined here")
-                        .help("BD names name output columns and must be unique: rename one"),
-                    );
-                    continue;
-                }
-                bd_names.insert(decl.name.name.clone(), decl.name.span);
-                let def = c
-                    .index
-                    .define(&decl.name.name, DefKind::Bd, Some(decl.name.span), None);
-                let before = bds.len();
-                c.bd(decl, &mut bds);
-                if let Some(first) = bds.get(before) {
-                    let width = c.b.node(first.value).ty.width();
-                    let dim = (bds.len() - before) * width;
-                    c.index
-                        .bd(def, first.value, dim, first.normalized, first.raw);
-                }
-            }
+            Item::Bd(decl) => c.bd_item(decl, &mut bd_names, &mut bds),
         }
     }
     if bd_names.is_empty() {
@@ -160,21 +92,7 @@ pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
                 .help("add a behavior descriptor, e.g. `bd speed = mean(reward)`"),
         );
     }
-    let mut unused: Vec<_> = c
-        .scope
-        .iter()
-        .filter(|(_, e)| !e.used && matches!(e.binding, Binding::Const(_) | Binding::Let(_)))
-        .map(|(n, e)| (e.span, n.clone(), matches!(e.binding, Binding::Const(_))))
-        .collect();
-    unused.sort_by_key(|(s, ..)| s.start);
-    for (span, name, is_const) in unused {
-        let what = if is_const { "const" } else { "let" };
-        c.error(
-            Diagnostic::new(Code::Unused, span, format!("`{what} {name}` is never used"))
-                .label("defined here")
-                .help("remove it, or use it in a BD"),
-        );
-    }
+    c.report_unused();
     let index = c.finish_index();
     let Checker {
         b,
@@ -185,6 +103,112 @@ pub fn check_indexed(spec: &Spec) -> (Option<Program>, Vec<Diagnostic>, Index) {
     diags.sort_by_key(|d| (d.span.start, d.code));
     let ok = !diags.iter().any(|d| d.is_error());
     (ok.then(|| b.finish(schema, bds)), diags, index)
+}
+
+impl Checker {
+    /// A checker with the schema's streams in scope (and in the index).
+    fn new(spec: &Spec, schema: crate::schema::Schema, diags: Vec<Diagnostic>) -> Checker {
+        let mut c = Checker {
+            b: Builder::default(),
+            schema,
+            scope: HashMap::new(),
+            diags,
+            seen: HashSet::new(),
+            aggregate_ctx: Vec::new(),
+            cells: 0,
+            index: index::Recorder::default(),
+        };
+        for s in &c.schema.streams {
+            let span = declared_stream(spec, &s.name);
+            c.index.define(&s.name, DefKind::Stream, span, None);
+        }
+        for (i, s) in c.schema.streams.iter().enumerate() {
+            c.scope.insert(
+                s.name.clone(),
+                Entry {
+                    binding: Binding::Stream(i),
+                    span: Span::default(),
+                    used: true,
+                },
+            );
+        }
+        c
+    }
+
+    /// `const NAME = value`: defined when the value is known at compile time.
+    fn const_item(&mut self, name: &ast::Ident, value: &ast::Expr) {
+        let id = self.expr(value);
+        if id.is_some_and(|id| self.b.node(id).level != Level::Const) {
+            self.error(
+                Diagnostic::new(
+                    Code::NotConstant,
+                    value.span,
+                    format!("`const {}` is not a compile-time constant", name.name),
+                )
+                .label("depends on the trajectory")
+                .help(format!(
+                    "use `let {} = ...` for values computed from streams",
+                    name.name
+                )),
+            );
+            self.define(name, Binding::Invalid);
+        } else {
+            self.define(name, id.map_or(Binding::Invalid, Binding::Const));
+        }
+    }
+
+    /// `bd NAME = ...`: its BDs appended to `bds` unless the name is taken.
+    fn bd_item(
+        &mut self,
+        decl: &ast::BdDecl,
+        bd_names: &mut HashMap<String, Span>,
+        bds: &mut Vec<Bd>,
+    ) {
+        if let Some(first) = bd_names.get(&decl.name.name) {
+            self.error(
+                Diagnostic::new(
+                    Code::DuplicateName,
+                    decl.name.span,
+                    format!("BD `{}` is defined twice", decl.name.name),
+                )
+                .label("second definition")
+                .related(*first, "first defined here")
+                .help("BD names name output columns and must be unique: rename one"),
+            );
+            return;
+        }
+        bd_names.insert(decl.name.name.clone(), decl.name.span);
+        let def = self
+            .index
+            .define(&decl.name.name, DefKind::Bd, Some(decl.name.span), None);
+        let before = bds.len();
+        self.bd(decl, bds);
+        if let Some(first) = bds.get(before) {
+            let width = self.b.node(first.value).ty.width();
+            let dim = (bds.len() - before) * width;
+            self.index
+                .bd(def, first.value, dim, first.normalized, first.raw);
+        }
+    }
+
+    /// `bd::unused` for every `const` and `let` no BD reads, in source order.
+    fn report_unused(&mut self) {
+        let mut unused: Vec<_> = self
+            .scope
+            .iter()
+            .filter(|(_, e)| !e.used && matches!(e.binding, Binding::Const(_) | Binding::Let(_)))
+            .map(|(n, e)| (e.span, n.clone(), matches!(e.binding, Binding::Const(_))))
+            .collect();
+        unused.sort_by_key(|(s, ..)| s.start);
+        for (span, name, is_const) in unused {
+            let what = if is_const { "const" } else { "let" };
+            self.error(
+                Diagnostic::new(Code::Unused, span, format!("`{what} {name}` is never used"))
+                    .label("defined here")
+                    .help("remove it, or use it in a BD"),
+            );
+        }
+    }
 }
 
 /// Where a `streams { }` block declares `name`.

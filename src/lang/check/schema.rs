@@ -83,11 +83,6 @@ fn inline(decls: &[crate::lang::ast::StreamDecl], diags: &mut Vec<Diagnostic>) -
     let before = diags.len();
     let mut seen: HashMap<&str, Span> = HashMap::new();
     let mut streams = Vec::new();
-    let invalid = |span: Span, msg: String, help: &str| {
-        Diagnostic::new(Code::InvalidStream, span, msg)
-            .label("here")
-            .help(help.to_string())
-    };
     for d in decls {
         if let Some(first) = seen.get(d.name.name.as_str()) {
             diags.push(
@@ -114,81 +109,90 @@ fn inline(decls: &[crate::lang::ast::StreamDecl], diags: &mut Vec<Diagnostic>) -
             ));
             continue;
         }
-        let bounds_ok = |b: &Option<schema::Bounds>| b.is_none_or(|b| b.lo <= b.hi);
-        let ty = match &d.ty {
-            StreamTypeAst::Number(b) if !bounds_ok(b) => {
-                diags.push(invalid(
-                    d.span,
-                    "stream bounds have lo > hi".into(),
-                    "write `in [lo, hi]` with lo <= hi",
-                ));
-                continue;
-            }
-            StreamTypeAst::Number(b) => StreamType::Number(*b),
-            StreamTypeAst::Bool => StreamType::Bool,
-            StreamTypeAst::Vector { len: 0, .. } => {
-                diags.push(invalid(
-                    d.span,
-                    "a vector stream needs at least one entry".into(),
-                    "write `vector(n)` with n >= 1",
-                ));
-                continue;
-            }
-            StreamTypeAst::Vector { len, .. } if *len > limits::MAX_VECTOR_WIDTH => {
-                diags.push(limits::exceeded(
-                    d.span,
-                    "the vector width",
-                    *len,
-                    limits::MAX_VECTOR_WIDTH,
-                    "a wider stream is usually an image or a whole state: \
-                     declare the entries the BDs read",
-                ));
-                continue;
-            }
-            StreamTypeAst::Vector { bounds, .. } if !bounds_ok(bounds) => {
-                diags.push(invalid(
-                    d.span,
-                    "stream bounds have lo > hi".into(),
-                    "write `in [lo, hi]` with lo <= hi",
-                ));
-                continue;
-            }
-            StreamTypeAst::Vector { len, bounds } => StreamType::Vector {
-                len: *len,
-                bounds: *bounds,
-            },
-            StreamTypeAst::Discrete(names) => {
-                let mut uniq: HashMap<&str, Span> = HashMap::new();
-                let mut ok = true;
-                for n in names {
-                    if let Some(first) = uniq.insert(&n.name, n.span) {
-                        diags.push(
-                            invalid(
-                                n.span,
-                                format!("`{}` appears twice in the discrete set", n.name),
-                                "each name once",
-                            )
-                            .related(first, "first here"),
-                        );
-                        ok = false;
-                    }
-                }
-                if !ok {
-                    continue;
-                }
-                StreamType::Discrete(DiscreteSet::new(
-                    names.iter().map(|n| n.name.clone()).collect(),
-                ))
-            }
-        };
-        streams.push(Stream {
-            name: d.name.name.clone(),
-            ty,
-            doc: String::new(),
-        });
+        if let Some(ty) = stream_type(d, diags) {
+            streams.push(Stream {
+                name: d.name.name.clone(),
+                ty,
+                doc: String::new(),
+            });
+        }
     }
     (diags.len() == before).then(|| Schema {
         name: "<inline>".into(),
         streams,
+    })
+}
+
+fn invalid(span: Span, msg: String, help: &str) -> Diagnostic {
+    Diagnostic::new(Code::InvalidStream, span, msg)
+        .label("here")
+        .help(help.to_string())
+}
+
+/// A declaration's type, checked: bounds lo ≤ hi, vector widths within the
+/// limits, discrete names distinct.
+fn stream_type(
+    d: &crate::lang::ast::StreamDecl,
+    diags: &mut Vec<Diagnostic>,
+) -> Option<StreamType> {
+    let bounds_ok = |b: &Option<schema::Bounds>| b.is_none_or(|b| b.lo <= b.hi);
+    let bad_bounds = || {
+        invalid(
+            d.span,
+            "stream bounds have lo > hi".into(),
+            "write `in [lo, hi]` with lo <= hi",
+        )
+    };
+    let refused = match &d.ty {
+        StreamTypeAst::Number(b) if !bounds_ok(b) => bad_bounds(),
+        StreamTypeAst::Number(b) => return Some(StreamType::Number(*b)),
+        StreamTypeAst::Bool => return Some(StreamType::Bool),
+        StreamTypeAst::Vector { len: 0, .. } => invalid(
+            d.span,
+            "a vector stream needs at least one entry".into(),
+            "write `vector(n)` with n >= 1",
+        ),
+        StreamTypeAst::Vector { len, .. } if *len > limits::MAX_VECTOR_WIDTH => limits::exceeded(
+            d.span,
+            "the vector width",
+            *len,
+            limits::MAX_VECTOR_WIDTH,
+            "a wider stream is usually an image or a whole state: \
+             declare the entries the BDs read",
+        ),
+        StreamTypeAst::Vector { bounds, .. } if !bounds_ok(bounds) => bad_bounds(),
+        StreamTypeAst::Vector { len, bounds } => {
+            return Some(StreamType::Vector {
+                len: *len,
+                bounds: *bounds,
+            })
+        }
+        StreamTypeAst::Discrete(names) => return discrete(names, diags),
+    };
+    diags.push(refused);
+    None
+}
+
+/// `discrete { A, B, ... }`, each name once.
+fn discrete(names: &[crate::lang::ast::Ident], diags: &mut Vec<Diagnostic>) -> Option<StreamType> {
+    let mut uniq: HashMap<&str, Span> = HashMap::new();
+    let mut ok = true;
+    for n in names {
+        if let Some(first) = uniq.insert(&n.name, n.span) {
+            diags.push(
+                invalid(
+                    n.span,
+                    format!("`{}` appears twice in the discrete set", n.name),
+                    "each name once",
+                )
+                .related(first, "first here"),
+            );
+            ok = false;
+        }
+    }
+    ok.then(|| {
+        StreamType::Discrete(DiscreteSet::new(
+            names.iter().map(|n| n.name.clone()).collect(),
+        ))
     })
 }
