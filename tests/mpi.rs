@@ -586,7 +586,10 @@ fn a_run_on_2_ranks_matches_its_reference() {
     let cfg = d.path().join("ref_mpi.yaml");
     let src = std::fs::read_to_string("tests/data/ref_mpi.yaml").unwrap();
     let spec = std::fs::canonicalize("bd_specs/tunnel_style.bd").unwrap();
-    let src = src.replace("../../bd_specs/tunnel_style.bd", &spec.display().to_string());
+    let src = src.replace(
+        "../../bd_specs/tunnel_style.bd",
+        &spec.display().to_string(),
+    );
     std::fs::write(
         &cfg,
         format!(

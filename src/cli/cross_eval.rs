@@ -167,7 +167,10 @@ fn evaluate_checkpoint(
             ),
         ));
     }
-    let mut source = Source::Policy(Box::new((policy, rng_for(args.seed, &[crate::seeded::stream::PLAY]))));
+    let mut source = Source::Policy(Box::new((
+        policy,
+        rng_for(args.seed, &[crate::seeded::stream::PLAY]),
+    )));
     let played = play::play(
         e.as_mut(),
         &mut source,

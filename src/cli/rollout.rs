@@ -107,7 +107,10 @@ fn rollout(args: &Args) -> Result<String, Fail> {
             Source::File(actions)
         }
         (Some(p), _) => Source::File(load_actions(p, &space)?),
-        (None, Some(policy)) => Source::Policy(Box::new((policy, rng_for(args.seed, &[crate::seeded::stream::PLAY])))),
+        (None, Some(policy)) => Source::Policy(Box::new((
+            policy,
+            rng_for(args.seed, &[crate::seeded::stream::PLAY]),
+        ))),
         (None, None) => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
     };
     let (max_steps, max_episodes) = match (args.steps, args.episodes) {

@@ -6,9 +6,9 @@
 mod backbone;
 mod dvd;
 
-pub use super::nn::Activation;
-use super::backbone::ppo::nets::NatureCnn;
 pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
+use super::backbone::ppo::nets::NatureCnn;
+pub use super::nn::Activation;
 use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::check_moved_keys;
@@ -422,10 +422,13 @@ pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError>
 /// located error.
 pub type KeyProblem = (Vec<&'static str>, String);
 
+/// One of the config's checks.
+type Check<'a> = &'a dyn Fn(&Loaded) -> Vec<KeyProblem>;
+
 /// The config's checks, in the order their errors take precedence: each
 /// value on its own, its limits, then the checks across sections.
 fn validate(l: &Loaded) -> Result<(), ConfigError> {
-    let checks: [&dyn Fn(&Loaded) -> Vec<KeyProblem>; 6] = [
+    let checks: [Check; 6] = [
         &|l| value_problems(&l.config),
         &super::limits::problems,
         &method_problems,
@@ -557,7 +560,10 @@ fn shape_problems(c: &TrainConfig) -> Vec<KeyProblem> {
     }
     if let Some(name) = &c.name {
         if name.is_empty() || name.contains(['/', '\\']) || name == "." || name == ".." {
-            out.push((vec!["name"], format!("`{name}` is not a plain directory name")));
+            out.push((
+                vec!["name"],
+                format!("`{name}` is not a plain directory name"),
+            ));
         }
     }
     out

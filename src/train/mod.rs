@@ -25,10 +25,10 @@ pub mod rows;
 pub mod rundir;
 pub mod setup;
 
-pub use config::{load, parse, Loaded, Method, TrainConfig};
-pub use population::{train, train_on, Options, Summary};
 pub use backbone::ppo::returns::gae;
+pub use config::{load, parse, Loaded, Method, TrainConfig};
 pub use population::methods::qsd_pbt::lambdas;
+pub use population::{train, train_on, Options, Summary};
 
 /// Everything that stops a run; each knows its exit code.
 #[derive(Debug, thiserror::Error)]

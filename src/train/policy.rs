@@ -55,8 +55,14 @@ impl Policy {
         let cfg = &run.config;
         let probe = env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())?;
         let (_, dims) = shapes(&run, &spec.program, probe.as_ref());
-        let mut agent =
-            backbone::build(cfg, dims, 1, backbone::Needs::default(), &mut rng_for(0, &[])).map_err(|e| e.to_string())?;
+        let mut agent = backbone::build(
+            cfg,
+            dims,
+            1,
+            backbone::Needs::default(),
+            &mut rng_for(0, &[]),
+        )
+        .map_err(|e| e.to_string())?;
         let tensors = load_tensors(checkpoint).map_err(|e| format!("{ck}: {e}"))?;
         agent
             .load(&tensors, None)

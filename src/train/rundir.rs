@@ -521,7 +521,14 @@ mod experience_tests {
             ..agent_dims()
         };
         let td3 = |seed| {
-            crate::train::backbone::build(&cfg, dims.clone(), 1, Default::default(), &mut rng_for(seed, &[])).unwrap()
+            crate::train::backbone::build(
+                &cfg,
+                dims.clone(),
+                1,
+                Default::default(),
+                &mut rng_for(seed, &[]),
+            )
+            .unwrap()
         };
         let mut a = td3(1);
         let params: HashMap<String, Tensor> = a

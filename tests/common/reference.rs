@@ -47,4 +47,3 @@ pub fn compare_run(run_dir: &Path, config: &str, name: &str) {
         assert_eq!(g, w, "{config}: metrics line {}", k + 1);
     }
 }
-

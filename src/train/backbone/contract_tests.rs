@@ -225,7 +225,14 @@ fn ppo_meets_the_backbone_contract() {
         },
     ] {
         let d = dims(space);
-        let mut b = build(&cfg, d.clone(), ENVS, Needs { bd_estimator: true }, &mut rng_for(3, &[])).unwrap();
+        let mut b = build(
+            &cfg,
+            d.clone(),
+            ENVS,
+            Needs { bd_estimator: true },
+            &mut rng_for(3, &[]),
+        )
+        .unwrap();
         backbone_contract(b.as_mut(), &d);
     }
 }
@@ -240,6 +247,13 @@ fn td3_meets_the_backbone_contract() {
         low: vec![-1.0, 0.0],
         high: vec![1.0, 2.0],
     });
-    let mut b = build(&cfg, d.clone(), ENVS, Needs { bd_estimator: true }, &mut rng_for(4, &[])).unwrap();
+    let mut b = build(
+        &cfg,
+        d.clone(),
+        ENVS,
+        Needs { bd_estimator: true },
+        &mut rng_for(4, &[]),
+    )
+    .unwrap();
     backbone_contract(b.as_mut(), &d);
 }

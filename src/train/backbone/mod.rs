@@ -63,7 +63,11 @@ pub struct Dims {
 impl Dims {
     /// The shapes for a run on `env` with `encoder`'s features and `bds` BD
     /// entries.
-    pub fn for_run(env: &dyn crate::env::Env, encoder: &crate::compile::Encoder, bds: usize) -> Dims {
+    pub fn for_run(
+        env: &dyn crate::env::Env,
+        encoder: &crate::compile::Encoder,
+        bds: usize,
+    ) -> Dims {
         let space = match env.action_space() {
             crate::env::Space::Discrete { names } => ActSpace::Discrete(names.len()),
             crate::env::Space::Box { low, high } => ActSpace::Continuous { low, high },

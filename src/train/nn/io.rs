@@ -15,4 +15,3 @@ pub fn save_tensors(path: &std::path::Path, tensors: &[(String, Tensor)]) -> std
 pub fn load_tensors(path: &std::path::Path) -> std::io::Result<HashMap<String, Tensor>> {
     candle_core::safetensors::load(path, &Device::Cpu).map_err(std::io::Error::other)
 }
-

@@ -209,7 +209,9 @@ impl<'a> Population<'a> {
             pop_state = st;
             method
                 .restore(&pop_state.method_scalars(), &tensors)
-                .map_err(|e| TrainError::Io(format!("{}: {e}", rundir::state_path(path).display())))?;
+                .map_err(|e| {
+                    TrainError::Io(format!("{}: {e}", rundir::state_path(path).display()))
+                })?;
             for (w, s) in monitor.windows.iter_mut().zip(&pop_state.agents) {
                 *w = s.window.clone();
             }

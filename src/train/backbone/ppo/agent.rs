@@ -8,11 +8,11 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
+use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
+use super::returns::gae;
 use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
 use crate::train::config::{BdEstimatorConfig, PpoConfig};
-use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use crate::train::nn::{normal, Adam, Result};
-use super::returns::gae;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
@@ -617,8 +617,7 @@ impl Agent {
         let bdloss = (self.bd_est.forward(&h, mb.feats.as_ref())? - &mb.bd_targets)?
             .sqr()?
             .mean_all()?;
-        let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)?
-            + (&bdloss * params.bd.coef.0)?)?
+        let mut loss = (((&pg + (&vloss * ppo.value_coef.0)?)? + (&bdloss * params.bd.coef.0)?)?
             - (&ent * self.entropy_coef)?)?;
         let mut guidance = None;
         if let (Some(g), Some(target)) = (guide, &mb.guide_targets) {

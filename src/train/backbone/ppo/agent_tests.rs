@@ -179,7 +179,10 @@ mod unit {
             let ls = agent
                 .update(&ro, &params(&ppo), None, None, None, &mut rng)
                 .unwrap();
-            assert!(ls.get("value").unwrap().is_finite() && ls.get("bd").unwrap().is_finite(), "{ls:?}");
+            assert!(
+                ls.get("value").unwrap().is_finite() && ls.get("bd").unwrap().is_finite(),
+                "{ls:?}"
+            );
             assert_ne!(before, first(&agent), "the first conv kernel moved");
             let want = if shared {
                 "trunk.conv0.w"

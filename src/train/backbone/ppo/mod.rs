@@ -11,10 +11,10 @@ use crate::env::Action;
 use crate::train::config::{RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nn::Result;
-use returns::shape_log;
 use agent::{Agent, Guide, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
+use returns::shape_log;
 use std::collections::HashMap;
 
 /// One agent's PPO: networks, optimizer, and the rollout being collected.

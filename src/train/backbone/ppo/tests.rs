@@ -26,11 +26,7 @@ fn setup(id: &str, spec: &str, max_steps: usize, bootstrap: bool) -> (Ppo, Envs,
     let src = std::fs::read_to_string(spec).expect("a bd_specs file");
     let program = crate::lang::check_source(&src).program.expect("valid");
     let encoder = Encoder::new(program.clone(), max_steps);
-    let dims = Dims::for_run(
-        env.as_ref(),
-        &encoder,
-        program.entry_names().len(),
-    );
+    let dims = Dims::for_run(env.as_ref(), &encoder, program.entry_names().len());
     let ppo = Ppo::new(&loaded.config, dims, 1, &mut rng_for(3, &[])).unwrap();
     let layout = RowLayout::new(&program.schema);
     let envs = Envs::new(Box::new(crate::env::Each(vec![env])), &encoder, &[11]).unwrap();

@@ -7,7 +7,9 @@ use super::nets::Shape;
 use super::update::{Diversity, Terms};
 use super::{Td3, Td3Config};
 use crate::env::Action;
-use crate::train::backbone::{Actor, Backbone, DiversitySignal, Guide, OptimizerState, PolicyTerm, Round};
+use crate::train::backbone::{
+    Actor, Backbone, DiversitySignal, Guide, OptimizerState, PolicyTerm, Round,
+};
 use crate::train::experience::Step;
 use crate::train::nn::{rng_for, Result};
 use crate::train::replay;

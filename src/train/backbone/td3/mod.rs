@@ -120,7 +120,11 @@ impl Td3 {
             lambda: s.lambda,
         });
         let dvd = match round.embedding() {
-            Some(push) => Some(Dvd::new(push.clone(), self.nets.shape.obs, self.nets.dtype)?),
+            Some(push) => Some(Dvd::new(
+                push.clone(),
+                self.nets.shape.obs,
+                self.nets.dtype,
+            )?),
             None => None,
         };
         Ok(Terms {

@@ -7,8 +7,8 @@ use super::update::{self, actor_loss, Diversity, Dvd, Hyper, Optimizers, Terms};
 use super::Td3Policy;
 use crate::diversity::kernel::{bandwidth, log_det_and_grad};
 use crate::train::backbone::{Actor, EmbeddingPush, Guide};
-use crate::train::population::methods::dvd::LogDetKernel;
 use crate::train::nn::rng_for;
+use crate::train::population::methods::dvd::LogDetKernel;
 use crate::train::replay::Batch;
 use candle_core::{DType, Device, Tensor};
 

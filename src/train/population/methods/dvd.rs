@@ -168,7 +168,14 @@ impl Dvd {
     /// own stream, sorted. The agents' picks together (in agent order, cut
     /// to `probe_states`) are the batch, so every agent's recent experience
     /// is in it.
-    fn picks_of(&self, j: usize, n: usize, iteration: u64, steps: usize, envs: usize) -> Vec<usize> {
+    fn picks_of(
+        &self,
+        j: usize,
+        n: usize,
+        iteration: u64,
+        steps: usize,
+        envs: usize,
+    ) -> Vec<usize> {
         let total = (steps * envs) as u64;
         let m = self.settings.probe_states.div_ceil(n.max(1));
         let mut rng = rng_for(self.seed, &[stream::DVD_PICKS, j as u64, iteration]);

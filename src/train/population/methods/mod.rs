@@ -29,8 +29,8 @@ use super::ranks::Ranks;
 use crate::diversity::Matrix;
 use crate::train::backbone::{Backbone, Needs, PolicyTerm};
 use crate::train::config::{Method, TrainConfig};
-use crate::train::TrainError;
 use crate::train::nn::Result as NetResult;
+use crate::train::TrainError;
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
 use std::collections::HashMap;
@@ -100,7 +100,14 @@ pub trait PopulationMethod: Send + Sync {
     /// Which of agent `j`'s states this round (index `t · envs + k` over
     /// `steps` vector steps of `envs` envs) it reports back in
     /// [`After::picked`]; sorted.
-    fn picks(&self, _j: usize, _n: usize, _iteration: u64, _steps: usize, _envs: usize) -> Vec<usize> {
+    fn picks(
+        &self,
+        _j: usize,
+        _n: usize,
+        _iteration: u64,
+        _steps: usize,
+        _envs: usize,
+    ) -> Vec<usize> {
         Vec::new()
     }
 

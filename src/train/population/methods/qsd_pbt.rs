@@ -56,10 +56,7 @@ impl PopulationMethod for QsdPbt {
     }
 
     fn terms(&self, j: usize) -> Vec<PolicyTerm<'_>> {
-        self.signals[j]
-            .iter()
-            .map(PolicyTerm::BdGradient)
-            .collect()
+        self.signals[j].iter().map(PolicyTerm::BdGradient).collect()
     }
 
     fn report(&self, line: &mut serde_json::Map<String, serde_json::Value>) {
