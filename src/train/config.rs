@@ -418,7 +418,7 @@ pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError>
 /// One thing wrong with a config: the key it is at, and what is wrong.
 /// Every check of the config produces these (this module's and its
 /// sections': `backbone::problems`, `dvd::problems`, `limits::problems`,
-/// `Td3Config::problems`), and [`validate`] alone turns the first into a
+/// `Td3Config::problems`), and `validate` alone turns the first into a
 /// located error.
 pub type KeyProblem = (Vec<&'static str>, String);
 
