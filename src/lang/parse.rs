@@ -398,20 +398,33 @@ fn expr(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
     Ok(Expr { kind, span })
 }
 
+/// The binary operator a chain or comparison rule matched (the grammar
+/// admits no other spelling).
+fn binop(op: &str) -> BinOp {
+    match op {
+        "or" => BinOp::Or,
+        "and" => BinOp::And,
+        "+" => BinOp::Add,
+        "-" => BinOp::Sub,
+        "*" => BinOp::Mul,
+        "/" => BinOp::Div,
+        "==" => BinOp::Eq,
+        "!=" => BinOp::Ne,
+        "<" => BinOp::Lt,
+        "<=" => BinOp::Le,
+        ">" => BinOp::Gt,
+        ">=" => BinOp::Ge,
+        other => unreachable!("the grammar has no operator `{other}`"),
+    }
+}
+
 /// `a op b op c ...`, left-associative.
 fn binary_chain(p: Pair<Rule>) -> Result<Expr, Diagnostic> {
     let mut i = p.into_inner();
     let mut acc = expr(i.next().expect("operand"))?;
     while let Some(op) = i.next() {
         let rhs = expr(i.next().expect("rhs"))?;
-        let op = match op.as_str() {
-            "or" => BinOp::Or,
-            "and" => BinOp::And,
-            "+" => BinOp::Add,
-            "-" => BinOp::Sub,
-            "*" => BinOp::Mul,
-            _ => BinOp::Div,
-        };
+        let op = binop(op.as_str());
         let s = acc.span.to(rhs.span);
         acc = Expr {
             kind: ExprKind::Binary(op, boxed(acc), boxed(rhs)),
@@ -454,15 +467,7 @@ fn comparison(
         Rule::in_test => ExprKind::In(boxed(lhs), op.into_inner().map(ident).collect()),
         _ => {
             let rhs = expr(rest.next().expect("rhs"))?;
-            let op = match op.as_str() {
-                "==" => BinOp::Eq,
-                "!=" => BinOp::Ne,
-                "<" => BinOp::Lt,
-                "<=" => BinOp::Le,
-                ">" => BinOp::Gt,
-                _ => BinOp::Ge,
-            };
-            ExprKind::Binary(op, boxed(lhs), boxed(rhs))
+            ExprKind::Binary(binop(op.as_str()), boxed(lhs), boxed(rhs))
         }
     })
 }

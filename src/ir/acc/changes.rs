@@ -1,7 +1,7 @@
 //! `changes(e)`: the number of selected steps t ≥ 1 whose value differs
 //! from the previous step's (selected or not), per entry.
 
-use super::{Accumulator, ArgRule, Rows, Selection, ValueElem};
+use super::{fold_each, Accumulator, ArgRule, Rows, Selection, ValueElem};
 use crate::ir::Interval;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -69,9 +69,7 @@ impl Accumulator for Changes {
             st[Self::prev(1, 0)] = xs[xs.len() - 1];
             return;
         }
-        for i in 0..x.n {
-            self.fold(st, w, sel.at(i), t0 + i, |k| x.at(i, k));
-        }
+        fold_each(self, st, w, sel, t0, x);
     }
     fn value(&self, st: &[f64], _: usize, k: usize) -> f64 {
         st[Self::count(k)]

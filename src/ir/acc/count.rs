@@ -2,7 +2,7 @@
 //! `len` is `count(true)`; a `count` of a discrete membership test is fused
 //! by the plan (it reads the id column through a table, `compile::plan`).
 
-use super::{Accumulator, ArgRule, Rows, Selection, ValueElem};
+use super::{fold_each, Accumulator, ArgRule, Rows, Selection, ValueElem};
 use crate::ir::Interval;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -53,9 +53,7 @@ impl Accumulator for Count {
             }
             return;
         }
-        for i in 0..x.n {
-            self.fold(st, w, sel.at(i), t0 + i, |k| x.at(i, k));
-        }
+        fold_each(self, st, w, sel, t0, x);
     }
     fn value(&self, st: &[f64], _: usize, k: usize) -> f64 {
         st[Self::total(k)]

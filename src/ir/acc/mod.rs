@@ -1,4 +1,5 @@
-//! The aggregates, one file per accumulator kind.
+//! The aggregates, one file per accumulator kind (`min`, `max`, `first`
+//! and `last` share theirs, `kept.rs`: one layout, one type).
 //!
 //! Each kind is a type implementing [`Accumulator`]: what its argument must
 //! be, the type and range of its value (the checker's part), the layout of
@@ -18,16 +19,14 @@
 mod changes;
 mod count;
 mod discounted;
-mod extreme;
-mod pick;
+mod kept;
 mod sum;
 mod var;
 
 pub use changes::Changes;
 pub use count::Count;
 pub use discounted::Discounted;
-pub use extreme::{Max, Min};
-pub use pick::{First, Last};
+pub use kept::{First, Kept, Last, Max, Min};
 pub use sum::Sum;
 pub use var::Var;
 
@@ -138,9 +137,7 @@ pub trait Accumulator: Copy {
     /// with a loop the compiler vectorizes, doing the same arithmetic.
     #[inline(always)]
     fn fold_rows(&self, st: &mut [f64], w: usize, sel: Selection, t0: usize, x: Rows) {
-        for i in 0..x.n {
-            self.fold(st, w, sel.at(i), t0 + i, |k| x.at(i, k));
-        }
+        fold_each(self, st, w, sel, t0, x);
     }
     /// `true` when `NEEDS_A_STEP` and no step was selected yet.
     fn selected_none(_st: &[f64], _w: usize) -> bool {
@@ -151,6 +148,22 @@ pub trait Accumulator: Copy {
     /// Entry `k` of the encoder feature after `t` steps: a value whose scale
     /// does not grow with the episode (docs/compiler.md, "Encoder features").
     fn feature(&self, st: &[f64], w: usize, k: usize, t: f64) -> f64;
+}
+
+/// Folds `x.n` steps one by one: [`Accumulator::fold_rows`]'s default, and
+/// the fallback of the kinds that override it for some argument shapes.
+#[inline(always)]
+pub fn fold_each<A: Accumulator>(
+    a: &A,
+    st: &mut [f64],
+    w: usize,
+    sel: Selection,
+    t0: usize,
+    x: Rows,
+) {
+    for i in 0..x.n {
+        a.fold(st, w, sel.at(i), t0 + i, |k| x.at(i, k));
+    }
 }
 
 /// `sign(x) · ln(1 + |x|)`: the encoder features' squashing.

@@ -1,7 +1,7 @@
 //! `sum(e)`: the total over the selected steps. `mean` is derived from it
 //! (`sum(e where p) / count(p)`, in the checker).
 
-use super::{slog, Accumulator, ArgRule, Rows, Selection, ValueElem};
+use super::{fold_each, slog, Accumulator, ArgRule, Rows, Selection, ValueElem};
 use crate::ir::Interval;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -93,9 +93,7 @@ impl Accumulator for Sum {
             }
             return;
         }
-        for i in 0..x.n {
-            self.fold(st, w, sel.at(i), t0 + i, |k| x.at(i, k));
-        }
+        fold_each(self, st, w, sel, t0, x);
     }
     fn value(&self, st: &[f64], _: usize, k: usize) -> f64 {
         st[Self::total(k)]

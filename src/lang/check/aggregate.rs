@@ -20,13 +20,13 @@ impl Checker {
         span: Span,
     ) -> Option<Id> {
         let (arg, filter) = self.aggregate_operands(a.name, name, &args[0])?;
-        let a_span = args[0].value.span;
-        match a.arg {
-            ArgRule::Number => {
-                self.expect_elem(arg, Elem::Number, a_span, &format!("`{}`", a.name))?
-            }
-            ArgRule::Bool => self.expect_elem(arg, Elem::Bool, a_span, &format!("`{}`", a.name))?,
-            ArgRule::Any => {}
+        let want = match a.arg {
+            ArgRule::Number => Some(Elem::Number),
+            ArgRule::Bool => Some(Elem::Bool),
+            ArgRule::Any => None,
+        };
+        if let Some(elem) = want {
+            self.expect_elem(arg, elem, args[0].value.span, &format!("`{}`", a.name))?;
         }
         let mut params = Vec::with_capacity(a.params.len());
         for (what, p) in a.params.iter().zip(&args[1..]) {
