@@ -5,7 +5,7 @@
 //! be, the type and range of its value (the checker's part), the layout of
 //! its state words as named offsets, and its init, fold, value and encoder
 //! feature (the backends' part). [`AccKind`] is the closed set of kinds,
-//! made by [`kinds!`] from the one list at the bottom of this file; its
+//! made by `kinds!` from the one list at the bottom of this file; its
 //! methods match on the kind and call the kind's `#[inline]` functions, so
 //! the evaluator's hot loops are monomorphized per kind, with no dynamic
 //! call per step. The language's table of functions (`lang::functions`)
