@@ -51,9 +51,12 @@ pub mod stream {
     pub const TD3_UPDATE: u64 = 0x7d3_0002;
     /// `qsd rollout --policy` and `qsd cross-eval`: the policy's samples.
     pub const PLAY: u64 = 0x9011C7;
+    /// `qsd rollout --random`: XORed into `--seed` for the env-side action
+    /// sampler (`env::EnvRng`, one seed, not a stream).
+    pub const RANDOM_ACTIONS: u64 = 0x5EED_AC71_0000_0000;
 
     /// Every label, for the distinctness test and for readers.
-    pub const ALL: [(&str, u64); 10] = [
+    pub const ALL: [(&str, u64); 11] = [
         ("AGENT_INIT", AGENT_INIT),
         ("AGENT_ROUND", AGENT_ROUND),
         ("EVALUATION", EVALUATION),
@@ -64,6 +67,7 @@ pub mod stream {
         ("TD3_ACT", TD3_ACT),
         ("TD3_UPDATE", TD3_UPDATE),
         ("PLAY", PLAY),
+        ("RANDOM_ACTIONS", RANDOM_ACTIONS),
     ];
 }
 

@@ -111,7 +111,9 @@ fn rollout(args: &Args) -> Result<String, Fail> {
             policy,
             rng_for(args.seed, &[crate::seeded::stream::PLAY]),
         ))),
-        (None, None) => Source::Random(Box::new(EnvRng::new(args.seed ^ 0x5EED_AC71_0000_0000))),
+        (None, None) => Source::Random(Box::new(EnvRng::new(
+            args.seed ^ crate::seeded::stream::RANDOM_ACTIONS,
+        ))),
     };
     let (max_steps, max_episodes) = match (args.steps, args.episodes) {
         // A recording replays whole: all its episodes.

@@ -131,9 +131,11 @@ pub struct Targets {
     pub bd: Vec<f32>,
 }
 
-/// Guidance toward another agent for one update (`guidance:` in the config):
-/// its policy's outputs (logits, or Gaussian means) on this rollout's states.
-pub struct Guide {
+/// The round's guide (`backbone::Guide`, `guidance:` in the config)
+/// evaluated once per update: its weight and its policy's outputs (logits,
+/// or Gaussian means) on this rollout's states, which every mini-batch
+/// gathers its rows from.
+pub struct GuideTargets {
     pub coef: f64,
     /// Time-major like the rollout's `obs`, [`Agent::policy_width`] per state.
     pub targets: Vec<f32>,
@@ -502,7 +504,7 @@ impl Agent {
         ro: &Rollout,
         params: &PpoParams,
         push: Option<&DiversitySignal>,
-        guide: Option<&Guide>,
+        guide: Option<&GuideTargets>,
         dvd: Option<&EmbeddingPush>,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
@@ -546,7 +548,7 @@ impl Agent {
         t: &Targets,
         chunk: &[usize],
         normalize: bool,
-        guide: Option<&Guide>,
+        guide: Option<&GuideTargets>,
     ) -> Result<MiniBatch> {
         let (od, fd, l) = (self.dims.obs, self.dims.feats, self.dims.bds);
         let w = match self.dims.space {
@@ -600,7 +602,7 @@ impl Agent {
         &self,
         mb: &MiniBatch,
         params: &PpoParams,
-        guide: Option<&Guide>,
+        guide: Option<&GuideTargets>,
         probes: Option<&(Tensor, &EmbeddingPush)>,
     ) -> Result<(Tensor, LossParts)> {
         let ppo = &params.ppo;

@@ -205,7 +205,7 @@ mod unit {
         let mut losses = vec![];
         for _ in 0..15 {
             let ro = rollout(&agent, 128, &mut rng);
-            let guide = Guide {
+            let guide = GuideTargets {
                 coef: 1.0,
                 targets: (0..128).flat_map(|_| [0.0f32, 5.0]).collect(),
             };
@@ -242,7 +242,7 @@ mod unit {
         let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
         let n = 64;
         let obs: Vec<f32> = (0..n * 2).map(|i| (i % 5) as f32 / 5.0).collect();
-        let guide = Guide {
+        let guide = GuideTargets {
             coef: 1.0,
             targets: (0..n).flat_map(|_| [0.5f32, -0.25]).collect(),
         };

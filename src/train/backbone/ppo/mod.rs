@@ -11,7 +11,7 @@ use crate::env::Action;
 use crate::train::config::{RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nn::Result;
-use agent::{Agent, Guide, PpoParams, Rollout};
+use agent::{Agent, GuideTargets, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
 use returns::shape_log;
@@ -110,7 +110,7 @@ impl Backbone for Ppo {
         ro.last_obs.clone_from(&step.next_obs);
         ro.last_feats.clone_from(&step.next_feats);
         let guide = match round.imitation() {
-            Some(g) => Some(Guide {
+            Some(g) => Some(GuideTargets {
                 coef: g.coef,
                 targets: g.actor.guide_targets(&ro.obs, ro.envs * ro.steps)?,
             }),

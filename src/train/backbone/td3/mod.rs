@@ -31,11 +31,12 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use update::{Diversity, Dvd, Hyper, Optimizers, Terms};
 
-/// Stream labels for [`rng_for`]: the initial weights, the exploration
-/// noise of each env step, the mini-batch and smoothing noise of each update.
-const INIT_STREAM: u64 = 0x7d3_0000;
-const ACT_STREAM: u64 = 0x7d3_0001;
-const UPDATE_STREAM: u64 = 0x7d3_0002;
+/// Stream labels for [`rng_for`] (from the registry, `seeded::stream`):
+/// the initial weights, the exploration noise of each env step, the
+/// mini-batch and smoothing noise of each update.
+use crate::seeded::stream::{
+    TD3_ACT as ACT_STREAM, TD3_INIT as INIT_STREAM, TD3_UPDATE as UPDATE_STREAM,
+};
 /// The second label of every stream, a slot for an agent index. Each agent
 /// draws its own seed ([`Td3::new`]), so it is always 0; it stays so that
 /// every stream, and so every run, is what it was.
