@@ -47,6 +47,13 @@ pub fn run(args: Args) -> ExitCode {
         Ok(l) => l,
         Err(e) => return fail(&comm, &e.to_string(), e.exit_code(), false),
     };
+    // Said before anything runs (and by `--check`): a budget that leaves
+    // the method without its diversity signal trains, but not as asked.
+    if comm.is_root() {
+        for w in train::budget::warnings(&loaded.config) {
+            eprintln!("warning: {}: {w}", loaded.file);
+        }
+    }
     let opts = Options {
         resume: args.resume.clone(),
         overwrite: args.overwrite,

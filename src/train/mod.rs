@@ -14,6 +14,7 @@
 //! ```
 
 pub mod backbone;
+pub mod budget;
 pub mod config;
 pub mod experience;
 pub mod limits;
