@@ -404,6 +404,12 @@ pub fn _train<'py>(
     stop_after: Option<u64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let loaded = train::load(&config).map_err(|e| PyTrainError::new_err(e.to_string()))?;
+    // The CLI's start-up warnings (`train::budget`), as Python warnings.
+    for w in train::budget::warnings(&loaded.config) {
+        let msg = std::ffi::CString::new(format!("{}: {w}", loaded.file)).unwrap_or_default();
+        let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+        PyErr::warn(py, category.as_any(), &msg, 1)?;
+    }
     let raised: Raised = Arc::default();
     let envs = factory.map(|factory| {
         CustomEnvs(Arc::new(PySource {

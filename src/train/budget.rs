@@ -3,6 +3,8 @@
 //! of fewer than two rounds that carry a diversity signal, and a λ schedule
 //! that has decayed below 1 % of λ0 for more than half the budget. Both make
 //! `qsd-pbt` train as `independent` without an error (issues 22 and 24).
+//! Any method is warned of a budget that whole rounds overshoot by more than
+//! 5 %.
 
 use super::config::{Backbone, Method, TrainConfig};
 
@@ -26,21 +28,36 @@ pub fn steps_per_round(cfg: &TrainConfig) -> u64 {
     (round_steps(cfg) * cfg.env.num_envs.0) as u64
 }
 
+/// The overshoot of `total_steps` (rounds are whole) worth a warning, as a
+/// fraction of it.
+const OVERSHOOT: f64 = 0.05;
+
 /// The warnings for `cfg`, each naming the settings that fix it.
 pub fn warnings(cfg: &TrainConfig) -> Vec<String> {
     let mut out = Vec::new();
-    if !matches!(cfg.method, Method::QsdPbt | Method::Dvd) {
-        return out;
-    }
     let per_round = steps_per_round(cfg);
     let total = cfg.total_steps.0 as u64;
     let rounds = total.div_ceil(per_round.max(1));
+    let key = match cfg.backbone {
+        Backbone::Ppo => "ppo.rollout_steps",
+        Backbone::Td3 => "td3.round_steps",
+    };
+    let trained = rounds * per_round;
+    if (trained - total) as f64 > OVERSHOOT * total as f64 {
+        out.push(format!(
+            "the run trains {trained} env steps per agent, {} past total_steps {total}: a round \
+             is whole ({per_round} env steps: {key} {} × env.num_envs {}); give total_steps \
+             as a multiple of {per_round}",
+            trained - total,
+            round_steps(cfg),
+            cfg.env.num_envs.0,
+        ));
+    }
+    if !matches!(cfg.method, Method::QsdPbt | Method::Dvd) {
+        return out;
+    }
     let signal_rounds = rounds.saturating_sub(1);
     if signal_rounds < MIN_SIGNAL_ROUNDS {
-        let key = match cfg.backbone {
-            Backbone::Ppo => "ppo.rollout_steps",
-            Backbone::Td3 => "td3.round_steps",
-        };
         out.push(format!(
             "total_steps {total} is {rounds} round(s) of {per_round} env steps per agent \
              ({key} {} × env.num_envs {}), so {signal_rounds} round(s) carry a diversity \
@@ -102,11 +119,20 @@ mod tests {
         );
         let w = warnings(&td3);
         assert!(
-            w.len() == 1 && w[0].contains("td3.round_steps 1000"),
+            w.len() == 2
+                && w[0].contains("trains 4000 env steps per agent, 1000 past total_steps 3000")
+                && w[1].contains("td3.round_steps 1000"),
             "{w:?}"
         );
-        // Methods without a diversity signal do not warn.
+        // Methods without a diversity signal do not warn of it.
         assert!(warnings(&cfg("total_steps: 1024\nmethod: independent\n")).is_empty());
+        // 5 % past total_steps is said; less is not.
+        let w = warnings(&cfg("total_steps: 1600\nmethod: independent\n"));
+        assert!(
+            w.len() == 1 && w[0].contains("448 past total_steps 1600"),
+            "{w:?}"
+        );
+        assert!(warnings(&cfg("total_steps: 2000\nmethod: independent\n")).is_empty());
     }
 
     #[test]
