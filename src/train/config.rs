@@ -124,8 +124,13 @@ impl TrainConfig {
     /// `method: dvd`'s settings with the backbone's defaults; `None` for
     /// another method.
     pub fn dvd_settings(&self) -> Option<Dvd> {
-        (self.method == Method::Dvd)
-            .then(|| self.dvd.clone().unwrap_or_default().resolved(self.backbone))
+        (self.method == Method::Dvd).then(|| self.dvd_resolved())
+    }
+
+    /// The `dvd:` section (or its defaults) with the backbone's defaults
+    /// filled in, whatever the method.
+    pub fn dvd_resolved(&self) -> Dvd {
+        self.dvd.clone().unwrap_or_default().resolved(self.backbone)
     }
 }
 

@@ -152,10 +152,6 @@ pub fn build(cfg: &TrainConfig, obs_width: usize) -> Box<dyn PopulationMethod> {
         Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(cfg.lambda.clone())),
         Method::Independent => Box::new(independent::Independent),
         Method::Pbt => Box::new(pbt::Pbt::new(cfg.pbt.clone(), cfg.seed)),
-        Method::Dvd => Box::new(dvd::Dvd::new(
-            cfg.dvd.clone().unwrap_or_default().resolved(cfg.backbone),
-            cfg.seed,
-            obs_width,
-        )),
+        Method::Dvd => Box::new(dvd::Dvd::new(cfg.dvd_resolved(), cfg.seed, obs_width)),
     }
 }
