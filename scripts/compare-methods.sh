@@ -12,13 +12,16 @@
 #   METHODS   default "qsd-pbt independent pbt"; add dvd where it exists. A
 #             variant with one setting changed is METHOD+KEY=VALUE, e.g.
 #             "qsd-pbt+bootstrap_truncated=false" (KEY in the backbone's section,
-#             ppo: or td3:) or "qsd-pbt+lambda.t0=5000" (SECTION.KEY); the rows
-#             are then named by run (`qsd score --group-by name`).
+#             ppo: or td3:) or "qsd-pbt+lambda.t0=5000" (SECTION.KEY); several
+#             settings are joined by +, "qsd-pbt+lambda.lambda0=1+lambda.t0=5000"; the
+#             rows are then named by run (`qsd score --group-by name`).
 #   SET       settings for every run, "KEY=VALUE ..." with KEY a top-level key
 #             (population=4) or SECTION.KEY (td3.learning_starts=1000).
 #   FEATURES  cargo features of the release build (e.g. mujoco).
 #   QSD_BIN   a qsd binary to use instead of building the release one.
 #   SCORE_ARGS extra `qsd score` arguments (e.g. "--task-rmax atari/boxing=100").
+#   SEED0     the first seed (default 0): seeds SEED0 … SEED0+SEEDS−1
+#             (docs/protocol.md: tuning seeds 100–102, final seeds 0–4).
 #   SCORE_ALL=1 scores every run directory in OUT, not only this call's (a
 #             method trained later beside earlier runs of the same budget).
 # Runs are niced (nice -n 5) and use `threads: 1` each, JOBS at a time.
@@ -68,7 +71,7 @@ cfgs=()
 for variant in $methods; do
   method="${variant%%+*}"
   tag=$(printf '%s' "$variant" | tr '+=.' '---')
-  for seed in $(seq 0 $((seeds - 1))); do
+  for seed in $(seq "${SEED0:-0}" $((${SEED0:-0} + seeds - 1))); do
     name="$tag-s$seed"
     cfg="$out/configs/$name.yaml"
     sed -e "s#^bd: \.\./#bd: $PWD/#" "$config" > "$cfg"
@@ -78,10 +81,12 @@ for variant in $methods; do
     set_key "$cfg" threads 1
     for kv in ${SET:-}; do set_key "$cfg" "${kv%%=*}" "${kv#*=}"; done
     if [ "$variant" != "$method" ]; then
-      kv="${variant#*+}"
-      k="${kv%%=*}"
-      case "$k" in *.*) ;; *) k="$backbone.$k" ;; esac
-      set_key "$cfg" "$k" "${kv#*=}"
+      IFS='+' read -r -a kvs <<< "${variant#*+}"
+      for kv in "${kvs[@]}"; do
+        k="${kv%%=*}"
+        case "$k" in *.*) ;; *) k="$backbone.$k" ;; esac
+        set_key "$cfg" "$k" "${kv#*=}"
+      done
     fi
     set_key "$cfg" out_dir "$out"
     set_key "$cfg" name "$name"

@@ -70,7 +70,7 @@ pub fn warnings(cfg: &TrainConfig) -> Vec<String> {
         ));
     }
     if cfg.method == Method::QsdPbt {
-        let (lambda0, t0) = (cfg.lambda.lambda0.0, cfg.lambda.t0.0);
+        let (lambda0, t0) = (cfg.lambda.lambda0.0, cfg.lambda.t0_for(total));
         // λ ≤ λ0 · exp(−t/t0) (the adaptive rule only lowers it), under the
         // floor from t = t0 · ln(1/floor) on.
         let gone = t0 * (1.0 / LAMBDA_FLOOR).ln();

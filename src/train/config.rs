@@ -12,7 +12,7 @@ pub use super::nn::Activation;
 use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::check_moved_keys;
-pub use backbone::{Backbone, BdEstimatorConfig};
+pub use backbone::{Backbone, BdCredit, BdEstimatorConfig};
 pub use dvd::{Dvd, DvdConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -156,6 +156,46 @@ pub struct LambdaConfig {
     pub adaptive: bool,
     /// Divide the diversity term Σ_i ∂f/∂B_i Â_{B_i} by its std over the rollout.
     pub normalize_diversity: bool,
+    /// t0 as a fraction of `total_steps` (replaces `t0` when given), so the
+    /// schedule keeps its shape when the budget is scaled.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t0_budget: Option<PosF>,
+    /// What agent j's push is measured against (docs/training.md, "Choosing λ
+    /// and the diversity target").
+    #[serde(skip_serializing_if = "DiversityTarget::is_population")]
+    pub target: DiversityTarget,
+    /// `target: archive`: the archived BDs whose quality is within ± this
+    /// fraction of the quality range of R_j.
+    pub quality_window: Unit,
+}
+
+/// The BDs QSD-PBT's push on agent j is measured against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DiversityTarget {
+    /// The current population's running BDs B̂ (the paper).
+    #[default]
+    Population,
+    /// The population's B̂ and the archived BDs of the other agents at agent
+    /// j's quality level (within `quality_window`): what the QSD score
+    /// compares agent j's checkpoints with.
+    Archive,
+}
+
+impl DiversityTarget {
+    pub fn is_population(&self) -> bool {
+        *self == DiversityTarget::Population
+    }
+}
+
+impl LambdaConfig {
+    /// The decay steps of a run of `total_steps` (`t0_budget` or `t0`).
+    pub fn t0_for(&self, total_steps: u64) -> f64 {
+        match self.t0_budget {
+            Some(f) => f.0 * total_steps as f64,
+            None => self.t0.0,
+        }
+    }
 }
 
 impl Default for LambdaConfig {
@@ -165,6 +205,9 @@ impl Default for LambdaConfig {
             t0: PosF(5e5),
             adaptive: true,
             normalize_diversity: true,
+            t0_budget: None,
+            target: DiversityTarget::Population,
+            quality_window: Unit(0.1),
         }
     }
 }
@@ -474,6 +517,10 @@ fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
         ),
         (vec!["lambda", "lambda0"], c.lambda.lambda0.check()),
         (vec!["lambda", "t0"], c.lambda.t0.check()),
+        (
+            vec!["lambda", "quality_window"],
+            c.lambda.quality_window.check(),
+        ),
         (vec!["pbt", "interval"], c.pbt.interval.check()),
         (vec!["pbt", "truncation"], c.pbt.truncation.check()),
         (vec!["guidance", "weight"], c.guidance.weight.check()),
@@ -487,6 +534,9 @@ fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
     ];
     if let Some(m) = c.env.max_episode_steps {
         checks.push((vec!["env", "max_episode_steps"], m.check()));
+    }
+    if let Some(f) = c.lambda.t0_budget {
+        checks.push((vec!["lambda", "t0_budget"], f.check()));
     }
     if c.network.shared_trunk.is_some() && c.network.kind != NetworkKind::NatureCnn {
         checks.push((

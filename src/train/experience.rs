@@ -31,6 +31,10 @@ pub struct Step {
     pub next_feats: Vec<f32>,
     /// The episode's final BD where it ended at this step.
     pub final_bd: Vec<Option<Vec<f64>>>,
+    /// With dense BD credit ([`Envs::with_dense_bd`]), per env the change of
+    /// the BD value so far over this step (`L` values; they sum to the final
+    /// BD over an episode); empty otherwise.
+    pub bd_reward: Vec<Vec<f64>>,
 }
 
 impl Step {
@@ -87,6 +91,9 @@ pub struct Envs {
     feats: Vec<f32>,
     row: Vec<f64>,
     feat: Vec<f32>,
+    /// Dense BD credit: per env the BD value so far after the last step
+    /// where it was defined (0 before), `None` when not asked for.
+    bd_so_far: Option<Vec<Vec<f64>>>,
 }
 
 impl Envs {
@@ -114,6 +121,7 @@ impl Envs {
             feats: Vec::new(),
             row: vec![0.0; encoder.row_width()],
             feat: vec![0.0; encoder.num_features()],
+            bd_so_far: None,
         };
         let (mut obs, mut feats) = (Vec::new(), Vec::new());
         for k in 0..n {
@@ -123,8 +131,43 @@ impl Envs {
         Ok(out)
     }
 
+    /// Reports each step's BD reward (`Step::bd_reward`; `bd_estimator.credit:
+    /// dense`), which costs one evaluation of the BDs so far per env step.
+    pub fn with_dense_bd(mut self) -> Envs {
+        let l = self
+            .encoders
+            .first()
+            .map_or(0, |e| e.program().entry_names().len());
+        self.bd_so_far = Some(vec![vec![0.0; l]; self.len()]);
+        self
+    }
+
     pub fn len(&self) -> usize {
         self.envs.len()
+    }
+
+    /// Env `k`'s BD reward for the step just folded, and its new BD so far:
+    /// the change of the encoder's value (unchanged where it is not defined
+    /// yet, e.g. a `mean` that selected no step); after the last step the
+    /// final BD itself, so the rewards telescope to it.
+    fn bd_reward(&mut self, k: usize, last: Option<&[f64]>) -> Vec<f64> {
+        let Some(so_far) = self.bd_so_far.as_mut() else {
+            return Vec::new();
+        };
+        let now = match last {
+            Some(b) => Some(b.to_vec()),
+            None => self.encoders[k].bd_so_far().ok().map(<[f64]>::to_vec),
+        };
+        let prev = &mut so_far[k];
+        let Some(now) = now else {
+            return vec![0.0; prev.len()];
+        };
+        let reward = now.iter().zip(prev.iter()).map(|(a, b)| a - b).collect();
+        *prev = match last {
+            Some(_) => vec![0.0; now.len()],
+            None => now,
+        };
+        reward
     }
 
     pub fn is_empty(&self) -> bool {
@@ -209,12 +252,18 @@ impl Envs {
                         ret: self.returns[k],
                         bd: bd.clone(),
                     });
+                    let reward = self.bd_reward(k, Some(&bd));
+                    step.bd_reward.push(reward);
                     step.final_bd.push(Some(bd));
                     self.returns[k] = 0.0;
                     self.encoders[k].reset();
                     self.obs[k] = first;
                 }
-                (false, None) => step.final_bd.push(None),
+                (false, None) => {
+                    let reward = self.bd_reward(k, None);
+                    step.bd_reward.push(reward);
+                    step.final_bd.push(None);
+                }
                 (ended, _) => {
                     return Err(ActorError::Env(format!(
                         "env {k} of the batch {} (a bug in the env batch)",

@@ -9,6 +9,30 @@ use std::path::Path;
 /// seconds (`comm`).
 const TIMING_FIELDS: [&str; 3] = ["seconds", "env_steps_per_s", "comm"];
 
+/// Per-agent loss entries that are diagnostics of the push (V_B's R² per
+/// BD entry, the diversity share; docs/training.md, "Diagnostics"), added to
+/// the losses after some references were made. A reference that has them
+/// pins them; one made before them does not ask for them. Each is read
+/// from numbers the update computes anyway and changes nothing it does.
+fn is_diagnostic(loss: &str) -> bool {
+    loss == "div_share" || loss.starts_with("bd_r2[")
+}
+
+/// `got`'s per-agent losses without the diagnostics `want`'s lack.
+fn without_new_diagnostics(got: &mut serde_json::Value, want: &serde_json::Value) {
+    let (Some(g), Some(w)) = (got.get_mut("losses"), want.get("losses")) else {
+        return;
+    };
+    let (Some(g), Some(w)) = (g.as_array_mut(), w.as_array()) else {
+        return;
+    };
+    for (ga, wa) in g.iter_mut().zip(w) {
+        if let (Some(go), Some(wo)) = (ga.as_object_mut(), wa.as_object()) {
+            go.retain(|k, _| !is_diagnostic(k) || wo.contains_key(k));
+        }
+    }
+}
+
 /// The metrics lines without their timing fields, one JSON value per line.
 fn results_of(metrics: &str) -> Vec<serde_json::Value> {
     metrics
@@ -40,10 +64,11 @@ pub fn compare_run(run_dir: &Path, config: &str, name: &str) {
         "{config}: archive.jsonl differs from {}\n--- got\n{archive}\n--- expected\n{expected}",
         reference.display()
     );
-    let got = results_of(&read(&run_dir.join("metrics.jsonl")));
+    let mut got = results_of(&read(&run_dir.join("metrics.jsonl")));
     let want = results_of(&read(&reference.join("metrics.jsonl")));
     assert_eq!(got.len(), want.len(), "{config}: metrics lines");
-    for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+    for (k, (g, w)) in got.iter_mut().zip(&want).enumerate() {
+        without_new_diagnostics(g, w);
         assert_eq!(g, w, "{config}: metrics line {}", k + 1);
     }
 }

@@ -57,6 +57,7 @@ fn play_a_round(b: &mut dyn Backbone, dims: &Dims) {
             truncated: vec![ends; ENVS],
             next_feats: feats.clone(),
             final_bd: vec![ends.then(|| vec![0.5; dims.bds]); ENVS],
+            bd_reward: vec![],
         };
         let losses = b.observe(&step, &Round::default(), &mut rng).unwrap();
         if let Some(l) = losses {

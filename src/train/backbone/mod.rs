@@ -241,6 +241,24 @@ impl Losses {
     }
 }
 
+/// A loss name as the `'static` str `Losses` holds: the few distinct names
+/// made at run time (`bd_r2[i]`, names that arrive from other ranks) are
+/// leaked once each.
+pub fn loss_name(name: &str) -> &'static str {
+    use std::sync::{Mutex, OnceLock};
+    static NAMES: OnceLock<Mutex<std::collections::HashSet<&'static str>>> = OnceLock::new();
+    let mut set = NAMES
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(s) = set.get(name) {
+        return s;
+    }
+    let s: &'static str = Box::leak(name.to_string().into_boxed_str());
+    set.insert(s);
+    s
+}
+
 impl serde::Serialize for Losses {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;

@@ -44,6 +44,34 @@ pub struct BdEstimatorConfig {
     /// Its activation (default: `network.activation`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub activation: Option<Activation>,
+    /// How V_B credits a step for the final BD (docs/training.md, "Credit
+    /// for the BD"): `terminal` (the paper) or `dense`.
+    #[serde(skip_serializing_if = "BdCredit::is_terminal")]
+    pub credit: BdCredit,
+}
+
+/// How the diversity advantage Â_B credits each step for the episode's
+/// final BD.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BdCredit {
+    /// The BD is a terminal reward (γ = 1) and V_B predicts it from every
+    /// state (the paper's eq. 4): a step learns of its effect on the BD only
+    /// through V_B's differences or at the episode's end.
+    #[default]
+    Terminal,
+    /// The BD is paid as it accrues: step t's BD reward is the change of the
+    /// spec's BD value so far, `B(τ_{0:t+1}) − B(τ_{0:t})` (the encoder's
+    /// exact value; 0 where the BD is not yet defined), which telescopes to
+    /// the final BD, and V_B predicts what is still to come. The same
+    /// gradient in expectation; a step's own effect on the BD is exact.
+    Dense,
+}
+
+impl BdCredit {
+    pub fn is_terminal(&self) -> bool {
+        *self == BdCredit::Terminal
+    }
 }
 
 impl Default for BdEstimatorConfig {
@@ -53,6 +81,7 @@ impl Default for BdEstimatorConfig {
             gae_lambda: Unit(0.95),
             hidden: None,
             activation: None,
+            credit: BdCredit::Terminal,
         }
     }
 }

@@ -17,7 +17,7 @@ pub use evaluate::{evaluate_agent, EvalPlan};
 pub use monitor::Monitor;
 
 use super::backbone::{self, Actor, Backbone, Guide, Losses, PolicyTerm, Round};
-use super::config::{Loaded, Method, TrainConfig};
+use super::config::{BdCredit, Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Timing};
 use super::rundir::{self, AgentState, State};
 use super::setup::{open_run_dir, Setup};
@@ -279,7 +279,12 @@ impl<'a> Population<'a> {
             let seeds: Vec<u64> = (0..e)
                 .map(|k| env_seed::training(cfg.seed, j, k, epoch))
                 .collect();
-            envs.push(Envs::new(group, &setup.encoder, &seeds).map_err(|x| setup.actor_error(x))?);
+            let batch =
+                Envs::new(group, &setup.encoder, &seeds).map_err(|x| setup.actor_error(x))?;
+            envs.push(match cfg.bd_estimator.credit {
+                BdCredit::Dense => batch.with_dense_bd(),
+                BdCredit::Terminal => batch,
+            });
             eval_envs.push(setup.make_env()?);
         }
         Ok((envs, eval_envs))
@@ -372,6 +377,8 @@ impl<'a> Population<'a> {
             iteration: self.state.iteration,
             returns: &returns,
             div_grad: grad.as_ref(),
+            bds: &bds,
+            measure: &self.setup.measure,
             agents: &self.agents,
             ranks: self.ranks,
         })?;
@@ -537,6 +544,7 @@ impl<'a> Population<'a> {
             local.push(r.map_err(|x| self.setup.actor_error(x))?);
         }
         let evals = self.ranks.all_gather_evals(&local)?;
+        self.method.archived(&evals);
         let Some(all) = self
             .ranks
             .gather_agents(&self.agents, self.state.iteration)?

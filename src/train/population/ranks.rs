@@ -7,7 +7,7 @@
 
 use super::TrainError;
 use crate::comm::{tensors, Comm, CommError, Split};
-use crate::train::backbone::{Actor, Backbone, Losses, OptimizerState};
+use crate::train::backbone::{loss_name, Actor, Backbone, Losses, OptimizerState};
 use crate::train::experience::{Episode, Timing};
 use crate::train::rundir::{self, experience, AgentState, State};
 use candle_core::Tensor;
@@ -276,7 +276,7 @@ impl<'c> Ranks<'c> {
             let rows: Vec<Vec<(String, f64)>> = serde_json::from_slice(&p).map_err(json_error)?;
             all.extend(
                 rows.into_iter()
-                    .map(|r| Losses(r.into_iter().map(|(k, v)| (intern(&k), v)).collect())),
+                    .map(|r| Losses(r.into_iter().map(|(k, v)| (loss_name(&k), v)).collect())),
             );
         }
         Ok(Some(all))
@@ -547,21 +547,4 @@ impl Source {
             hyper: note.hyper,
         })
     }
-}
-
-/// A loss name as the `'static` str `Losses` holds: the few distinct names
-/// that arrive from other ranks are leaked once each.
-fn intern(name: &str) -> &'static str {
-    use std::sync::{Mutex, OnceLock};
-    static NAMES: OnceLock<Mutex<std::collections::HashSet<&'static str>>> = OnceLock::new();
-    let mut set = NAMES
-        .get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|e| e.into_inner());
-    if let Some(s) = set.get(name) {
-        return s;
-    }
-    let s: &'static str = Box::leak(name.to_string().into_boxed_str());
-    set.insert(s);
-    s
 }

@@ -519,6 +519,7 @@ mod tests {
             next_obs: vec![5.0, 6.0, 7.0, 8.0],
             next_feats: vec![0.75, 1.0],
             final_bd: vec![None, Some(vec![0.5, -0.5])],
+            bd_reward: vec![],
         };
         for cut_is_terminal in [false, true] {
             let mut buf = ReplayBuffer::new(W, 4);

@@ -8,10 +8,11 @@
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
 
+use super::diagnostics::{ends_inside, PushDiagnostics};
 use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use super::returns::gae;
 use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
-use crate::train::config::{BdEstimatorConfig, PpoConfig};
+use crate::train::config::{BdCredit, BdEstimatorConfig, PpoConfig};
 use crate::train::nn::{normal, Adam, Result};
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
@@ -55,6 +56,8 @@ pub struct Rollout {
     pub ends: Vec<bool>,
     /// The final BD at the step that ended an episode (`L` values), else empty.
     pub final_bd: Vec<Vec<f64>>,
+    /// Each step's BD reward (`Step::bd_reward`; `bd_estimator.credit: dense`).
+    pub bd_reward: Vec<Vec<f64>>,
     /// The state after the last step, per env, for bootstrapping.
     pub last_obs: Vec<f32>,
     pub last_feats: Vec<f32>,
@@ -72,10 +75,22 @@ impl Rollout {
             rewards: vec![],
             ends: vec![],
             final_bd: vec![],
+            bd_reward: vec![],
             last_obs: vec![],
             last_feats: vec![],
         }
     }
+}
+
+/// Sample `at`'s BD reward for entry `i` under `bd_estimator.credit`: the
+/// final BD at an episode's last step (terminal), or the step's change of
+/// the BD so far (dense; `Rollout::bd_reward`, checked when recorded).
+fn bd_reward(ro: &Rollout, params: &PpoParams, at: usize, i: usize) -> f64 {
+    let row = match params.bd.credit {
+        BdCredit::Terminal => &ro.final_bd[at],
+        BdCredit::Dense => &ro.bd_reward[at],
+    };
+    row.get(i).copied().unwrap_or(0.0)
 }
 
 /// PPO's losses in `metrics.jsonl`'s order.
@@ -129,6 +144,8 @@ pub struct Targets {
     pub div: Vec<f64>,
     /// L BD targets per sample.
     pub bd: Vec<f32>,
+    /// V_B's accuracy and the push's share (`metrics.jsonl`'s losses).
+    pub diag: PushDiagnostics,
 }
 
 /// The round's guide (`backbone::Guide`, `guidance:` in the config)
@@ -457,15 +474,17 @@ impl Agent {
                 ret[s * e + k] = g[s];
             }
             for i in 0..l {
-                // The BD is the terminal "reward" (γ = 1), bootstrapped by V_B at the cut.
+                // The BD as a "reward" (γ = 1): terminal, or dense as it
+                // accrues; bootstrapped by V_B at the cut.
                 let rb: Vec<f64> = (0..t)
-                    .map(|s| ro.final_bd[s * e + k].get(i).copied().unwrap_or(0.0))
+                    .map(|s| bd_reward(ro, params, s * e + k, i))
                     .collect();
                 let vb: Vec<f64> = (0..t).map(|s| bdv[(s * e + k) * l + i]).collect();
                 let last = last_bdv[k * l + i];
                 let (ab, _) = gae(&rb, &vb, &ends[k], last, 1.0, params.bd.gae_lambda.0);
-                // Targets: λ = 1, i.e. the episode's final BD where it ended in
-                // this rollout (eq. 4), V_B at the cut otherwise.
+                // Targets: λ = 1, i.e. the episode's final BD (dense: what is
+                // still to come of it) where it ended in this rollout (eq. 4),
+                // V_B at the cut otherwise.
                 let (_, target) = gae(&rb, &vb, &ends[k], last, 1.0, 1.0);
                 for s in 0..t {
                     let at = s * e + k;
@@ -489,11 +508,16 @@ impl Agent {
                 *d *= p.lambda;
             }
         }
+        let diag = PushDiagnostics {
+            bd_r2: PushDiagnostics::r2(&bdv, &bd_target, &ends_inside(&ro.ends, e, t), l),
+            div_share: push.and_then(|_| PushDiagnostics::share(&adv, &div)),
+        };
         Ok(Targets {
             adv,
             ret,
             div,
             bd: bd_target,
+            diag,
         })
     }
 
@@ -536,7 +560,9 @@ impl Agent {
                 count += 1.0;
             }
         }
-        Ok(sums.divided(count))
+        let mut losses = sums.divided(count);
+        targets.diag.add_to(&mut losses);
+        Ok(losses)
     }
 
     /// The rollout's rows at `chunk` as tensors, with the advantage each

@@ -3,12 +3,13 @@
 
 pub mod agent;
 pub mod config;
+pub mod diagnostics;
 pub mod nets;
 pub mod returns;
 
 use super::{Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::env::Action;
-use crate::train::config::{RewardShaping, TrainConfig};
+use crate::train::config::{BdCredit, RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nn::Result;
 use agent::{Agent, GuideTargets, PpoParams, Rollout};
@@ -65,6 +66,17 @@ impl Ppo {
             ro.ends.push(step.done(k));
             ro.final_bd
                 .push(step.final_bd[k].clone().unwrap_or_default());
+            if self.params.bd.credit == BdCredit::Dense {
+                let reward = step.bd_reward.get(k).filter(|r| !r.is_empty());
+                let Some(reward) = reward else {
+                    return Err(candle_core::Error::Msg(
+                        "bd_estimator.credit: dense needs the envs' BD rewards \
+                         (Envs::with_dense_bd), and this step has none"
+                            .into(),
+                    ));
+                };
+                ro.bd_reward.push(reward.clone());
+            }
         }
         ro.steps += 1;
         Ok(())

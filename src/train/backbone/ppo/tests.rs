@@ -205,3 +205,54 @@ fn a_copy_by_name_is_complete() {
     assert!(e.contains("`value.0.w`"), "{e}");
     assert!(b.set_hyper("tau", 0.1).unwrap_err().contains("`tau`"));
 }
+
+/// Dense BD credit (`bd_estimator.credit: dense`): each step's BD reward is
+/// the change of the spec's BD value so far, so over an episode the rewards
+/// sum to the episode's exact final BD, on a real spec and env.
+#[test]
+fn dense_bd_rewards_telescope_to_each_episodes_final_bd() {
+    let (mut ppo, envs, layout) = setup("testbed/tunnel", "bd_specs/tunnel_style.bd", 7, false);
+    let mut envs = envs.with_dense_bd();
+    let steps = play(&mut ppo, &mut envs, &layout, 30, 5);
+    let mut sum = vec![0.0; 3];
+    let mut episodes = 0;
+    for (s, step) in steps.iter().enumerate() {
+        assert_eq!(step.bd_reward[0].len(), 3, "step {s}");
+        for (a, r) in sum.iter_mut().zip(&step.bd_reward[0]) {
+            *a += r;
+        }
+        if let Some(bd) = &step.final_bd[0] {
+            for (i, (a, b)) in sum.iter().zip(bd).enumerate() {
+                assert!((a - b).abs() < 1e-12, "step {s}, BD {i}: {a} vs {b}");
+            }
+            sum = vec![0.0; 3];
+            episodes += 1;
+        }
+    }
+    assert_eq!(episodes, 4);
+    // The first step's reward is the one-step BD itself: fire_rate is 0 or 1.
+    let first = steps[0].bd_reward[0][1];
+    assert!(first == 0.0 || first == 1.0, "{first}");
+}
+
+/// Without dense credit the steps carry no BD rewards, and a dense-credit
+/// agent given such steps says what is missing instead of reading zeros.
+#[test]
+fn dense_credit_without_bd_rewards_is_an_error() {
+    let (_, mut envs, layout) = setup("testbed/tunnel", "bd_specs/tunnel_style.bd", 7, false);
+    let yaml = "env: { id: testbed/tunnel, num_envs: 1 }\nbd: x.bd\n\
+                diversity: { measure: mean_pairwise }\ntotal_steps: 1000\n\
+                network: { hidden: [8] }\nbd_estimator: { credit: dense }\n";
+    let loaded = crate::train::config::parse(yaml, "c.yaml", PathBuf::from(".")).unwrap();
+    let env = make("testbed/tunnel", &EnvOptions::default()).unwrap();
+    let src = std::fs::read_to_string("bd_specs/tunnel_style.bd").unwrap();
+    let program = crate::lang::check_source(&src).program.expect("valid");
+    let encoder = Encoder::new(program.clone(), 7);
+    let dims = Dims::for_run(env.as_ref(), &encoder, program.entry_names().len());
+    let mut ppo = Ppo::new(&loaded.config, dims, 1, &mut rng_for(3, &[])).unwrap();
+    let mut rng = rng_for(1, &[]);
+    let a = ppo.act(envs.obs(), envs.feats(), 1, &mut rng).unwrap();
+    let (step, _) = envs.step(a, &layout, &mut Timing::default()).unwrap();
+    let err = ppo.record(&step).unwrap_err().to_string();
+    assert!(err.contains("bd_estimator.credit: dense"), "{err}");
+}

@@ -75,6 +75,7 @@ fn step(a: &mut Td3, k: usize) -> Step {
         next_obs: vec![x + 0.1, -x, 0.5],
         next_feats: vec![x, 0.2],
         final_bd: vec![ended.then(|| vec![x as f64, 1.0 - x as f64])],
+        bd_reward: vec![],
     }
 }
 
@@ -336,6 +337,7 @@ fn a_cut_is_terminal_only_when_bootstrap_truncated_is_off() {
             next_obs: vec![0.0; 3],
             next_feats: vec![0.0; 2],
             final_bd: vec![Some(vec![0.5, 0.5])],
+            bd_reward: vec![],
         };
         a.learn_from(&cut, &signal()).unwrap();
         let b = a.buffer.gather(&[0]).unwrap();

@@ -60,6 +60,7 @@ fn one_env_step(
         next_obs: next_obs.to_vec(),
         next_feats: next_feats.to_vec(),
         final_bd: vec![final_bd],
+        bd_reward: vec![],
     }
 }
 

@@ -23,10 +23,11 @@ pub mod dvd;
 pub mod independent;
 pub mod pbt;
 pub mod qsd_pbt;
+pub mod quality_target;
 
 use super::monitor::Monitor;
 use super::ranks::Ranks;
-use crate::diversity::Matrix;
+use crate::diversity::{Matrix, Measure};
 use crate::train::backbone::{Backbone, Needs, PolicyTerm};
 use crate::train::config::{Method, TrainConfig};
 use crate::train::nn::Result as NetResult;
@@ -45,6 +46,9 @@ pub struct Begin<'r> {
     /// ∂Div/∂B̂ at the monitor's running BDs (N × L), once every agent has
     /// finished an episode and N ≥ 2.
     pub div_grad: Option<&'r Matrix>,
+    /// The monitor's running BDs B̂_j (every agent's) and the run's measure.
+    pub bds: &'r [Vec<f64>],
+    pub measure: &'r Measure,
     /// This rank's agents (`ranks.mine`).
     pub agents: &'r [Box<dyn Backbone>],
     pub ranks: &'r Ranks<'r>,
@@ -123,6 +127,10 @@ pub trait PopulationMethod: Send + Sync {
     /// overwrites the ones it owns.
     fn report(&self, _line: &mut serde_json::Map<String, serde_json::Value>) {}
 
+    /// Every agent's archive evaluation (quality, exact BD; agent order) at
+    /// an archive point, on every rank.
+    fn archived(&mut self, _evals: &[(f64, Vec<f64>)]) {}
+
     /// A few words for the progress bar.
     fn progress(&self) -> String {
         String::new()
@@ -149,7 +157,10 @@ pub trait PopulationMethod: Send + Sync {
 /// `obs_width` wide.
 pub fn build(cfg: &TrainConfig, obs_width: usize) -> Box<dyn PopulationMethod> {
     match cfg.method {
-        Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(cfg.lambda.clone())),
+        Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(
+            cfg.lambda.clone(),
+            cfg.total_steps.0 as u64,
+        )),
         Method::Independent => Box::new(independent::Independent),
         Method::Pbt => Box::new(pbt::Pbt::new(cfg.pbt.clone(), cfg.seed)),
         Method::Dvd => Box::new(dvd::Dvd::new(cfg.dvd_resolved(), cfg.seed, obs_width)),

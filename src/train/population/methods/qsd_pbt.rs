@@ -1,27 +1,62 @@
 //! QSD-PBT (paper section 3, Algorithm 1): each round, agent j's policy
 //! loss gains λ_j · ⟨∂f/∂B̂_j, B̂_θ⟩ through its BD estimator (V_B's
 //! diversity advantage under PPO, Q_B's eq. 8 under TD3), with λ_j from
-//! eq. 9 and ∂f/∂B̂ at the monitor's running BDs.
+//! eq. 9 and ∂f/∂B̂ at the monitor's running BDs — against the population
+//! (the paper) or also against the archive at the agent's quality level
+//! (`lambda.target: archive`, [`super::quality_target`]).
 
-use super::{Begin, PopulationMethod};
+use super::quality_target::ArchivedBds;
+use super::{Begin, PopulationMethod, Saved};
 use crate::train::backbone::{DiversitySignal, Needs, PolicyTerm};
-use crate::train::config::LambdaConfig;
+use crate::train::config::{DiversityTarget, LambdaConfig};
 use crate::train::TrainError;
+use candle_core::{Device, Tensor};
+use std::collections::HashMap;
+
+/// The resume state's tensor of the archived BDs (`target: archive`).
+pub const ARCHIVE_TENSOR: &str = "qsd_pbt.archive";
 
 /// λ (`lambda:`) and this round's per-agent weights and signals.
 pub struct QsdPbt {
     settings: LambdaConfig,
+    /// t0 in agent env steps (`t0`, or `t0_budget` × total_steps).
+    t0: f64,
     lambdas: Vec<f64>,
     /// `None` for an agent with λ_j = 0 or before there is a gradient.
     signals: Vec<Option<DiversitySignal>>,
+    /// Every archive point's evaluations (`target: archive` only).
+    archive: ArchivedBds,
 }
 
 impl QsdPbt {
-    pub fn new(settings: LambdaConfig) -> QsdPbt {
+    pub fn new(settings: LambdaConfig, total_steps: u64) -> QsdPbt {
         QsdPbt {
+            t0: settings.t0_for(total_steps),
             settings,
             lambdas: Vec::new(),
             signals: Vec::new(),
+            archive: ArchivedBds::default(),
+        }
+    }
+
+    /// Per agent, ∂Div/∂B̂_j for this round's target (`None`: no signal).
+    fn gradients(&self, round: &Begin) -> Result<Vec<Option<Vec<f64>>>, TrainError> {
+        let Some(g) = round.div_grad else {
+            return Ok(vec![None; round.returns.len()]);
+        };
+        match self.settings.target {
+            DiversityTarget::Population => {
+                Ok((0..g.rows()).map(|j| Some(g.row(j).to_vec())).collect())
+            }
+            DiversityTarget::Archive => self
+                .archive
+                .gradients(
+                    round.measure,
+                    round.bds,
+                    round.returns,
+                    self.settings.quality_window.0,
+                )
+                .map_err(TrainError::Internal),
         }
     }
 }
@@ -35,20 +70,18 @@ impl PopulationMethod for QsdPbt {
         let s = &self.settings;
         self.lambdas = lambdas(
             s.lambda0.0,
-            s.t0.0,
+            self.t0,
             round.steps as f64,
             round.returns,
             s.adaptive,
         );
+        let grads = self.gradients(round)?;
         self.signals = self
             .lambdas
             .iter()
-            .enumerate()
-            .map(|(j, &lambda)| match round.div_grad {
-                Some(g) if lambda > 0.0 => Some(DiversitySignal {
-                    lambda,
-                    grad: g.row(j).to_vec(),
-                }),
+            .zip(grads)
+            .map(|(&lambda, grad)| match grad {
+                Some(grad) if lambda > 0.0 => Some(DiversitySignal { lambda, grad }),
                 _ => None,
             })
             .collect();
@@ -66,6 +99,41 @@ impl PopulationMethod for QsdPbt {
     fn progress(&self) -> String {
         let mean = self.lambdas.iter().sum::<f64>() / self.lambdas.len().max(1) as f64;
         format!("λ {mean:.3}")
+    }
+
+    fn archived(&mut self, evals: &[(f64, Vec<f64>)]) {
+        if self.settings.target == DiversityTarget::Archive {
+            self.archive.push_point(evals);
+        }
+    }
+
+    fn save(&self) -> Result<Saved, TrainError> {
+        let rows = self.archive.to_rows();
+        let mut saved = Saved::default();
+        if let Some(width) = rows.first().map(Vec::len) {
+            let flat: Vec<f64> = rows.concat();
+            let t = Tensor::from_vec(flat, (rows.len(), width), &Device::Cpu)
+                .map_err(|e| TrainError::Internal(e.to_string()))?;
+            saved.tensors.push((ARCHIVE_TENSOR.to_string(), t));
+        }
+        Ok(saved)
+    }
+
+    fn restore(
+        &mut self,
+        _scalars: &serde_json::Map<String, serde_json::Value>,
+        tensors: &HashMap<String, Tensor>,
+    ) -> Result<(), String> {
+        let Some(t) = tensors.get(ARCHIVE_TENSOR) else {
+            return Ok(());
+        };
+        let rows = t
+            .to_dtype(candle_core::DType::F64)
+            .and_then(|t| t.to_vec2::<f64>())
+            .map_err(|e| format!("`{ARCHIVE_TENSOR}`: {e}"))?;
+        self.archive =
+            ArchivedBds::from_rows(rows).map_err(|e| format!("`{ARCHIVE_TENSOR}`: {e}"))?;
+        Ok(())
     }
 }
 
@@ -150,5 +218,36 @@ mod tests {
         let l = lambdas(1.0, 1.0, 0.5, &[0.0, 3.0], true);
         assert_eq!(l[0], 0.0);
         assert!(l.iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn t0_budget_states_the_decay_relative_to_the_run() {
+        use crate::train::config::PosF;
+        let mut s = LambdaConfig::default();
+        assert_eq!(s.t0_for(1000), s.t0.0);
+        s.t0_budget = Some(PosF(0.5));
+        assert_eq!(s.t0_for(1000), 500.0);
+        assert_eq!(QsdPbt::new(s, 40_000).t0, 20_000.0);
+    }
+
+    #[test]
+    fn the_archive_target_keeps_its_archive_across_a_resume() {
+        let settings = LambdaConfig {
+            target: DiversityTarget::Archive,
+            ..LambdaConfig::default()
+        };
+        let mut a = QsdPbt::new(settings.clone(), 1000);
+        a.archived(&[(3.0, vec![0.5, 1.0]), (-1.0, vec![0.0, 0.25])]);
+        a.archived(&[(4.0, vec![0.75, 1.0]), (0.0, vec![0.5, 0.25])]);
+        let saved = a.save().unwrap();
+        let tensors: HashMap<String, Tensor> = saved.tensors.into_iter().collect();
+        let mut b = QsdPbt::new(settings, 1000);
+        b.restore(&saved.scalars, &tensors).unwrap();
+        assert_eq!(b.archive, a.archive);
+        assert_eq!(b.archive.records.len(), 4);
+        // The paper's target keeps nothing.
+        let mut p = QsdPbt::new(LambdaConfig::default(), 1000);
+        p.archived(&[(3.0, vec![0.5, 1.0])]);
+        assert!(p.save().unwrap().tensors.is_empty());
     }
 }
