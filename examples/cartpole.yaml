@@ -18,9 +18,15 @@ ppo:
   gae_lambda: 0.95
   minibatch_size: 256
   update_epochs: 4
+# QSD-PBT as docs/protocol.md's tuning chose it (docs/training.md, "Choosing
+# λ and the diversity target").
 lambda:
   lambda0: 0.2
-  t0: 50000
+  t0_budget: 1.0          # t0 = total_steps
+  target: archive
+bd_estimator:
+  credit: dense
+  gae_lambda: 0.8
 archive:
   every: 10000
   eval_episodes: 3

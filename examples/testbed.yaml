@@ -23,10 +23,18 @@ ppo:
   minibatch_size: 256
   update_epochs: 4
   entropy_coef: 0.01
+# QSD-PBT as docs/protocol.md's tuning chose it (docs/training.md, "Choosing
+# λ and the diversity target"): eq. 9's adaptive λ with t0 = the budget, the
+# push measured against the archive at each agent's quality level, and the
+# BD credited as it accrues (exact, from the encoder).
 lambda:
-  lambda0: 0.5
-  t0: 30000
+  lambda0: 0.75
+  t0_budget: 1.0          # t0 = total_steps: λ ends at λ0/e for the best agent
   adaptive: true
+  target: archive
+bd_estimator:
+  credit: dense
+  gae_lambda: 0.8
 archive:
   every: 5000
   eval_episodes: 4
