@@ -130,12 +130,13 @@ mod tests {
         // at 0.5 too (no direction). Agent 1's archive at quality 10 lies at
         // 0.9, so agent 0 is pushed down, away from it; a record at quality
         // 50 (outside the window) and agent 0's own record are ignored.
-        let mut a = ArchivedBds::default();
-        a.records = vec![
-            (1, 10.0, vec![0.9]),
-            (1, 50.0, vec![0.0]),
-            (0, 10.0, vec![0.0]),
-        ];
+        let a = ArchivedBds {
+            records: vec![
+                (1, 10.0, vec![0.9]),
+                (1, 50.0, vec![0.0]),
+                (0, 10.0, vec![0.0]),
+            ],
+        };
         let bds = vec![vec![0.5], vec![0.5]];
         let g = a.gradients(&l2(), &bds, &[10.0, 40.0], 0.1).unwrap();
         let g0 = g[0].as_ref().unwrap()[0];
