@@ -117,6 +117,83 @@ mod unit {
         assert!((p_one(&agent) - before).abs() < 0.1);
     }
 
+    /// Episodes of `T` steps on a fixed state (observation [1, t/T], the
+    /// encoder feature the share of action 1 so far), reward 0, BD = the
+    /// share of action 1 over the episode; the BD rewards are its changes
+    /// so far (dense credit), as `Envs::with_dense_bd` reports them.
+    fn episodes(agent: &Agent, n: usize, t_max: usize, rng: &mut ChaCha8Rng) -> Rollout {
+        let mut ro = Rollout::new(1);
+        let (mut t, mut ones, mut so_far) = (0usize, 0usize, 0.0f64);
+        for _ in 0..n {
+            let obs = vec![1.0f32, t as f32 / t_max as f32];
+            let (acts, stored, lp) = agent.act(&obs, 1, rng, false).unwrap();
+            let crate::env::Action::Discrete(a) = acts[0] else {
+                unreachable!()
+            };
+            ro.obs.extend(&obs);
+            ro.feats
+                .push(if t == 0 { 0.0 } else { ones as f32 / t as f32 });
+            ro.actions.extend(stored);
+            ro.logp.extend(lp);
+            ro.rewards.push(0.0);
+            (t, ones) = (t + 1, ones + a);
+            let now = ones as f64 / t as f64;
+            ro.bd_reward.push(vec![now - so_far]);
+            so_far = now;
+            let end = t == t_max;
+            ro.ends.push(end);
+            ro.final_bd.push(if end { vec![now] } else { vec![] });
+            if end {
+                (t, ones, so_far) = (0, 0, 0.0);
+            }
+            ro.steps += 1;
+        }
+        ro.last_obs = vec![1.0, t as f32 / t_max as f32];
+        ro.last_feats = vec![if t == 0 { 0.0 } else { ones as f32 / t as f32 }];
+        ro
+    }
+
+    /// P(a = 1) after 10 updates pushing the episode BD (the share of
+    /// action 1 over 16-step episodes) by `sign`, with `credit` and BD GAE
+    /// λ `gae`.
+    fn push_episode_bd(sign: f64, credit: BdCredit, gae: f64) -> f64 {
+        let ppo = bandit_ppo();
+        let mut rng = rng_for(7, &[]);
+        let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
+        let before = p_one(&agent);
+        let push = DiversitySignal {
+            lambda: 1.0,
+            grad: vec![sign],
+        };
+        let mut p = params(&ppo);
+        p.bd.credit = credit;
+        p.bd.gae_lambda = crate::train::config::Unit(gae);
+        for _ in 0..10 {
+            let ro = episodes(&agent, 256, 16, &mut rng);
+            agent
+                .update(&ro, &p, Some(&push), None, None, &mut rng)
+                .unwrap();
+        }
+        p_one(&agent) - before
+    }
+
+    /// Dense credit (at the examples' BD GAE λ 0.8) pushes a multi-step BD
+    /// along the gradient, and further than terminal credit at the paper's
+    /// 0.95 in the same updates: each step's own effect on the share is in
+    /// its BD reward, where terminal credit has to learn it through V_B.
+    /// Terminal credit cannot take the lower λ: early V_B's differences
+    /// then dominate Â_B and the push goes the wrong way.
+    #[test]
+    fn dense_credit_pushes_an_episode_bd_further_than_terminal_credit() {
+        let up = push_episode_bd(1.0, BdCredit::Dense, 0.8);
+        let down = push_episode_bd(-1.0, BdCredit::Dense, 0.8);
+        assert!(up > 0.3 && down < -0.3, "dense: up {up}, down {down}");
+        let terminal = push_episode_bd(1.0, BdCredit::Terminal, 0.95);
+        assert!(up > terminal, "dense {up} vs terminal {terminal}");
+        let terminal_low = push_episode_bd(1.0, BdCredit::Terminal, 0.8);
+        assert!(terminal_low < 0.0, "terminal at λ 0.8: {terminal_low}");
+    }
+
     /// Both CNN layouts act and update: one CNN per net (`policy.conv0.w`
     /// first) or one shared CNN (`trunk.conv0.w`, once in the optimizer);
     /// the first kernel moves in an update either way.
