@@ -133,7 +133,7 @@ impl Measure {
 /// same intervals): the dict (or list of dicts) `qsd score --format json`
 /// prints. `diversity` is the file with the `diversity:` mapping.
 #[pyfunction]
-#[pyo3(signature = (archive_path, diversity, *, intervals = 10, rmin = 0.0, rmax = None,
+#[pyo3(signature = (archive_path, diversity, *, intervals = 10, rmin = None, rmax = None,
     population = None, samples = 100, reduce = "mean", seed = 0, plot = None))]
 #[allow(clippy::too_many_arguments)]
 pub fn score<'py>(
@@ -141,7 +141,7 @@ pub fn score<'py>(
     archive_path: &Bound<'py, PyAny>,
     diversity: PathBuf,
     intervals: usize,
-    rmin: f64,
+    rmin: Option<f64>,
     rmax: Option<f64>,
     population: Option<usize>,
     samples: usize,

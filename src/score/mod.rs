@@ -10,7 +10,8 @@ mod table;
 pub use archive::{read, rewrite, write_atomic, Archive, ArchiveError, ArchiveWriter, Record};
 pub use plot::{render_curves, render_svg, Curve};
 pub use qsd::{
-    boundaries, interval_of, score, IntervalScore, ParamError, QsdScore, Reduce, ScoreParams,
+    boundaries, interval_of, score, up_the_range, IntervalScore, ParamError, QsdScore, Reduce,
+    ScoreParams,
 };
 pub use runs::{
     read_quality, read_run, steps_to_reach, QualityPoint, Run, RunError, CROSS_EVAL_MARKER,

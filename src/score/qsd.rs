@@ -68,6 +68,17 @@ pub enum ParamError {
     Range { rmin: f64, rmax: f64 },
 }
 
+/// The quality `frac` of the way up the range: the paper's "60 % of R_max"
+/// (and "#step"'s 0.9 R_max), `frac · rmax`, when `rmax > 0`; when every
+/// quality is ≤ 0 (Pendulum's returns) that would lie above `rmax`, so the
+/// fraction is measured from `rmin` instead: `rmin + frac · (rmax − rmin)`.
+pub fn up_the_range(rmin: f64, rmax: f64, frac: f64) -> f64 {
+    match rmax > 0.0 {
+        true => frac * rmax,
+        false => rmin + frac * (rmax - rmin),
+    }
+}
+
 /// The M + 1 interval boundaries; the last is exactly `rmax`.
 pub fn boundaries(rmin: f64, rmax: f64, m: usize) -> Vec<f64> {
     let w = (rmax - rmin) / m as f64;
@@ -141,9 +152,9 @@ pub fn score(
     }
     // fold from +0.0: f64's `sum` of nothing is -0.0.
     let qsd_score = intervals.iter().fold(0.0, |a, s| a + s.div);
-    let threshold = 0.6 * p.rmax;
-    // Tolerance so that rmin + 6 (rmax - rmin) / 10 counts as ≥ 0.6 rmax
-    // despite rounding.
+    let threshold = up_the_range(p.rmin, p.rmax, 0.6);
+    // Tolerance so that rmin + 6 (rmax - rmin) / 10 counts as ≥ 60 % of the
+    // range despite rounding.
     let eps = 1e-9 * (p.rmax - p.rmin);
     let qsd_score_above_60 = intervals
         .iter()
@@ -230,6 +241,16 @@ mod tests {
         assert_eq!(interval_of(&b, 3500.0), Some(9));
         assert_eq!(interval_of(&b, 3500.1), None);
         assert_eq!(interval_of(&b, -0.1), None);
+    }
+
+    #[test]
+    fn the_fraction_is_of_rmax_or_from_rmin_when_rmax_is_not_positive() {
+        // The paper's rule wherever rmax > 0, whatever rmin is.
+        assert_eq!(up_the_range(0.0, 3500.0, 0.6), 0.6 * 3500.0);
+        assert_eq!(up_the_range(100.0, 3500.0, 0.6), 0.6 * 3500.0);
+        assert_eq!(up_the_range(-100.0, 300.0, 0.9), 0.9 * 300.0);
+        // All-negative qualities: from rmin, so the threshold lies in range.
+        assert_eq!(up_the_range(-1500.0, -100.0, 0.6), -1500.0 + 0.6 * 1400.0);
     }
 
     #[test]

@@ -80,37 +80,25 @@ fn score_archives(
     archives: &[Archive],
     plot: Option<&Path>,
 ) -> Result<String, Error> {
-    // One rmax for all, so the archives share their intervals and can be compared.
-    let rmax = match args.rmax {
-        Some(r) => r,
-        None => archives
-            .iter()
-            .flat_map(|a| a.records.iter().map(|r| r.quality))
-            .fold(None, |m: Option<f64>, q| Some(m.map_or(q, |m| m.max(q))))
-            .ok_or_else(|| {
-                Error::Invalid(
-                    "the archives hold no records; give --rmax to score them anyway".into(),
-                )
-            })?,
-    };
-    if !(args.rmin.is_finite() && rmax.is_finite() && args.rmin < rmax) {
-        let hint = if args.rmax.is_none() {
-            " (rmax defaulted to the best quality in the archives)"
-        } else {
-            ""
-        };
-        return Err(Error::Invalid(format!(
-            "need rmin < rmax, got rmin {} and rmax {rmax}{hint}",
-            args.rmin
-        )));
-    }
+    // One range for all, so the archives share their intervals and can be compared.
+    let qualities: Vec<f64> = archives
+        .iter()
+        .flat_map(|a| a.records.iter().map(|r| r.quality))
+        .collect();
+    let (rmin, rmax) = super::quality_range(
+        args.rmin,
+        args.rmax,
+        &qualities,
+        "the archives",
+        "--rmin and --rmax",
+    )?;
     let mut results = Vec::new();
     for (path, archive) in args.archives.iter().zip(archives) {
         let measure = config.build(&archive.bd_names)?;
         let population = args.population.unwrap_or_else(|| agents(archive));
         let params = ScoreParams {
             intervals: args.intervals,
-            rmin: args.rmin,
+            rmin,
             rmax,
             population,
             samples: args.samples,

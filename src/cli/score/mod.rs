@@ -60,9 +60,10 @@ pub struct ScoreArgs {
     /// Top of the quality range [default: the best quality over all archives].
     #[arg(long, allow_negative_numbers = true)]
     pub rmax: Option<f64>,
-    /// Bottom of the quality range.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    pub rmin: f64,
+    /// Bottom of the quality range [default: 0; the lowest quality when no
+    /// quality is above 0 (all returns negative)].
+    #[arg(long, allow_negative_numbers = true)]
+    pub rmin: Option<f64>,
     /// N, the population size per sample [default: the number of distinct agents in each archive].
     #[arg(long)]
     pub population: Option<usize>,
@@ -185,6 +186,53 @@ pub(super) fn agents(archive: &Archive) -> usize {
     agents.sort_unstable();
     agents.dedup();
     agents.len().max(1)
+}
+
+/// The quality range `[rmin, rmax]` of one score (docs/diversity.md, "The
+/// QSD score"): `--rmin` / `--rmax` where given (`rmax` given per task is
+/// passed as `rmax`); else `rmax` is the best quality, and `rmin` is 0, the
+/// paper's rule (its returns are ≥ 0; candidates below 0 are left out) —
+/// unless the top of the range is ≤ 0, where `[0, rmax]` would be empty: then
+/// `rmin` is the lowest quality (an env whose returns are all negative, as
+/// Pendulum's). `what` names the records ("the archives", "the runs of
+/// `X`"); `flags` the flags that set the range, for the error.
+pub(super) fn quality_range(
+    rmin: Option<f64>,
+    rmax: Option<f64>,
+    qualities: &[f64],
+    what: &str,
+    flags: &str,
+) -> Result<(f64, f64), Error> {
+    let best = qualities.iter().copied().reduce(f64::max);
+    let lowest = qualities.iter().copied().reduce(f64::min);
+    let none = || {
+        Error::Invalid(format!(
+            "{what} hold no records; give {flags} to score them anyway"
+        ))
+    };
+    let top = rmax.or(best).ok_or_else(none)?;
+    let bottom = match rmin {
+        Some(r) => r,
+        None if top > 0.0 => 0.0,
+        None => lowest.ok_or_else(none)?,
+    };
+    if bottom.is_finite() && top.is_finite() && bottom < top {
+        return Ok((bottom, top));
+    }
+    let rmin_from = match (rmin, top > 0.0) {
+        (Some(_), _) => "given",
+        (None, true) => "the default",
+        (None, false) => "the lowest quality, as no quality is above 0",
+    };
+    Err(Error::Invalid(format!(
+        "need rmin < rmax, got rmin {bottom} ({rmin_from}) and rmax {top} ({}) in {what}; \
+         set the range with {flags} (qsd.score: rmin=, rmax=)",
+        if rmax.is_some() {
+            "given"
+        } else {
+            "the best quality"
+        },
+    )))
 }
 
 /// Up to 4 decimals, without trailing zeros.

@@ -15,6 +15,7 @@ struct Task {
     label: String,
     env_id: String,
     runs: Vec<usize>,
+    rmin: f64,
     rmax: f64,
 }
 
@@ -37,7 +38,15 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
     }
     let mut tasks = group_tasks(&runs, args.tasks)?;
     for t in &mut tasks {
-        t.rmax = task_rmax(args, t, &runs)?;
+        let qualities: Vec<f64> = t
+            .runs
+            .iter()
+            .flat_map(|&i| runs[i].archive.records.iter().map(|r| r.quality))
+            .collect();
+        let what = format!("the runs of `{}`", t.label);
+        let flags = "--rmin and --rmax (or --task-rmax ENV=VALUE)";
+        (t.rmin, t.rmax) =
+            super::quality_range(args.rmin, task_rmax(args, t)?, &qualities, &what, flags)?;
     }
     let config = match &args.diversity {
         Some(p) => diversity::load_file(p)?,
@@ -65,7 +74,7 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         write_plots(plot, &tasks, &tables)?;
     }
     Ok(match args.format {
-        Format::Json => json(args, &tasks, &tables),
+        Format::Json => json(&tasks, &tables),
         Format::Table => text(args, &tasks, &tables),
     })
 }
@@ -109,6 +118,7 @@ fn group_tasks(runs: &[Run], several: bool) -> Result<Vec<Task>, Error> {
                         label: r.env_id.clone(),
                         env_id: r.env_id.clone(),
                         runs: vec![i],
+                        rmin: f64::NAN,
                         rmax: f64::NAN,
                     },
                     key,
@@ -154,9 +164,10 @@ fn different_tasks(a: &Run, b: &Run) -> String {
     )
 }
 
-/// R_max of a task: `--task-rmax ENV=VALUE`, else `--rmax`, else the best
-/// quality in the task's archives (shared by all its methods, as the paper).
-fn task_rmax(args: &ScoreArgs, t: &Task, runs: &[Run]) -> Result<f64, Error> {
+/// R_max of a task when given: `--task-rmax ENV=VALUE`, else `--rmax`
+/// (without either, the best quality in the task's archives, shared by all
+/// its methods as in the paper: [`super::quality_range`]).
+fn task_rmax(args: &ScoreArgs, t: &Task) -> Result<Option<f64>, Error> {
     for kv in &args.task_rmax {
         let (env, v) = kv.split_once('=').ok_or_else(|| {
             Error::Usage(format!(
@@ -167,22 +178,11 @@ fn task_rmax(args: &ScoreArgs, t: &Task, runs: &[Run]) -> Result<f64, Error> {
             return v
                 .trim()
                 .parse::<f64>()
+                .map(Some)
                 .map_err(|_| Error::Usage(format!("--task-rmax `{kv}`: `{v}` is not a number")));
         }
     }
-    if let Some(r) = args.rmax {
-        return Ok(r);
-    }
-    t.runs
-        .iter()
-        .flat_map(|&i| runs[i].archive.records.iter().map(|r| r.quality))
-        .fold(None, |m: Option<f64>, q| Some(m.map_or(q, |m| m.max(q))))
-        .ok_or_else(|| {
-            Error::Invalid(format!(
-                "the runs of `{}` hold no archive records; give --rmax to score them anyway",
-                t.label
-            ))
-        })
+    Ok(args.rmax)
 }
 
 fn score_task(
@@ -192,12 +192,6 @@ fn score_task(
     runs: &[Run],
     bds: &Selection,
 ) -> Result<Vec<RunScore>, Error> {
-    if !(args.rmin.is_finite() && t.rmax.is_finite() && args.rmin < t.rmax) {
-        return Err(Error::Invalid(format!(
-            "{}: need rmin < rmax, got rmin {} and rmax {}",
-            t.label, args.rmin, t.rmax
-        )));
-    }
     let mut out = Vec::new();
     for &i in &t.runs {
         let run = &runs[i];
@@ -205,7 +199,7 @@ fn score_task(
         let measure = config.build(&archive.bd_names)?;
         let params = ScoreParams {
             intervals: args.intervals,
-            rmin: args.rmin,
+            rmin: t.rmin,
             rmax: t.rmax,
             population: args.population.unwrap_or_else(|| agents(&archive)),
             samples: args.samples,
@@ -214,7 +208,7 @@ fn score_task(
         };
         let s = score::score(&archive.records, &measure, &params)
             .map_err(|e| Error::Invalid(format!("{}: {e}", run.dir.display())))?;
-        let threshold = 0.9 * t.rmax;
+        let threshold = score::up_the_range(t.rmin, t.rmax, 0.9);
         out.push(RunScore {
             dir: run.dir.clone(),
             method: run.method.clone(),
@@ -228,6 +222,14 @@ fn score_task(
         });
     }
     Ok(out)
+}
+
+/// How "#step"'s threshold is measured ([`score::up_the_range`]).
+fn threshold_name(t: &Task) -> String {
+    match t.rmax > 0.0 {
+        true => "0.9 R_max".into(),
+        false => format!("R_min + 0.9 (R_max − R_min), R_min {}", fmt_num(t.rmin)),
+    }
 }
 
 fn ms(s: &Stat) -> String {
@@ -267,12 +269,13 @@ fn text(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
             });
             let _ = writeln!(
                 out,
-                "{}: spec {spec}, R_max {}, M = {}, {} runs; #step: env steps per agent until the mean quality reaches 0.9 R_max = {}",
+                "{}: spec {spec}, R_max {}, M = {}, {} runs; #step: env steps per agent until the mean quality reaches {} = {}",
                 t.label,
                 fmt_num(t.rmax),
                 args.intervals,
                 rs.len(),
-                fmt_num(0.9 * t.rmax)
+                threshold_name(t),
+                fmt_num(score::up_the_range(t.rmin, t.rmax, 0.9))
             );
         }
         let several = table.tasks.len() > 1;
@@ -345,7 +348,7 @@ struct JsonRun<'a> {
     intervals: &'a [score::IntervalScore],
 }
 
-fn json(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
+fn json(tasks: &[Task], tables: &[Table]) -> String {
     let v: Vec<serde_json::Value> = tables
         .iter()
         .map(|table| {
@@ -368,8 +371,8 @@ fn json(args: &ScoreArgs, tasks: &[Task], tables: &[Table]) -> String {
                         })
                         .collect();
                     serde_json::json!({
-                        "task": t.label, "env": t.env_id, "rmin": args.rmin, "rmax": t.rmax,
-                        "threshold": 0.9 * t.rmax, "methods": rows, "runs": runs,
+                        "task": t.label, "env": t.env_id, "rmin": t.rmin, "rmax": t.rmax,
+                        "threshold": score::up_the_range(t.rmin, t.rmax, 0.9), "methods": rows, "runs": runs,
                     })
                 })
                 .collect();
