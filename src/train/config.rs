@@ -5,6 +5,7 @@
 
 mod backbone;
 mod dvd;
+mod required;
 
 pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
 use super::backbone::ppo::nets::NatureCnn;
@@ -406,6 +407,7 @@ pub fn load(path: &Path) -> Result<Loaded, ConfigError> {
 pub fn parse(src: &str, file: &str, dir: PathBuf) -> Result<Loaded, ConfigError> {
     yaml::check_text(src, file)?;
     check_moved_keys(src, file)?;
+    required::check(src, file)?;
     let config: TrainConfig = yaml::from_str(src, file)?;
     let diversity = diversity::parse_str(src, file)?;
     let loaded = Loaded {
@@ -638,7 +640,10 @@ mod tests {
         let e = err(&format!("{OK}population: 1\n"));
         assert!(e.contains("c.yaml:5:1") && e.contains("at least 2"), "{e}");
         let e = err("env: { id: x }\n");
-        assert!(e.contains("missing field"), "{e}");
+        assert!(
+            e.starts_with("c.yaml:1:1: the config has no `bd:` section"),
+            "{e}"
+        );
     }
 
     #[test]
