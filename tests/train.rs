@@ -295,3 +295,100 @@ fn a_custom_env_source_trains_as_the_registry_does() {
         "{e}"
     );
 }
+
+/// Registry envs whose batches set `stop` (the flag Ctrl-C sets in
+/// `qsd.train`) when one of them reaches vector step `at`.
+struct StopAt {
+    at: u64,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+struct Stopping {
+    inner: Box<dyn qsd::env::EnvBatch>,
+    steps: u64,
+    at: u64,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl qsd::env::EnvBatch for Stopping {
+    fn len(&self) -> usize {
+        self.inner.len()
+    }
+    fn reset(&mut self, seeds: &[u64]) -> Result<Vec<Vec<f64>>, qsd::env::EnvError> {
+        self.inner.reset(seeds)
+    }
+    fn step(
+        &mut self,
+        actions: &[qsd::env::Action],
+    ) -> Result<Vec<qsd::env::VecStep>, qsd::env::EnvError> {
+        self.steps += 1;
+        if self.steps == self.at {
+            self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+        self.inner.step(actions)
+    }
+}
+
+impl qsd::env::EnvSource for StopAt {
+    fn label(&self) -> String {
+        "stop-at".into()
+    }
+    fn make(&self, _: &qsd::schema::Schema) -> Result<Box<dyn qsd::env::Env>, qsd::env::EnvError> {
+        qsd::env::make("testbed/tunnel", &Default::default())
+    }
+    fn make_batch(
+        &self,
+        n: usize,
+        schema: &qsd::schema::Schema,
+    ) -> Result<Box<dyn qsd::env::EnvBatch>, qsd::env::EnvError> {
+        let envs = (0..n)
+            .map(|_| self.make(schema))
+            .collect::<Result<_, _>>()?;
+        Ok(Box::new(Stopping {
+            inner: Box::new(qsd::env::Each(envs)),
+            steps: 0,
+            at: self.at,
+            stop: self.stop.clone(),
+        }))
+    }
+}
+
+/// `Options::interrupt` (Ctrl-C in `qsd.train`) set mid-round stops the run
+/// at the next vector step: the round in progress is dropped, the summary
+/// says where the last resume point is, and the run resumes from it to the
+/// run an uninterrupted one resumed from there gives.
+#[test]
+fn an_interrupt_mid_round_stops_at_the_next_vector_step_and_resumes() {
+    use std::sync::{atomic::AtomicBool, Arc};
+    let d = tempfile::tempdir().unwrap();
+    let src = config(d.path(), "qsd-pbt", SPEC);
+    let stop = Arc::new(AtomicBool::new(false));
+    // 64 vector steps per round: step 202 is in the fourth round.
+    let source = Arc::new(StopAt {
+        at: 3 * 64 + 10,
+        stop: stop.clone(),
+    });
+    let opts = Options {
+        envs: Some(qsd::env::CustomEnvs(source)),
+        interrupt: Some(stop.clone()),
+        ..Options::default()
+    };
+    let first = run(d.path(), "i", &src, &opts).unwrap();
+    assert!(first.interrupted && !first.finished);
+    assert_eq!((first.steps, first.updates), (384, 3));
+    assert_eq!(first.resume_point, Some(256));
+    assert!(!first.run_dir.join("lock").exists());
+    let metrics = std::fs::read_to_string(first.run_dir.join("metrics.jsonl")).unwrap();
+    assert_eq!(
+        metrics.lines().count(),
+        3,
+        "the dropped round wrote no line"
+    );
+    let resumed = run(d.path(), "i", &src, &resuming(&first.run_dir)).unwrap();
+    assert!(resumed.finished && !resumed.interrupted);
+    assert_eq!((resumed.steps, resumed.updates), (768, 4));
+    assert_eq!(resumed.resume_point, Some(768));
+    let archive = qsd::score::read(&resumed.run_dir.join("archive.jsonl")).unwrap();
+    let steps: Vec<u64> = archive.records.iter().map(|r| r.step).collect();
+    assert_eq!(steps, [256, 256, 256, 512, 512, 512, 768, 768, 768]);
+}

@@ -61,6 +61,7 @@ pub fn run(args: Args) -> ExitCode {
         progress: !args.quiet && std::io::stderr().is_terminal(),
         check_only: args.check,
         envs: None,
+        interrupt: None,
     };
     match train::train_on(&loaded, &opts, &comm) {
         Ok(_) if !comm.is_root() => ExitCode::SUCCESS,
@@ -83,9 +84,15 @@ pub fn run(args: Args) -> ExitCode {
             let best = s.returns.iter().copied().fold(f64::NEG_INFINITY, f64::max);
             let mean = s.returns.iter().sum::<f64>() / s.returns.len().max(1) as f64;
             // A closed stdout (`| head`) must not turn a finished run into a panic.
+            let total = loaded.config.total_steps.0 as u64;
+            // Rounds are whole (docs/training.md, "Budget warnings").
+            let past = match s.steps > total {
+                true => format!(" ({} past total_steps {total})", s.steps - total),
+                false => String::new(),
+            };
             let _ = writeln!(
                 out,
-                "{}: {} ({} agents), {} steps/agent in {} updates, {:.1}s, {:.0} env steps/s",
+                "{}: {} ({} agents), {} steps/agent{past} in {} updates, {:.1}s, {:.0} env steps/s",
                 s.run_dir.display(),
                 s.method.name(),
                 s.returns.len(),

@@ -31,6 +31,8 @@ use ranks::{Ranks, RoundRow};
 use rayon::prelude::*;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// How to run.
@@ -51,6 +53,16 @@ pub struct Options {
     /// Envs from this source instead of the registry (the Python binding's
     /// `qsd.train(config, env_fn=…)`); `None` for `qsd train`.
     pub envs: Option<crate::env::CustomEnvs>,
+    /// Set (by the Python binding's Ctrl-C) to stop the run: each agent
+    /// stops at its next vector step, the round in progress is dropped and
+    /// the run ends as if killed there, its last resume point intact (one
+    /// process; with several MPI ranks a stop must reach every rank).
+    pub interrupt: Option<Arc<AtomicBool>>,
+}
+
+/// Whether `opts.interrupt` has been set.
+fn interrupted(stop: Option<&AtomicBool>) -> bool {
+    stop.is_some_and(|s| s.load(Ordering::Relaxed))
 }
 
 /// What a finished (or stopped) run reports.
@@ -66,6 +78,11 @@ pub struct Summary {
     pub div: Option<f64>,
     pub archive_records: usize,
     pub finished: bool,
+    /// Stopped by [`Options::interrupt`].
+    pub interrupted: bool,
+    /// The step (per agent) of the run's last resume point, where `--resume`
+    /// continues; `None` before the first.
+    pub resume_point: Option<u64>,
 }
 
 impl Summary {
@@ -82,6 +99,8 @@ impl Summary {
             div: None,
             archive_records: 0,
             finished: false,
+            interrupted: false,
+            resume_point: None,
         }
     }
 }
@@ -297,14 +316,20 @@ impl<'a> Population<'a> {
             false => 0,
         };
         let n = self.ranks.n() as u64;
+        let stop = opts.interrupt.as_deref();
+        let mut resume_point = (self.state.steps > 0).then_some(self.state.steps);
         while self.state.steps < total {
-            if opts.stop_after.is_some_and(|k| updates >= k) {
+            if opts.stop_after.is_some_and(|k| updates >= k) || interrupted(stop) {
                 break;
             }
             let round = Instant::now();
             let plan = self.plan_round()?;
             last_div = plan.div.or(last_div);
-            let played = self.play_round(&plan)?;
+            let played = self.play_round(&plan, stop)?;
+            if interrupted(stop) {
+                // The round is cut short: dropped, as a kill would.
+                break;
+            }
             let (losses, timing, picked) = self.take_results(played)?;
             self.state.steps += self.per_round;
             self.state.iteration += 1;
@@ -326,6 +351,7 @@ impl<'a> Population<'a> {
             self.write_metrics(&plan, losses.as_deref(), &timing, secs)?;
             if self.state.steps >= self.state.next_archive || self.state.steps >= total {
                 records += self.archive_point()?;
+                resume_point = Some(self.state.steps);
             }
             let rate =
                 (updates * self.per_round * n) as f64 / started.elapsed().as_secs_f64().max(1e-9);
@@ -345,6 +371,8 @@ impl<'a> Population<'a> {
             div: last_div,
             archive_records: records,
             finished: self.state.steps >= total,
+            interrupted: interrupted(stop),
+            resume_point,
         })
     }
 
@@ -411,6 +439,7 @@ impl<'a> Population<'a> {
     fn play_round(
         &mut self,
         plan: &RoundPlan,
+        stop: Option<&AtomicBool>,
     ) -> Result<Vec<Result<Played, ActorError>>, TrainError> {
         let (seed, iter) = (self.cfg.seed, self.state.iteration);
         let layout = &self.setup.layout;
@@ -439,7 +468,8 @@ impl<'a> Population<'a> {
                     let round = Round::new(terms).map_err(ActorError::Env)?;
                     let picks = method.picks(j, n, iter, steps, num_envs);
                     let mut rng = rng_for(seed, &[stream::AGENT_ROUND, j as u64, iter]);
-                    play(agent.as_mut(), envs, layout, &round, &picks, &mut rng)
+                    let how = (&round, &picks[..], stop);
+                    play(agent.as_mut(), envs, layout, how, &mut rng)
                 })
                 .collect()
         }))
@@ -641,15 +671,14 @@ impl<'a> Population<'a> {
 }
 
 /// One agent's round: `round_steps` vector steps, each acted, stepped and
-/// observed. Returns the round's (last) losses, the finished episodes, the
-/// time split and the observations at `picks` (sorted indices
-/// `t · envs + k`; DvD's probes).
+/// observed, until `stop` is set. Returns the round's (last) losses, the
+/// finished episodes, the time split and the observations at `picks` (sorted
+/// indices `t · envs + k`; DvD's probes).
 fn play(
     agent: &mut dyn Backbone,
     envs: &mut Envs,
     layout: &super::rows::RowLayout,
-    round: &Round<'_>,
-    picks: &[usize],
+    (round, picks, stop): (&Round<'_>, &[usize], Option<&AtomicBool>),
     rng: &mut rand::rngs::ChaCha8Rng,
 ) -> Result<Played, ActorError> {
     let mut timing = Timing::default();
@@ -658,6 +687,9 @@ fn play(
     let mut picked = Vec::new();
     let mut next = picks.iter().peekable();
     for t in 0..agent.round_steps() {
+        if interrupted(stop) {
+            break;
+        }
         let width = envs.obs().len() / envs.len().max(1);
         while let Some(&&p) = next.peek() {
             if p / envs.len().max(1) != t {
