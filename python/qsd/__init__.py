@@ -25,7 +25,7 @@ from ._qsd import (
     check,
     score,
 )
-from ._train import train
+from ._train import cross_eval, rollout, train
 
 __all__ = [
     "Encoder",
@@ -39,6 +39,8 @@ __all__ = [
     "TrajError",
     "__version__",
     "check",
+    "cross_eval",
+    "rollout",
     "score",
     "train",
 ]

@@ -118,7 +118,7 @@ def score(
     diversity: Union[str, os.PathLike[str]],
     *,
     intervals: int = 10,
-    rmin: float = 0.0,
+    rmin: Optional[float] = None,
     rmax: Optional[float] = None,
     population: Optional[int] = None,
     samples: int = 100,
@@ -136,3 +136,22 @@ def _train(
     stop_after: Optional[int] = None,
 ) -> Dict[str, Any]:
     """The binding under qsd.train (qsd/_train.py)."""
+def _rollout(
+    checkpoint: str,
+    factory: Optional[Any] = None,
+    episodes: int = 1,
+    seed: int = 0,
+    greedy: bool = False,
+    out: Optional[str] = None,
+) -> Dict[str, Any]:
+    """The binding under qsd.rollout (qsd/_train.py)."""
+def _cross_eval(
+    run: str,
+    spec: str,
+    out: str,
+    factory: Optional[Any] = None,
+    episodes: Optional[int] = None,
+    seed: int = 0,
+    greedy: bool = False,
+) -> str:
+    """The binding under qsd.cross_eval (qsd/_train.py)."""

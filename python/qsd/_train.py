@@ -17,7 +17,7 @@ import numpy as np
 from . import _qsd
 from ._qsd import EnvError
 
-__all__ = ["train"]
+__all__ = ["train", "rollout", "cross_eval"]
 
 MappingSpec = Union[Callable[[Any], Dict[str, Any]], Mapping[str, str], None]
 
@@ -91,12 +91,51 @@ def _space(space: Any, what: str) -> tuple:
     )
 
 
+def _is_vector(env: Any) -> bool:
+    import gymnasium as gym
+
+    return isinstance(env, gym.vector.VectorEnv)
+
+
+def _single_env(env: Any, role: str) -> Any:
+    """``env`` when it is one env; for a vector env, a new env of its first
+    sub-env's kind (its ``env_fns[0]``, else ``gymnasium.make`` of its
+    spec's id), for the probe and the evaluations, which play one env."""
+    if not _is_vector(env):
+        return env
+    import gymnasium as gym
+
+    fns = getattr(env, "env_fns", None)
+    spec_id = getattr(getattr(env, "spec", None), "id", None)
+    env.close()
+    if fns:
+        return fns[0]()
+    if spec_id is not None:  # a vectorized implementation (make_vec's vector_entry_point)
+        return gym.make(spec_id)
+    raise TypeError(
+        f"{role}: env_fn returned a {type(env).__name__} without env_fns or a registered id, so "
+        "qsd.train cannot make the single env its probe and evaluations play; return a "
+        "gymnasium.vector.SyncVectorEnv or AsyncVectorEnv, or one env"
+    )
+
+
+def _make_batch(env_fn, n, role, streams, schema, max_steps, mapping, single):
+    """The envs behind one Rust ``EnvBatch``: ``n`` calls of ``env_fn`` for
+    one env each, or one call returning a Gymnasium vector env of ``n`` envs
+    (an agent's batch; ``single`` roles get one env of its kind)."""
+    first = _Batch.call(role, 0, "env_fn()", env_fn)
+    if _is_vector(first) and not single:
+        return _VectorBatch(first, n, role, streams, schema, max_steps, mapping)
+    first = _single_env(first, role)
+    return _Batch(env_fn, n, role, streams, schema, max_steps, mapping, first)
+
+
 class _Batch:
     """``num_envs`` envs of ``env_fn``, stepped together in one call, with
     the built-in envs' autoreset: an env whose episode ends (terminated or
     truncated) reports its final observation and is reset at once."""
 
-    def __init__(self, env_fn, n, role, streams, schema, max_steps, mapping):
+    def __init__(self, env_fn, n, role, streams, schema, max_steps, mapping, first):
         from .gym import Step
 
         self._Step = Step
@@ -104,15 +143,15 @@ class _Batch:
         self.streams = list(streams)
         self.max_steps = max_steps
         self.mapping = _mapping(mapping, schema, self.streams)
-        self.envs = []
-        for k in range(n):
-            env = self._call(k, "env_fn()", env_fn)
-            if hasattr(env, "num_envs") or not hasattr(env, "step"):
+        self.envs = [first]
+        for k in range(1, n):
+            self.envs.append(self._call(k, "env_fn()", env_fn))
+        for env in self.envs:
+            if _is_vector(env) or not hasattr(env, "step"):
                 raise TypeError(
-                    f"env_fn must return one Gymnasium env (qsd.train makes env.num_envs of them), got {type(env).__name__}"
+                    "env_fn must return one Gymnasium env (qsd.train makes env.num_envs of them) "
+                    f"or a gymnasium.vector.VectorEnv of env.num_envs envs, got {type(env).__name__}"
                 )
-            self.envs.append(env)
-        first = self.envs[0]
         self.observation_space = _space(first.observation_space, "observation")
         self.action_space = _space(first.action_space, "action")
         self.obs_width = len(self.observation_space[1])
@@ -120,14 +159,16 @@ class _Batch:
         self.obs: List[Any] = [None] * n
         self.t = [0] * n
 
-    def _call(self, k: int, what: str, f: Callable[[], Any]) -> Any:
+    @staticmethod
+    def call(role: str, k: int, what: str, f: Callable[[], Any], step: str = "") -> Any:
         try:
             return f()
         except Exception as e:
-            step = f" at step {self.t[k] + 1} of its episode" if what == "env.step" and hasattr(self, "t") else ""
-            raise EnvError(
-                f"{self.role}: env {k} raised {type(e).__name__} in {what}{step}: {e}"
-            ) from e
+            raise EnvError(f"{role}: env {k} raised {type(e).__name__} in {what}{step}: {e}") from e
+
+    def _call(self, k: int, what: str, f: Callable[[], Any]) -> Any:
+        step = f" at step {self.t[k] + 1} of its episode" if what == "env.step" and hasattr(self, "t") else ""
+        return self.call(self.role, k, what, f, step)
 
     def _flat_obs(self, k: int, obs: Any) -> np.ndarray:
         flat = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -176,6 +217,219 @@ class _Batch:
         return next_obs, reward, terminated, truncated, streams, reset_obs
 
 
+def _info_at(infos: Mapping[str, Any], k: int) -> Dict[str, Any]:
+    """Env ``k``'s entries of a vector env's batched ``info`` (a key counts
+    where its ``_key`` mask is set; nested dicts likewise)."""
+    out = {}
+    for key, value in infos.items():
+        if key.startswith("_"):
+            continue
+        mask = infos.get("_" + key)
+        if mask is not None and not mask[k]:
+            continue
+        out[key] = _info_at(value, k) if isinstance(value, Mapping) else value[k]
+    return out
+
+
+class _VectorBatch:
+    """An agent's envs as one Gymnasium vector env (``env_fn`` returned a
+    ``gymnasium.vector.VectorEnv`` of ``env.num_envs`` envs), stepped with
+    one ``step`` call per vector step and given the built-in envs'
+    autoreset whatever the vector env's mode: a sub-env whose episode ends
+    reports its final observation and info, and is reset at once. Under
+    SAME_STEP the vector env has reset it (the final ones are in
+    ``info["final_obs"]`` / ``info["final_info"]``); under NEXT_STEP and
+    DISABLED, and for a truncation at the config's ``max_episode_steps``,
+    the ended sub-envs are reset here by ``reset(options={"reset_mask": …})``,
+    which also clears NEXT_STEP's pending reset (so no step is lost)."""
+
+    def __init__(self, venv, n, role, streams, schema, max_steps, mapping):
+        import gymnasium as gym
+
+        from .gym import Step
+
+        if venv.num_envs != n:
+            raise ValueError(
+                f"{role}: env_fn returned a vector env of {venv.num_envs} envs; the config's "
+                f"env.num_envs is {n} (each agent's batch is one vector env of that many)"
+            )
+        mode = venv.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+        self.same_step = gym.vector.AutoresetMode(mode) == gym.vector.AutoresetMode.SAME_STEP
+        self._Step = Step
+        self.venv, self.n, self.role = venv, n, role
+        self.streams = list(streams)
+        self.max_steps = max_steps
+        self.mapping = _mapping(mapping, schema, self.streams)
+        self.subenvs = getattr(venv, "envs", None)
+        self.observation_space = _space(venv.single_observation_space, "observation")
+        self.action_space = _space(venv.single_action_space, "action")
+        self.obs_width = len(self.observation_space[1])
+        self.discrete = self.action_space[0] == "discrete"
+        self.obs = np.zeros((n, self.obs_width))
+        self.t = np.zeros(n, dtype=np.int64)
+
+    def _call(self, what: str, f: Callable[[], Any]) -> Any:
+        try:
+            return f()
+        except Exception as e:
+            raise EnvError(f"{self.role}: the vector env raised {type(e).__name__} in {what}: {e}") from e
+
+    def _flat(self, obs: Any, what: str) -> np.ndarray:
+        flat = np.asarray(obs, dtype=np.float64).reshape(self.n, -1)
+        if flat.shape[1] != self.obs_width:
+            raise EnvError(
+                f"{self.role}: the vector env's {what} has {flat.shape[1]} values per env, its space has {self.obs_width}"
+            )
+        return flat
+
+    def reset(self, seeds: Sequence[Optional[int]]) -> np.ndarray:
+        seed = [None if s is None else int(s) for s in seeds]
+        obs, _ = self._call("reset", lambda: self.venv.reset(seed=seed))
+        self.obs, self.t[:] = self._flat(obs, "reset observation"), 0
+        return self.obs.copy()
+
+    def step(self, actions: np.ndarray, autoreset: bool):
+        a = actions.astype(np.int64) if self.discrete else actions
+        o, r, te, tr, infos = self._call("step", lambda: self.venv.step(a))
+        o = self._flat(o, "observation")
+        te, tr = np.asarray(te, dtype=bool), np.asarray(tr, dtype=bool)
+        self.t += 1
+        reset_by_venv = (te | tr) & self.same_step
+        if self.max_steps is not None:
+            tr = tr | ((self.t >= self.max_steps) & ~te)
+        ended = te | tr
+        next_obs, columns = o.copy(), [[] for _ in self.streams]
+        for k in range(self.n):
+            info = _info_at(infos, k)
+            if reset_by_venv[k]:
+                final = np.asarray(infos["final_obs"][k], dtype=np.float64).reshape(-1)
+                if final.size != self.obs_width:
+                    raise EnvError(f"{self.role}: env {k}'s final observation has {final.size} values, its space has {self.obs_width}")
+                next_obs[k] = final
+                info = dict(info.get("final_info", {}))
+            env = self.subenvs[k] if self.subenvs is not None else self.venv
+            step = self._Step(self.obs[k], a[k].item() if self.discrete else a[k], float(r[k]), next_obs[k], info, env)
+            values = _Batch.call(self.role, k, "the mapping", lambda: self.mapping(step))
+            for j, name in enumerate(self.streams):
+                if name not in values:
+                    raise EnvError(f"{self.role}: the mapping gave no value for stream `{name}` (env {k})")
+                columns[j].append(values[name])
+        after = o.copy()
+        to_reset = ended & ~reset_by_venv
+        if to_reset.any():
+            mask = to_reset.copy()
+            fresh, _ = self._call("reset", lambda: self.venv.reset(options={"reset_mask": mask}))
+            after[to_reset] = self._flat(fresh, "reset observation")[to_reset]
+        self.t[ended] = 0
+        self.obs = after
+        streams = [np.ascontiguousarray(np.asarray(c, dtype=np.float64).reshape(self.n, -1)) for c in columns]
+        return next_obs, np.asarray(r, dtype=np.float64), te, tr, streams, after.copy()
+
+
+def _factory(env_fn: Optional[Callable[[], Any]], mapping: MappingSpec):
+    """What the Rust side calls to make envs from ``env_fn`` (None: the
+    registry's)."""
+    if env_fn is None:
+        if mapping is not None:
+            raise ValueError("mapping= applies only with env_fn= (the built-in envs report their streams)")
+        return None
+    if not callable(env_fn):
+        raise TypeError(f"env_fn must be a callable returning a Gymnasium env, got {type(env_fn).__name__}")
+
+    def factory(n, role, streams, schema, max_steps, single):
+        return _make_batch(env_fn, n, role, streams, schema, max_steps, mapping, single)
+
+    return factory
+
+
+def _checkpoint(run: Union[str, "os.PathLike[str]"], agent: int, step: Optional[int]) -> str:
+    """The archived checkpoint of ``agent`` at ``step`` (None: its last) in
+    the run directory ``run``'s ``archive.jsonl``."""
+    import json
+
+    path = os.path.join(os.fspath(run), "archive.jsonl")
+    with open(path, encoding="utf-8") as f:
+        lines = [json.loads(line) for line in f if line.strip()]
+    records = [r for r in lines[1:] if r.get("agent") == agent and r.get("checkpoint")]
+    if not records:
+        agents = sorted({r.get("agent") for r in lines[1:]})
+        raise ValueError(f"{path}: no archived checkpoint of agent {agent} (agents: {agents})")
+    if step is None:
+        chosen = records[-1]
+    else:
+        found = [r for r in records if r.get("step") == step]
+        if not found:
+            steps = [r["step"] for r in records]
+            raise ValueError(f"{path}: agent {agent} has no checkpoint at step {step} (its steps: {steps})")
+        chosen = found[-1]
+    return os.path.join(os.fspath(run), chosen["checkpoint"])
+
+
+def rollout(
+    run: Union[str, "os.PathLike[str]"],
+    agent: int,
+    step: Optional[int] = None,
+    env_fn: Optional[Callable[[], Any]] = None,
+    mapping: MappingSpec = None,
+    *,
+    episodes: int = 1,
+    seed: int = 0,
+    greedy: bool = False,
+    out: Union[str, "os.PathLike[str]", None] = None,
+) -> Dict[str, Any]:
+    """Plays an archived policy of the run directory ``run``: agent
+    ``agent``'s checkpoint at ``step`` (None: its last), ``episodes``
+    episodes from ``reset(seed=seed)`` (later episodes continue the env's
+    RNG), sampling its actions (``greedy``: the most likely / mean action).
+
+    ``env_fn`` / ``mapping`` as for :func:`train` (a run of
+    ``qsd.train(env_fn=…)`` needs them); without, the run's registry env,
+    and the episodes are those of ``qsd rollout --policy CKPT --episodes K
+    --seed S``. ``out``: also write the trajectory as NPZ (``qsd eval``'s
+    input).
+
+    Returns ``checkpoint``, ``returns`` and ``episode_lengths`` (per
+    episode), ``steps``, ``bd_names`` and ``bd`` (per episode, the run's
+    spec by the exact evaluator), ``out``.
+    """
+    checkpoint = _checkpoint(run, agent, step)
+    return _qsd._rollout(
+        checkpoint,
+        _factory(env_fn, mapping),
+        episodes,
+        seed,
+        greedy,
+        None if out is None else os.fspath(out),
+    )
+
+
+def cross_eval(
+    run: Union[str, "os.PathLike[str]"],
+    spec: Union[str, "os.PathLike[str]"],
+    out: Union[str, "os.PathLike[str]"],
+    env_fn: Optional[Callable[[], Any]] = None,
+    mapping: MappingSpec = None,
+    *,
+    episodes: Optional[int] = None,
+    seed: int = 0,
+    greedy: bool = False,
+) -> str:
+    """``qsd cross-eval RUN --spec SPEC --out OUT``: every archived
+    checkpoint of ``run`` played again and evaluated under ``spec``, into the
+    new run directory ``out`` (``qsd.score`` reads it). ``env_fn`` /
+    ``mapping`` as for :func:`train`, the mapping giving ``spec``'s streams;
+    without, the run's registry env. Returns the command's summary line."""
+    return _qsd._cross_eval(
+        os.fspath(run),
+        os.fspath(spec),
+        os.fspath(out),
+        _factory(env_fn, mapping),
+        episodes,
+        seed,
+        greedy,
+    )
+
+
 def train(
     config: Union[str, "os.PathLike[str]"],
     env_fn: Optional[Callable[[], Any]] = None,
@@ -205,19 +459,9 @@ def train(
     Returns ``run_dir``, ``method``, ``steps``, ``updates``, ``seconds``,
     ``env_steps_per_s``, ``returns``, ``div``, ``archive_records``, ``finished``.
     """
-    factory = None
-    if env_fn is not None:
-        if not callable(env_fn):
-            raise TypeError(f"env_fn must be a callable returning a Gymnasium env, got {type(env_fn).__name__}")
-
-        def factory(n, role, streams, schema, max_steps):
-            return _Batch(env_fn, n, role, streams, schema, max_steps, mapping)
-
-    elif mapping is not None:
-        raise ValueError("mapping= applies only with env_fn= (the built-in envs report their streams)")
     return _qsd._train(
         os.fspath(config),
-        factory,
+        _factory(env_fn, mapping),
         None if resume is None else os.fspath(resume),
         overwrite,
         progress,

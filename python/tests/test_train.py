@@ -155,8 +155,8 @@ def test_bad_envs_and_mappings_are_clear_errors(tmp_path):
     cfg = config(tmp_path, "bad", ROOT / "bd_specs" / "cartpole.bd")
     with pytest.raises(ValueError, match=r"observation space is Dict.*1-D Box.*FlattenObservation"):
         qsd.train(cfg, env_fn=_dict_obs_env)
-    with pytest.raises(TypeError, match="env_fn must return one Gymnasium env"):
-        qsd.train(cfg, env_fn=lambda: gym.make_vec("CartPole-v1", num_envs=2))
+    with pytest.raises(TypeError, match="env_fn must return one Gymnasium env .*or a gymnasium.vector.VectorEnv"):
+        qsd.train(cfg, env_fn=lambda: object())
     def broken():
         raise KeyError("x")
 

@@ -13,7 +13,7 @@ use crate::compile::{Batch, Evaluator};
 use crate::env::{self, EnvOptions};
 use crate::score::{self, ArchiveWriter, Record, CROSS_EVAL_MARKER};
 use crate::train::nn::rng_for;
-use crate::train::policy::Policy;
+use crate::train::policy::{MakeEnv, Policy};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -38,13 +38,20 @@ pub struct Args {
     /// `qsd rollout --greedy`.
     #[arg(long)]
     pub greedy: bool,
+    /// Envs from this source instead of the registry (`qsd.cross_eval(…,
+    /// env_fn=…)` for a run of `qsd.train(env_fn=…)`), made for the new
+    /// spec's schema.
+    #[arg(skip)]
+    pub envs: Option<env::CustomEnvs>,
 }
 
 pub fn run(args: Args) -> ExitCode {
     super::play::exit(cross_eval(&args))
 }
 
-fn cross_eval(args: &Args) -> Result<String, Fail> {
+/// The command's work: its summary line, or the failure (the Python
+/// binding's `qsd.cross_eval` calls this).
+pub(crate) fn cross_eval(args: &Args) -> Result<String, Fail> {
     let archive =
         score::read(&args.run.join("archive.jsonl")).map_err(|e| (e.exit_code(), e.to_string()))?;
     let config = args.run.join("config.yaml");
@@ -151,10 +158,19 @@ fn evaluate_checkpoint(
     episodes: usize,
     args: &Args,
 ) -> Result<(f64, Vec<f64>), Fail> {
-    let policy = Policy::load(ck).map_err(|m| (2, m))?;
-    let opts = policy.env_options(&EnvOptions::default());
-    let mut e = env::make(policy.env_id(), &opts).map_err(|x| (1, x.to_string()))?;
     let schema = &evaluator.program().schema;
+    let (policy, mut e) = match &args.envs {
+        None => {
+            let policy = Policy::load(ck).map_err(|m| (2, m))?;
+            let opts = policy.env_options(&EnvOptions::default());
+            let e = env::make(policy.env_id(), &opts).map_err(|x| (1, x.to_string()))?;
+            (policy, e)
+        }
+        Some(source) => {
+            let make: MakeEnv = &|_, _| source.0.make(schema).map_err(|x| x.to_string());
+            Policy::load_with(ck, make).map_err(|m| (1, m))?
+        }
+    };
     let env_schema = e.schema();
     if schema.name != env_schema.name && schema.name != "<inline>" {
         return Err((

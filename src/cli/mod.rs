@@ -9,7 +9,7 @@ pub mod eval;
 pub mod explain;
 pub mod fmt;
 pub mod lsp;
-mod play;
+pub(crate) mod play;
 pub mod rollout;
 pub mod score;
 pub mod train;

@@ -9,7 +9,7 @@ use crate::traj::{Column, ColumnData, TrajSet};
 use rand::rngs::ChaCha8Rng;
 
 /// An exit code and a message.
-pub(super) type Fail = (u8, String);
+pub(crate) type Fail = (u8, String);
 
 /// How `qsd rollout` and `qsd cross-eval` end: the summary on stdout and
 /// exit 0, or `error: MESSAGE` on stderr and the failure's exit code.
@@ -27,14 +27,14 @@ pub(super) fn exit(result: Result<String, Fail>) -> std::process::ExitCode {
 }
 
 /// Where the next action comes from.
-pub(super) enum Source {
+pub(crate) enum Source {
     File(Vec<Action>),
     Random(Box<EnvRng>),
     Policy(Box<(Policy, ChaCha8Rng)>),
 }
 
 /// What was played.
-pub(super) struct Played {
+pub(crate) struct Played {
     pub set: TrajSet,
     /// The return of each episode (the last one possibly cut short).
     pub returns: Vec<f64>,
@@ -58,7 +58,7 @@ pub(super) fn step_limit(env: &dyn Env) -> (usize, usize) {
 /// Plays from `reset(Some(seed))` until `max_steps` steps or `max_episodes`
 /// episodes (later episodes continue the env's RNG), or a file runs out.
 /// Reaching [`step_limit`] first is an error.
-pub(super) fn play(
+pub(crate) fn play(
     env: &mut dyn Env,
     source: &mut Source,
     seed: u64,

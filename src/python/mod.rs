@@ -10,6 +10,7 @@ mod arrays;
 mod encoder;
 mod errors;
 mod measure;
+mod play;
 mod spec;
 mod train;
 
@@ -61,6 +62,8 @@ fn _qsd(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(spec::check, m)?)?;
     m.add_function(wrap_pyfunction!(measure::score, m)?)?;
     m.add_function(wrap_pyfunction!(train::_train, m)?)?;
+    m.add_function(wrap_pyfunction!(play::_rollout, m)?)?;
+    m.add_function(wrap_pyfunction!(play::_cross_eval, m)?)?;
     m.add_function(wrap_pyfunction!(_panic_inside_guard, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -10,7 +10,6 @@
 //! [`EnvError`] and ends the run as it does for a failing built-in env).
 
 use super::errors::{EnvError as PyEnvError, TrainError as PyTrainError};
-use super::guarded;
 use crate::env::{
     Action, CustomEnvs, Env, EnvBatch, EnvError, EnvSource, Space, Step, StreamValue, VecStep,
 };
@@ -20,11 +19,16 @@ use numpy::{PyArray1, PyArrayDyn, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// The first Python exception of a run, to re-raise when it stops.
-type Raised = Arc<Mutex<Option<PyErr>>>;
+pub(super) type Raised = Arc<Mutex<Option<PyErr>>>;
+
+/// The first Python exception a run's envs raised, if any.
+pub(super) fn take_raised(raised: &Raised) -> Option<PyErr> {
+    raised.lock().unwrap_or_else(|p| p.into_inner()).take()
+}
 
 /// The streams an env reports besides `action`, `reward` and `obs` (which
 /// the trainer takes from the step itself), with their types.
@@ -39,8 +43,10 @@ fn info_streams(schema: &Schema) -> Vec<(&'static str, StreamType)> {
         .collect()
 }
 
-struct PySource {
-    /// `factory(num_envs, role, stream_names, schema_name, max_episode_steps)`.
+pub(super) struct PySource {
+    /// `factory(num_envs, role, stream_names, schema_name, max_episode_steps,
+    /// single)`; `single` for the probe and evaluation envs (one env, no
+    /// autoreset), else an agent's batch.
     factory: Py<PyAny>,
     max_steps: Option<usize>,
     raised: Raised,
@@ -50,11 +56,29 @@ struct PySource {
 }
 
 impl PySource {
-    fn batch(&self, n: usize, role: String, schema: &Schema) -> Result<PyBatch, EnvError> {
+    /// Envs made by the Python `factory` (see the field), episodes truncated
+    /// at `max_steps`, the first Python exception kept in `raised`.
+    pub(super) fn new(factory: Py<PyAny>, max_steps: Option<usize>, raised: &Raised) -> PySource {
+        PySource {
+            factory,
+            max_steps,
+            raised: raised.clone(),
+            batches: AtomicUsize::new(0),
+            evals: AtomicUsize::new(0),
+        }
+    }
+
+    fn batch(
+        &self,
+        n: usize,
+        role: String,
+        schema: &Schema,
+        single: bool,
+    ) -> Result<PyBatch, EnvError> {
         let streams = info_streams(schema);
         let names: Vec<&str> = streams.iter().map(|(n, _)| *n).collect();
         let made = Python::attach(|py| -> PyResult<_> {
-            let args = (n, &role, names, &schema.name, self.max_steps);
+            let args = (n, &role, names, &schema.name, self.max_steps, single);
             let adapter = self.factory.bind(py).call1(args)?;
             let obs = space(&adapter.getattr("observation_space")?, schema, false)?;
             let act = space(&adapter.getattr("action_space")?, schema, true)?;
@@ -131,7 +155,7 @@ impl EnvSource for PySource {
             0 => "the probe env".to_string(),
             k => format!("evaluation env {}", k - 1),
         };
-        Ok(Box::new(self.batch(1, role, schema)?))
+        Ok(Box::new(self.batch(1, role, schema, true)?))
     }
 
     fn make_batch(&self, n: usize, schema: &Schema) -> Result<Box<dyn EnvBatch>, EnvError> {
@@ -140,6 +164,7 @@ impl EnvSource for PySource {
             n,
             format!("agent {j}'s envs"),
             schema,
+            false,
         )?))
     }
 }
@@ -404,22 +429,13 @@ pub fn _train<'py>(
     stop_after: Option<u64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let loaded = train::load(&config).map_err(|e| PyTrainError::new_err(e.to_string()))?;
-    // The CLI's start-up warnings (`train::budget`), as Python warnings.
-    for w in train::budget::warnings(&loaded.config) {
-        let msg = std::ffi::CString::new(format!("{}: {w}", loaded.file)).unwrap_or_default();
-        let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
-        PyErr::warn(py, category.as_any(), &msg, 1)?;
-    }
+    start_warnings(py, &loaded)?;
     let raised: Raised = Arc::default();
     let envs = factory.map(|factory| {
-        CustomEnvs(Arc::new(PySource {
-            factory,
-            max_steps: loaded.config.env.max_episode_steps.map(|c| c.0),
-            raised: raised.clone(),
-            batches: AtomicUsize::new(0),
-            evals: AtomicUsize::new(0),
-        }))
+        let max_steps = loaded.config.env.max_episode_steps.map(|c| c.0);
+        CustomEnvs(Arc::new(PySource::new(factory, max_steps, &raised)))
     });
+    let stop = Arc::new(AtomicBool::new(false));
     let opts = Options {
         resume,
         overwrite,
@@ -427,12 +443,136 @@ pub fn _train<'py>(
         progress,
         check_only: false,
         envs,
+        interrupt: Some(stop.clone()),
     };
-    let result = guarded(py, || train::train(&loaded, &opts))?;
-    if let Some(e) = raised.lock().unwrap_or_else(|p| p.into_inner()).take() {
+    let (result, signal) = run_watching_signals(py, &stop, || train::train(&loaded, &opts))?;
+    let kept = take_raised(&raised);
+    if let Some(signal) = signal {
+        return Err(interrupted(py, signal, result, &config));
+    }
+    if let Some(e) = kept {
         return Err(e);
     }
     let s = result.map_err(|e| PyTrainError::new_err(e.to_string()))?;
+    let d = summary(py, &s)?;
+    // `steps` beside the budget: rounds are whole, so `steps` may pass it.
+    d.set_item("total_steps", loaded.config.total_steps.0)?;
+    Ok(d)
+}
+
+/// What the run says before it starts, as Python `UserWarning`s at the
+/// caller's line, so they reach `sys.stderr` in order with everything
+/// Python prints (a traceback of the run included): the CLI's budget
+/// warnings (`train::budget`), then the spec's checker warnings rendered as
+/// `qsd check` prints them (an unreadable or failing spec is the run's
+/// error, said by the run).
+fn start_warnings(py: Python<'_>, loaded: &train::Loaded) -> PyResult<()> {
+    let mut said: Vec<String> = train::budget::warnings(&loaded.config)
+        .into_iter()
+        .map(|w| format!("{}: {w}", loaded.file))
+        .collect();
+    let bd = loaded.bd_path();
+    if let Ok(bytes) = crate::lang::read_spec(&bd) {
+        let checked = crate::lang::check_bytes(&bytes);
+        let warnings: Vec<_> = checked
+            .diagnostics
+            .iter()
+            .filter(|d| !d.is_error())
+            .collect();
+        if !checked.has_errors() && !warnings.is_empty() {
+            let file = bd.display().to_string();
+            let style = crate::diag::Style::PLAIN;
+            said.push(crate::diag::render_all(
+                warnings,
+                &file,
+                &checked.source,
+                style,
+            ));
+        }
+    }
+    let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+    for w in said {
+        let msg = std::ffi::CString::new(w.replace('\0', " ")).unwrap_or_default();
+        PyErr::warn(py, category.as_any(), &msg, 2)?;
+    }
+    Ok(())
+}
+
+/// How often the main thread looks for Ctrl-C while a run trains.
+const SIGNAL_POLL: std::time::Duration = std::time::Duration::from_millis(50);
+
+/// Runs `f` (the training) on a thread of its own with the GIL released,
+/// while this, the main thread, runs Python's signal handlers every
+/// [`SIGNAL_POLL`] (`PyErr_CheckSignals`: only the main thread runs them,
+/// and Rust code never would). The first exception a handler raises
+/// (`KeyboardInterrupt` from Ctrl-C) sets `stop` and is returned beside the
+/// run's result; the run stops at each agent's next vector step.
+fn run_watching_signals<T: Send>(
+    py: Python<'_>,
+    stop: &AtomicBool,
+    f: impl FnOnce() -> T + Send,
+) -> PyResult<(T, Option<PyErr>)> {
+    let (out, signal) = py.detach(|| {
+        std::thread::scope(|scope| {
+            let run = scope.spawn(|| super::caught(f));
+            let mut signal = None;
+            while !run.is_finished() {
+                std::thread::sleep(SIGNAL_POLL);
+                if signal.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        stop.store(true, Ordering::Relaxed);
+                        signal = Some(e);
+                    }
+                }
+            }
+            let out = run.join().unwrap_or_else(|_| {
+                Err(super::InternalError::new_err(
+                    "the training thread panicked",
+                ))
+            });
+            (out, signal)
+        })
+    });
+    Ok((out?, signal))
+}
+
+/// The exception `qsd.train` raises when a signal handler raised `signal`
+/// (Ctrl-C: `KeyboardInterrupt`): the same exception, its message saying
+/// where the run stopped and how to resume it, and the run's summary (or
+/// its error) as `summary`.
+fn interrupted(
+    py: Python<'_>,
+    signal: PyErr,
+    result: Result<train::Summary, train::TrainError>,
+    config: &std::path::Path,
+) -> PyErr {
+    let value = signal.value(py);
+    let (text, d) = match &result {
+        Ok(s) => {
+            let resume = match s.resume_point {
+                Some(r) => format!(
+                    "qsd.train({:?}, env_fn=..., resume={:?}) continues it from its resume \
+                     point at step {r}",
+                    config.display().to_string(),
+                    s.run_dir.display().to_string()
+                ),
+                None => "it had no resume point yet, so a new run starts over".into(),
+            };
+            let text = format!(
+                "qsd.train stopped at step {} per agent, the round in progress dropped; {resume}",
+                s.steps
+            );
+            (text, summary(py, s).ok())
+        }
+        Err(e) => (format!("qsd.train stopped: {e}"), None),
+    };
+    let _ = value.setattr("args", (text,));
+    let _ = value.setattr("summary", d);
+    signal
+}
+
+/// The summary dict of a run.
+fn summary<'py>(py: Python<'py>, s: &train::Summary) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     d.set_item("run_dir", s.run_dir.display().to_string())?;
     let method =
@@ -442,9 +582,11 @@ pub fn _train<'py>(
     d.set_item("updates", s.updates)?;
     d.set_item("seconds", s.seconds)?;
     d.set_item("env_steps_per_s", s.env_steps_per_s)?;
-    d.set_item("returns", s.returns)?;
+    d.set_item("returns", &s.returns)?;
     d.set_item("div", s.div)?;
     d.set_item("archive_records", s.archive_records)?;
     d.set_item("finished", s.finished)?;
+    d.set_item("interrupted", s.interrupted)?;
+    d.set_item("resume_point", s.resume_point)?;
     Ok(d)
 }

@@ -6,7 +6,8 @@ use super::backbone::{self, Backbone};
 use super::config::{self, Loaded};
 use super::nn::{load_tensors, rng_for};
 use super::setup::{shapes, Spec};
-use crate::env::{self, Action, EnvOptions};
+use crate::env::{self, Action, Env, EnvOptions};
+use crate::ir::Program;
 use rand::rngs::ChaCha8Rng;
 use std::path::{Path, PathBuf};
 
@@ -16,11 +17,30 @@ pub struct Policy {
     /// The run's config (its `env` says what the policy was trained on).
     pub run: Loaded,
     pub run_dir: PathBuf,
+    /// The run's checked spec.
+    pub program: Program,
 }
+
+/// Makes the env a policy's shapes are read from, given the run's config
+/// and checked spec.
+pub type MakeEnv<'a> = &'a dyn Fn(&Loaded, &Program) -> Result<Box<dyn Env>, String>;
 
 impl Policy {
     /// Loads `checkpoint`; the run directory is the folder above its `ckpt/`.
     pub fn load(checkpoint: &Path) -> Result<Policy, String> {
+        let registry: MakeEnv = &|run, _| {
+            let cfg = &run.config;
+            env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())
+        };
+        Ok(Policy::load_with(checkpoint, registry)?.0)
+    }
+
+    /// [`Policy::load`] on an env `make` gives (a Python env for a run of
+    /// `qsd.train(env_fn=…)`): the policy and that env, to play.
+    pub fn load_with(
+        checkpoint: &Path,
+        make: MakeEnv<'_>,
+    ) -> Result<(Policy, Box<dyn Env>), String> {
         let ck = checkpoint.display();
         let run_dir = checkpoint
             .parent()
@@ -53,7 +73,7 @@ impl Policy {
         )
         .map_err(|_| format!("{}: the run's spec has errors", spec_path.display()))?;
         let cfg = &run.config;
-        let probe = env::make(&cfg.env.id, &cfg.env.options()).map_err(|e| e.to_string())?;
+        let probe = make(&run, &spec.program)?;
         let (_, dims) = shapes(&run, &spec.program, probe.as_ref());
         let mut agent = backbone::build(
             cfg,
@@ -67,11 +87,13 @@ impl Policy {
         agent
             .load(&tensors, None)
             .map_err(|e| format!("{ck}: {e} (a checkpoint of another run?)"))?;
-        Ok(Policy {
+        let policy = Policy {
             agent,
             run,
             run_dir,
-        })
+            program: spec.program,
+        };
+        Ok((policy, probe))
     }
 
     /// The env id the policy was trained on.
