@@ -356,3 +356,64 @@ fn svg_plot_of_two_archives() {
         .collect();
     assert_eq!(names.len(), 2, "{names:?}");
 }
+
+/// A real archive whose returns are all negative (a Pendulum-v1 TD3 run of
+/// `qsd.train(env_fn=…)`, the issue-24 config): by default it is scored over
+/// [lowest, best] quality, every record counts, "above 60 %" is measured from
+/// the lowest, and a range that cannot hold is an error naming the flags.
+#[test]
+fn negative_returns_are_scored_over_lowest_to_best() {
+    let archive = data("pendulum_archive.jsonl");
+    let text = std::fs::read_to_string(&archive).unwrap();
+    let qualities: Vec<f64> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).unwrap()["quality"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    let lowest = qualities.iter().copied().fold(f64::INFINITY, f64::min);
+    let best = qualities.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!(best < 0.0 && lowest < best, "{qualities:?}");
+    let (a, div) = (archive.to_str().unwrap(), data("div_bare.yaml"));
+    let div = div.to_str().unwrap();
+    let v = json_of(&qsd(&[a, "--diversity", div, "--format", "json"]));
+    let intervals = v["intervals"].as_array().unwrap();
+    assert_eq!(intervals.len(), 10);
+    assert_eq!(intervals[0]["lo"].as_f64().unwrap(), lowest);
+    assert_eq!(intervals[9]["hi"].as_f64().unwrap(), best);
+    let n: u64 = intervals.iter().map(|i| i["n"].as_u64().unwrap()).sum();
+    assert_eq!(n as usize, qualities.len(), "every record is in range");
+    let threshold = lowest + 0.6 * (best - lowest) - 1e-9 * (best - lowest);
+    let above: f64 = intervals
+        .iter()
+        .filter(|i| i["lo"].as_f64().unwrap() >= threshold)
+        .map(|i| i["div"].as_f64().unwrap())
+        .sum();
+    assert_eq!(v["qsd_score_above_60"].as_f64().unwrap(), above);
+    // The paper's [0, best] is empty here: said with the flags that set it.
+    let out = qsd(&[a, "--diversity", div, "--rmin", "0"]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!(
+            "need rmin < rmax, got rmin 0 (given) and rmax {best} (the best quality)"
+        )) && err.contains("set the range with --rmin and --rmax (qsd.score: rmin=, rmax=)"),
+        "{err}"
+    );
+    // An explicit range scores as given.
+    let v = json_of(&qsd(&[
+        a,
+        "--diversity",
+        div,
+        "--rmin",
+        "-2000",
+        "--rmax",
+        "0",
+        "--format",
+        "json",
+    ]));
+    assert_eq!(v["intervals"][0]["lo"].as_f64().unwrap(), -2000.0);
+}

@@ -37,6 +37,9 @@ pub struct QualityPoint {
     pub step: u64,
     /// The mean over agents of the monitor's running return.
     pub mean_quality: f64,
+    /// Every agent had finished an episode: no `R` entry is the monitor's
+    /// exact 0 of an agent that has none yet.
+    pub all_played: bool,
 }
 
 /// A run directory that cannot be read.
@@ -134,6 +137,7 @@ pub fn read_quality(path: &Path) -> Result<Vec<QualityPoint>, String> {
         points.push(QualityPoint {
             step,
             mean_quality: r.iter().sum::<f64>() / r.len() as f64,
+            all_played: r.iter().all(|&x| x != 0.0),
         });
     }
     Ok(points)
@@ -141,9 +145,14 @@ pub fn read_quality(path: &Path) -> Result<Vec<QualityPoint>, String> {
 
 /// "#step": the env steps per agent at the first update where the
 /// population's mean quality reaches `threshold`; `None` when it never does.
+/// A threshold ≤ 0 (every return negative) would be "reached" by the
+/// monitor's 0 before any episode ends, so there only lines where every
+/// agent has finished an episode count; above 0 such lines cannot reach it
+/// and every line counts, as before.
 pub fn steps_to_reach(points: &[QualityPoint], threshold: f64) -> Option<u64> {
     points
         .iter()
+        .filter(|p| threshold > 0.0 || p.all_played)
         .find(|p| p.mean_quality >= threshold)
         .map(|p| p.step)
 }
@@ -157,9 +166,28 @@ mod tests {
         let p = |step, q| QualityPoint {
             step,
             mean_quality: q,
+            all_played: true,
         };
         let pts = [p(100, 1.0), p(200, 9.0), p(300, 5.0), p(400, 9.5)];
         assert_eq!(steps_to_reach(&pts, 9.0), Some(200));
         assert_eq!(steps_to_reach(&pts, 9.6), None);
+    }
+
+    #[test]
+    fn a_negative_threshold_is_not_reached_before_every_agent_has_played() {
+        // Pendulum's first line: no episode yet, the monitor's 0 for both.
+        let unplayed = QualityPoint {
+            step: 400,
+            mean_quality: 0.0,
+            all_played: false,
+        };
+        let played = |step, q| QualityPoint {
+            step,
+            mean_quality: q,
+            all_played: true,
+        };
+        let pts = [unplayed, played(800, -1230.0), played(1200, -1200.0)];
+        assert_eq!(steps_to_reach(&pts, -1214.0), Some(1200));
+        assert_eq!(steps_to_reach(&pts, 5.0), None);
     }
 }

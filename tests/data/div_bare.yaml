@@ -1,0 +1,2 @@
+# A bare measure mapping, no weights.
+measure: mean_pairwise
