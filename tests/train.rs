@@ -299,6 +299,7 @@ fn a_custom_env_source_trains_as_the_registry_does() {
 /// Registry envs whose batches set `stop` (the flag Ctrl-C sets in
 /// `qsd.train`) when one of them reaches vector step `at`.
 struct StopAt {
+    envs: Counted,
     at: u64,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
@@ -333,19 +334,19 @@ impl qsd::env::EnvSource for StopAt {
     fn label(&self) -> String {
         "stop-at".into()
     }
-    fn make(&self, _: &qsd::schema::Schema) -> Result<Box<dyn qsd::env::Env>, qsd::env::EnvError> {
-        qsd::env::make("testbed/tunnel", &Default::default())
+    fn make(
+        &self,
+        schema: &qsd::schema::Schema,
+    ) -> Result<Box<dyn qsd::env::Env>, qsd::env::EnvError> {
+        self.envs.make(schema)
     }
     fn make_batch(
         &self,
         n: usize,
         schema: &qsd::schema::Schema,
     ) -> Result<Box<dyn qsd::env::EnvBatch>, qsd::env::EnvError> {
-        let envs = (0..n)
-            .map(|_| self.make(schema))
-            .collect::<Result<_, _>>()?;
         Ok(Box::new(Stopping {
-            inner: Box::new(qsd::env::Each(envs)),
+            inner: self.envs.make_batch(n, schema)?,
             steps: 0,
             at: self.at,
             stop: self.stop.clone(),
@@ -365,6 +366,10 @@ fn an_interrupt_mid_round_stops_at_the_next_vector_step_and_resumes() {
     let stop = Arc::new(AtomicBool::new(false));
     // 64 vector steps per round: step 202 is in the fourth round.
     let source = Arc::new(StopAt {
+        envs: Counted {
+            made: Default::default(),
+            batches: Default::default(),
+        },
         at: 3 * 64 + 10,
         stop: stop.clone(),
     });
