@@ -509,3 +509,95 @@ fn fixtures_and_the_fuzz_corpus_never_crash_the_server() {
     }
     assert_eq!(c.shutdown(), 0);
 }
+
+/// Issue 24's editor sequence: the last line is being typed, and definition,
+/// references, hover, symbols and diagnostics still answer on the rest.
+#[test]
+fn a_statement_being_typed_leaves_the_rest_of_the_document_working() {
+    let typing = "env atari\n\
+                  let lefts = count(action has LEFT)\n\
+                  bd l = lefts / len\n\
+                  bd f = count(action has";
+    let mut c = Client::spawn();
+    c.initialize();
+    let d = c.open(
+        URI,
+        "env atari\nlet lefts = count(action has LEFT)\nbd l = lefts / len\n",
+    );
+    assert_eq!(d["diagnostics"], json!([]));
+    for (version, text) in [
+        (
+            2,
+            "env atari\nlet lefts = count(action has LEFT)\nbd l = lefts / len\nbd f",
+        ),
+        (3, typing),
+    ] {
+        c.notify(
+            "textDocument/didChange",
+            json!({"textDocument": {"uri": URI, "version": version}, "contentChanges": [{"text": text}]}),
+        );
+    }
+    let d = c.diagnostics();
+    let diags = d["diagnostics"].as_array().expect("diagnostics");
+    assert_eq!(diags.len(), 1, "only the statement being typed: {d}");
+    assert_eq!(diags[0]["code"], "bd::syntax");
+    assert_eq!(diags[0]["range"]["start"]["line"], 3, "{d}");
+    // Definition of `lefts` from its use on line 3 (index 2): its `let`.
+    let def = c.at("textDocument/definition", URI, 2, 8);
+    assert_eq!(
+        def["result"]["range"],
+        json!({"start": {"line": 1, "character": 4}, "end": {"line": 1, "character": 9}}),
+        "{def}"
+    );
+    let refs = c.at("textDocument/references", URI, 1, 6)["result"].clone();
+    assert_eq!(refs.as_array().map(Vec::len), Some(2), "{refs}");
+    // Hover on `l`: the BD, its range and dimension.
+    let hover = c.at("textDocument/hover", URI, 2, 3);
+    let text = hover["result"]["contents"]["value"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(
+        text.contains("bd l") && text.contains("BD of dimension 1"),
+        "{hover}"
+    );
+    let symbols = c.request(
+        "textDocument/documentSymbol",
+        json!({"textDocument": {"uri": URI}}),
+    );
+    let names: Vec<&str> = symbols["result"]
+        .as_array()
+        .expect("symbols")
+        .iter()
+        .map(|s| s["name"].as_str().expect("name"))
+        .collect();
+    assert_eq!(names, ["atari", "lefts", "l"]);
+    // A space typed: completion offers the values `has` can test, from this text's schema.
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 4}, "contentChanges": [{"text": format!("{typing} ")}]}),
+    );
+    let items = c.at("textDocument/completion", URI, 3, 24)["result"].clone();
+    assert!(
+        items
+            .as_array()
+            .is_some_and(|i| i.iter().any(|i| i["label"] == "LEFT")),
+        "{items}"
+    );
+    // Formatting refuses the broken file instead of rewriting it.
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": {"uri": URI}, "options": {"tabSize": 4, "insertSpaces": true}}),
+    );
+    assert_eq!(fmt["error"]["code"], -32803, "{fmt}");
+    // The line finished: the same answers, and no diagnostic.
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 5}, "contentChanges": [{"text": format!("{typing} FIRE)\n")}]}),
+    );
+    assert_eq!(c.diagnostics()["diagnostics"], json!([]));
+    assert_eq!(
+        c.at("textDocument/definition", URI, 2, 8)["result"],
+        def["result"]
+    );
+    assert_eq!(c.shutdown(), 0);
+}

@@ -12,9 +12,9 @@ pub struct LspArgs {
 }
 
 pub fn run(_args: LspArgs) -> ExitCode {
-    let stdin = std::io::stdin();
+    let stdin = std::io::BufReader::new(std::io::stdin());
     let stdout = std::io::stdout();
-    match crate::lsp::serve(&mut stdin.lock(), &mut stdout.lock()) {
+    match crate::lsp::serve(stdin, &mut stdout.lock()) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
             eprintln!("qsd lsp: the connection failed: {e}");

@@ -14,6 +14,7 @@ pub mod fmt;
 pub mod functions;
 pub mod limits;
 pub mod parse;
+pub mod recover;
 
 use crate::diag::Diagnostic;
 use crate::ir::Program;
@@ -125,15 +126,7 @@ pub fn check_source(source: &str) -> Checked {
             (program, diagnostics, Some(spec), index)
         }
     };
-    let (program, diagnostics, spec, index) = std::thread::scope(|s| {
-        std::thread::Builder::new()
-            .name("bd-front-end".into())
-            .stack_size(FRONT_END_STACK)
-            .spawn_scoped(s, run)
-            .map(|h| h.join())
-    })
-    .unwrap_or_else(|_| Ok(run()))
-    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    let (program, diagnostics, spec, index) = on_front_end_stack(run);
     Checked {
         source: source.to_string(),
         program,
@@ -141,4 +134,53 @@ pub fn check_source(source: &str) -> Checked {
         spec,
         index,
     }
+}
+
+/// Checks a spec's source text as an editor needs it while it is typed: the
+/// statements that parse are checked ([`recover`]); each broken one adds its
+/// syntax error, and the checker's complaints that only reflect a statement
+/// it could not read (a use of a name it defines) are dropped. There is no
+/// program when any statement is broken.
+pub fn check_recovering(source: &str) -> Checked {
+    if source.len() > limits::MAX_SPEC_BYTES {
+        return check_source(source);
+    }
+    let run = || {
+        let r = recover::parse_recovering(source);
+        let Some(spec) = r.spec else {
+            return (None, r.errors, None, check::Index::default());
+        };
+        let (program, checked, index) = check::check_indexed(&spec);
+        let mut diagnostics = r.errors;
+        let whole = diagnostics.is_empty();
+        diagnostics.extend(
+            checked
+                .into_iter()
+                .filter(|d| !recover::caused_by_broken(d, source, &r.broken)),
+        );
+        diagnostics.sort_by_key(|d| (d.span.start, d.code));
+        (program.filter(|_| whole), diagnostics, Some(spec), index)
+    };
+    let (program, diagnostics, spec, index) = on_front_end_stack(run);
+    Checked {
+        source: source.to_string(),
+        program,
+        diagnostics,
+        spec,
+        index,
+    }
+}
+
+/// Runs `run` on a thread with [`FRONT_END_STACK`] (on this one when no
+/// thread can be started); a panic is passed on.
+fn on_front_end_stack<T: Send>(run: impl FnOnce() -> T + Send + Copy) -> T {
+    std::thread::scope(|s| {
+        std::thread::Builder::new()
+            .name("bd-front-end".into())
+            .stack_size(FRONT_END_STACK)
+            .spawn_scoped(s, run)
+            .map(|h| h.join())
+    })
+    .unwrap_or_else(|_| Ok(run()))
+    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }

@@ -189,7 +189,7 @@ mod tests {
 
     fn labels(text: &str) -> Vec<String> {
         let uri = lsp_types::Url::parse("file:///a.bd").expect("uri");
-        let doc = Document::new(uri, 1, text.to_string(), None);
+        let doc = Document::new(uri, 1, text.to_string());
         complete(&doc, text.len())
             .into_iter()
             .map(|i| i.label)

@@ -13,31 +13,40 @@ use lsp_types::{
 pub struct Document {
     pub uri: Url,
     pub version: i32,
-    /// The whole text (the front end reads at most `lang::limits`' worth).
+    /// The text the front end reads: all of it, or the first
+    /// [`lang::limits::MAX_SPEC_BYTES`] of a larger one (which it refuses),
+    /// so memory is bounded by what is checked.
     text: String,
+    /// Whether `text` is a prefix of what the editor sent.
+    pub truncated: bool,
     pub lines: LineIndex,
-    /// What `qsd check` reports on the text.
+    /// What `qsd check` reports on the text, with the statements that parse
+    /// checked even when others do not ([`lang::check_recovering`]).
     pub checked: Checked,
-    /// The schema of the last version whose `env` / `streams` resolved: while
-    /// a line is being typed the spec does not parse, and completion still
-    /// needs the stream names.
+    /// The schema of this text's `env` / `streams`.
     pub schema: Option<Schema>,
 }
 
 impl Document {
-    pub fn new(uri: Url, version: i32, text: String, previous: Option<Schema>) -> Self {
-        let checked = lang::check_source(&text);
-        let schema = checked
-            .index
-            .schema
-            .clone()
-            .or(previous)
-            .or_else(|| header_schema(&text));
+    pub fn new(uri: Url, version: i32, mut text: String) -> Self {
+        let checked = lang::check_recovering(&text);
+        let schema = checked.index.schema.clone();
+        let total_lines = super::position::line_count(&text);
+        let truncated = text.len() > lang::limits::MAX_SPEC_BYTES;
+        if truncated {
+            let mut end = lang::limits::MAX_SPEC_BYTES;
+            while !text.is_char_boundary(end) {
+                end -= 1;
+            }
+            text.truncate(end);
+            text.shrink_to_fit();
+        }
         Document {
             uri,
             version,
-            lines: LineIndex::new(&text),
+            lines: LineIndex::of_prefix(&text, total_lines),
             text,
+            truncated,
             checked,
             schema,
         }
@@ -103,26 +112,4 @@ pub fn suggestion(d: &Diagnostic) -> Option<String> {
         .find_map(|o| help.find(o).map(|i| i + o.len()))?;
     let end = help[at..].find('`')?;
     Some(help[at..at + end].to_string())
-}
-
-/// The schema of a spec that does not parse, from its header: the lines
-/// before its first `const`, `let` or `bd` (where `env` and `streams` are
-/// written), checked on their own with a placeholder BD.
-fn header_schema(text: &str) -> Option<Schema> {
-    let mut end = 0;
-    for line in text.split_inclusive('\n') {
-        let first = line
-            .trim_start()
-            .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-            .next();
-        if matches!(first, Some("const" | "let" | "bd")) {
-            break;
-        }
-        end += line.len();
-    }
-    if end == 0 || end > crate::lang::limits::MAX_SPEC_BYTES {
-        return None;
-    }
-    let probe = format!("{}\nbd _probe = 0\n", &text[..end]);
-    lang::check_source(&probe).index.schema
 }

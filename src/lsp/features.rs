@@ -280,6 +280,12 @@ fn symbol(
 /// already is). Fails with the parse error's message.
 pub fn formatting(doc: &Document) -> Result<Vec<TextEdit>, String> {
     let text = doc.text();
+    if doc.truncated {
+        return Err(format!(
+            "cannot format: the document is larger than the limit of {} bytes",
+            crate::lang::limits::MAX_SPEC_BYTES
+        ));
+    }
     let formatted = crate::lang::fmt::format(text)
         .map_err(|d| format!("cannot format: {} ({})", d.message, d.code.id()))?;
     if formatted == text {

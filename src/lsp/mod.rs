@@ -25,7 +25,7 @@ use lsp_types::notification::{self as note, Notification as _};
 use lsp_types::request::{self as req, Request as _};
 use lsp_types::*;
 use serde_json::Value;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::io::{self, BufRead, Write};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,34 +41,75 @@ type Failure = (ErrorCode, String);
 pub struct Server {
     state: State,
     docs: HashMap<Url, Document>,
+    /// Texts opened or changed and not checked yet: checked when a request
+    /// needs them or when the messages already received are handled, so a
+    /// burst of keystrokes is checked once.
+    pending: HashMap<Url, (i32, String)>,
+    /// Ids of requests `$/cancelRequest` named before they were answered.
+    cancelled: HashSet<RequestId>,
 }
+
+/// Frames read ahead of the one being handled (bounded: the reader waits).
+const READ_AHEAD: usize = 64;
 
 /// Serves one client until `exit` or the end of the input. Returns the exit
 /// status the protocol asks for: 0 after `shutdown`, 1 otherwise.
-pub fn serve(input: &mut impl BufRead, output: &mut impl Write) -> io::Result<u8> {
+///
+/// A thread reads the frames; this one handles every frame already read
+/// before it checks changed documents, so rapid changes are coalesced and a
+/// `$/cancelRequest` sent behind a request is seen before it is answered.
+pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> io::Result<u8> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(READ_AHEAD);
+    std::thread::Builder::new()
+        .name("lsp-reader".into())
+        .spawn(move || {
+            let mut input = input;
+            loop {
+                let frame = transport::read(&mut input);
+                let end = !matches!(frame, Ok(Some(_)));
+                if tx.send(frame).is_err() || end {
+                    break;
+                }
+            }
+        })?;
     let mut server = Server {
         state: State::Uninitialized,
         docs: HashMap::new(),
+        pending: HashMap::new(),
+        cancelled: HashSet::new(),
     };
-    while let Some(frame) = transport::read(input)? {
-        let message = match frame {
-            transport::Frame::Bad(response) => {
-                transport::write(output, response.into())?;
-                continue;
-            }
-            transport::Frame::Message(m) => m,
-        };
-        if let Message::Notification(n) = &message {
-            if n.method == note::Exit::METHOD {
-                return Ok(if server.state == State::ShutDown {
-                    0
-                } else {
-                    1
-                });
+    while let Ok(first) = rx.recv() {
+        let mut batch = vec![first];
+        batch.extend(std::iter::from_fn(|| rx.try_recv().ok()).take(READ_AHEAD));
+        let mut messages = Vec::new();
+        let mut ended = false;
+        for frame in batch {
+            match frame? {
+                Some(transport::Frame::Bad(response)) => transport::write(output, response.into())?,
+                Some(transport::Frame::Message(m)) => messages.push(m),
+                None => ended = true,
             }
         }
-        for out in server.handle_guarded(message) {
+        server.note_cancellations(&messages);
+        for message in messages {
+            if let Message::Notification(n) = &message {
+                if n.method == note::Exit::METHOD {
+                    return Ok(if server.state == State::ShutDown {
+                        0
+                    } else {
+                        1
+                    });
+                }
+            }
+            for out in server.handle_guarded(message) {
+                transport::write(output, out)?;
+            }
+        }
+        for out in server.check_pending() {
             transport::write(output, out)?;
+        }
+        if ended {
+            break;
         }
     }
     Ok(1)
@@ -96,7 +137,17 @@ impl Server {
 
     fn handle(&mut self, message: Message) -> Vec<Message> {
         match message {
-            Message::Request(r) => vec![self.request(r)],
+            Message::Request(r) if self.cancelled.remove(&r.id) => vec![error(
+                r.id,
+                ErrorCode::RequestCanceled,
+                "cancelled by the client".into(),
+            )],
+            Message::Request(r) => {
+                // Answers reflect every change sent before the request.
+                let mut out = self.check_pending();
+                out.push(self.request(r));
+                out
+            }
             Message::Notification(n) => self.notification(n),
             Message::Response(_) => Vec::new(),
         }
@@ -202,68 +253,121 @@ impl Server {
         Ok((doc, at))
     }
 
+    /// Records the ids of `$/cancelRequest`s among `messages`.
+    fn note_cancellations(&mut self, messages: &[Message]) {
+        for m in messages {
+            let Message::Notification(n) = m else {
+                continue;
+            };
+            if n.method != note::Cancel::METHOD {
+                continue;
+            }
+            let id = n.params.get("id").and_then(transport::id_of);
+            if self.cancelled.len() >= READ_AHEAD * 16 {
+                // Ids of requests answered before their cancellation came.
+                self.cancelled.clear();
+            }
+            self.cancelled.extend(id);
+        }
+    }
+
+    /// Checks the documents changed since the last check; their diagnostics.
+    fn check_pending(&mut self) -> Vec<Message> {
+        let mut out = Vec::new();
+        for (uri, (version, text)) in std::mem::take(&mut self.pending) {
+            let checked = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                Document::new(uri.clone(), version, text)
+            }));
+            match checked {
+                Ok(doc) => {
+                    out.push(publish(uri.clone(), doc.diagnostics(), Some(doc.version)));
+                    self.docs.insert(uri, doc);
+                }
+                Err(_) => {
+                    self.docs.remove(&uri);
+                    out.push(log_error(format!(
+                        "internal error checking `{uri}` (a bug: please report it)"
+                    )));
+                }
+            }
+        }
+        out
+    }
+
     fn notification(&mut self, n: Notification) -> Vec<Message> {
         if self.state != State::Running {
             return Vec::new();
         }
-        let uri = match n.method.as_str() {
+        match n.method.as_str() {
             note::DidOpenTextDocument::METHOD => {
-                let Ok(p) = parse::<DidOpenTextDocumentParams>(n.params) else {
-                    return Vec::new();
-                };
-                let d = p.text_document;
-                let previous = self.docs.remove(&d.uri).and_then(|d| d.schema);
-                self.docs.insert(
-                    d.uri.clone(),
-                    Document::new(d.uri.clone(), d.version, d.text, previous),
-                );
-                d.uri
-            }
-            note::DidChangeTextDocument::METHOD => {
-                let Ok(p) = parse::<DidChangeTextDocumentParams>(n.params) else {
-                    return Vec::new();
-                };
-                let Some(doc) = self.docs.remove(&p.text_document.uri) else {
-                    return Vec::new();
-                };
-                let text = apply_changes(&doc, p.content_changes);
-                let uri = p.text_document.uri;
-                self.docs.insert(
-                    uri.clone(),
-                    Document::new(uri.clone(), p.text_document.version, text, doc.schema),
-                );
-                uri
-            }
-            note::DidCloseTextDocument::METHOD => {
-                if let Ok(p) = parse::<DidCloseTextDocumentParams>(n.params) {
-                    self.docs.remove(&p.text_document.uri);
-                    // Clear what the editor shows for a closed file.
-                    return vec![publish(p.text_document.uri, Vec::new(), None)];
+                match parse::<DidOpenTextDocumentParams>(n.params) {
+                    Ok(p) => {
+                        let d = p.text_document;
+                        self.pending.insert(d.uri, (d.version, d.text));
+                        Vec::new()
+                    }
+                    Err((_, why)) => {
+                        vec![log_error(format!("textDocument/didOpen ignored: {why}"))]
+                    }
                 }
-                return Vec::new();
             }
-            _ => return Vec::new(),
+            note::DidChangeTextDocument::METHOD => self.did_change(n.params),
+            note::DidCloseTextDocument::METHOD => {
+                match parse::<DidCloseTextDocumentParams>(n.params) {
+                    Ok(p) => {
+                        let uri = p.text_document.uri;
+                        self.pending.remove(&uri);
+                        self.docs.remove(&uri);
+                        // Clear what the editor shows for a closed file.
+                        vec![publish(uri, Vec::new(), None)]
+                    }
+                    Err((_, why)) => {
+                        vec![log_error(format!("textDocument/didClose ignored: {why}"))]
+                    }
+                }
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// A `didChange` under full sync (what the server advertises): the last
+    /// change's text replaces the document. A change the server cannot
+    /// apply exactly (a range, a `text` that is no string, a document not
+    /// open) is refused with a logged error, never half applied.
+    fn did_change(&mut self, params: Value) -> Vec<Message> {
+        let refuse = |why: String| {
+            vec![log_error(format!(
+                "textDocument/didChange refused ({why}); the server keeps the previous text: \
+                 send the whole text (the server advertises full sync)"
+            ))]
         };
-        let doc = &self.docs[&uri];
-        vec![publish(uri.clone(), doc.diagnostics(), Some(doc.version))]
+        let p = match parse::<DidChangeTextDocumentParams>(params) {
+            Ok(p) => p,
+            Err((_, why)) => return refuse(why),
+        };
+        let uri = p.text_document.uri;
+        if !self.docs.contains_key(&uri) && !self.pending.contains_key(&uri) {
+            return refuse(format!("`{uri}` is not open"));
+        }
+        if p.content_changes.iter().any(|c| c.range.is_some()) {
+            return refuse("a ranged change".into());
+        }
+        let Some(last) = p.content_changes.into_iter().last() else {
+            return Vec::new();
+        };
+        self.pending
+            .insert(uri, (p.text_document.version, last.text));
+        Vec::new()
     }
 }
 
-/// The text after a `didChange`: whole replacements, or ranged edits applied in order.
-fn apply_changes(doc: &Document, changes: Vec<TextDocumentContentChangeEvent>) -> String {
-    let mut text = doc.text().to_string();
-    for c in changes {
-        match c.range {
-            None => text = c.text,
-            Some(r) => {
-                let lines = position::LineIndex::new(&text);
-                let start = lines.offset(&text, r.start).unwrap_or(text.len());
-                let end = lines.offset(&text, r.end).unwrap_or(text.len()).max(start);
-                text.replace_range(start..end, &c.text);
-            }
-        }
-    }
-    text
+/// A `window/logMessage` error: what the editor's server log shows.
+fn log_error(message: String) -> Message {
+    let params = LogMessageParams {
+        typ: MessageType::ERROR,
+        message,
+    };
+    Notification::new(note::LogMessage::METHOD.into(), params).into()
 }
 
 fn publish(uri: Url, diagnostics: Vec<Diagnostic>, version: Option<i32>) -> Message {
@@ -282,7 +386,7 @@ fn initialize_result() -> InitializeResult {
             text_document_sync: Some(TextDocumentSyncCapability::Kind(TextDocumentSyncKind::FULL)),
             hover_provider: Some(HoverProviderCapability::Simple(true)),
             completion_provider: Some(CompletionOptions {
-                trigger_characters: Some(vec![" ".into(), "{".into(), ",".into()]),
+                trigger_characters: Some(vec!["{".into(), ",".into()]),
                 ..CompletionOptions::default()
             }),
             definition_provider: Some(OneOf::Left(true)),

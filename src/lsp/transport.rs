@@ -64,15 +64,17 @@ fn header(r: &mut impl BufRead) -> io::Result<Option<Result<usize, String>>> {
                 len.unwrap_or_else(|| Err("a header without Content-Length".into())),
             ));
         }
-        if let Some((name, value)) = text.split_once(':') {
-            if name.trim().eq_ignore_ascii_case("content-length") {
-                len = Some(
-                    value
-                        .trim()
-                        .parse()
-                        .map_err(|_| format!("bad Content-Length `{}`", value.trim())),
-                );
-            }
+        // Searched anywhere in the line: after a frame whose length could not
+        // be read (`-5`), its body runs into the next header line, and the
+        // next message is still found.
+        let at = text.to_ascii_lowercase().find("content-length");
+        if let Some((_, value)) = at.and_then(|at| text[at..].split_once(':')) {
+            len = Some(
+                value
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("bad Content-Length `{}`", value.trim())),
+            );
         }
     }
 }
@@ -91,7 +93,18 @@ fn decode(body: &[u8]) -> Frame {
         Ok(v) => v,
         Err(e) => return Frame::Bad(parse_error(format!("the message is not JSON: {e}"))),
     };
-    let id = request_id(&value);
+    let mut value = value;
+    let id = match value.get_mut("id").map(carried_id) {
+        Some(Err(why)) => {
+            return Frame::Bad(Response::new_err(
+                null_id(),
+                ErrorCode::InvalidRequest as i32,
+                why,
+            ))
+        }
+        Some(Ok(id)) => id,
+        None => null_id(),
+    };
     // serde reads a struct from an array too: only an object is a message.
     let message = match value {
         serde_json::Value::Object(_) => serde_json::from_value::<Message>(value),
@@ -107,17 +120,48 @@ fn decode(body: &[u8]) -> Frame {
     }
 }
 
-/// The body's id when it has one a response can carry, else the null id.
-fn request_id(v: &serde_json::Value) -> RequestId {
-    match v.get("id") {
-        Some(serde_json::Value::Number(n))
-            if n.as_i64().is_some_and(|n| i32::try_from(n).is_ok()) =>
-        {
-            RequestId::from(n.as_i64().unwrap_or_default() as i32)
+/// Rewrites a message's id into the form `RequestId` holds (an `i32` or a
+/// string) and returns it: JSON-RPC allows any number, a string or null, and
+/// `lsp_server` reads only `i32`s (a request with id 2^31 would be read as a
+/// notification). Other numbers, null and strings that could be taken for
+/// the marked ones travel as marked strings, written back as they came by
+/// [`write`].
+fn carried_id(id: &mut serde_json::Value) -> Result<RequestId, String> {
+    use serde_json::Value;
+    let carried = match &*id {
+        Value::Number(n) => match n.as_i64().and_then(|n| i32::try_from(n).ok()) {
+            Some(n) => return Ok(RequestId::from(n)),
+            None => format!("{MARK}n{n}"),
+        },
+        Value::String(s) if !s.starts_with(MARK) => return Ok(RequestId::from(s.clone())),
+        Value::String(s) => format!("{MARK}s{s}"),
+        Value::Null => NULL_ID.to_string(),
+        other => {
+            return Err(format!(
+                "the id must be a number, a string or null, not `{other}`"
+            ))
         }
-        Some(serde_json::Value::String(s)) => RequestId::from(s.clone()),
-        _ => null_id(),
-    }
+    };
+    *id = Value::String(carried.clone());
+    Ok(RequestId::from(carried))
+}
+
+/// The id a message's `id` value names, as [`read`] gives it (for
+/// `$/cancelRequest`, whose parameter names a request's id).
+pub fn id_of(id: &serde_json::Value) -> Option<RequestId> {
+    carried_id(&mut id.clone()).ok()
+}
+
+/// The JSON an id carried by [`carried_id`] came as.
+fn original_id(id: &str) -> Option<serde_json::Value> {
+    let rest = id.strip_prefix(MARK)?;
+    Some(if id == NULL_ID {
+        serde_json::Value::Null
+    } else if let Some(n) = rest.strip_prefix('n') {
+        serde_json::from_str(n).ok()?
+    } else {
+        serde_json::Value::String(rest.strip_prefix('s')?.to_string())
+    })
 }
 
 fn parse_error(message: String) -> Response {
@@ -125,27 +169,85 @@ fn parse_error(message: String) -> Response {
 }
 
 /// JSON-RPC answers a message whose id cannot be read with id `null`.
-/// `RequestId` has no null, so the frame is written by [`write_bad`].
 fn null_id() -> RequestId {
     RequestId::from(NULL_ID.to_string())
 }
 
+/// Starts the ids [`carried_id`] marks (no client id starts so: one that
+/// does is marked too).
+const MARK: char = '\u{0}';
 const NULL_ID: &str = "\u{0}null";
 
-/// Writes a message.
+/// Writes a message, a carried id as it came.
 pub fn write(w: &mut impl io::Write, m: Message) -> io::Result<()> {
-    match m {
-        Message::Response(r) if r.id == null_id() => write_null_id(w, &r),
-        m => m.write(w),
-    }
-}
-
-fn write_null_id(w: &mut impl io::Write, r: &Response) -> io::Result<()> {
-    let error = r
-        .error
-        .as_ref()
-        .map(|e| serde_json::json!({"code": e.code, "message": e.message}));
-    let body = serde_json::json!({"jsonrpc": "2.0", "id": null, "error": error}).to_string();
+    let original = match &m {
+        Message::Response(r) => serde_json::to_value(&r.id)
+            .ok()
+            .and_then(|v| v.as_str().and_then(original_id)),
+        _ => None,
+    };
+    let Some(id) = original else {
+        return m.write(w);
+    };
+    let mut body = serde_json::to_value(&m)?;
+    body["id"] = id;
+    body["jsonrpc"] = "2.0".into();
+    let body = body.to_string();
     write!(w, "Content-Length: {}\r\n\r\n{body}", body.len())?;
     w.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frames(input: &[u8]) -> Vec<Frame> {
+        let mut r = input;
+        std::iter::from_fn(|| read(&mut r).expect("reads")).collect()
+    }
+
+    fn framed(body: &str) -> String {
+        format!("Content-Length: {}\r\n\r\n{body}", body.len())
+    }
+
+    #[test]
+    fn ids_of_any_json_rpc_form_are_requests_and_come_back_as_sent() {
+        for id in [
+            "2147483648",
+            "1099511627776",
+            "-3000000000",
+            "1.5",
+            "null",
+            "\"\\u0000x\"",
+        ] {
+            let body = format!(r#"{{"jsonrpc":"2.0","id":{id},"method":"exit"}}"#);
+            let [Frame::Message(Message::Request(r))] = &frames(framed(&body).as_bytes())[..]
+            else {
+                panic!("{body} is a request")
+            };
+            let mut out = Vec::new();
+            write(&mut out, Response::new_ok(r.id.clone(), 1).into()).expect("writes");
+            let out = String::from_utf8(out).expect("UTF-8");
+            let (_, reply) = out.split_once("\r\n\r\n").expect("a frame");
+            let reply: serde_json::Value = serde_json::from_str(reply).expect("JSON");
+            let sent: serde_json::Value = serde_json::from_str(id).expect("JSON");
+            assert_eq!(reply["id"], sent, "{out}");
+        }
+        let bad = framed(r#"{"jsonrpc":"2.0","id":true,"method":"exit"}"#);
+        assert!(matches!(&frames(bad.as_bytes())[..], [Frame::Bad(_)]));
+    }
+
+    #[test]
+    fn a_bad_content_length_loses_no_later_message() {
+        let ok = framed(r#"{"jsonrpc":"2.0","id":7,"method":"x"}"#);
+        for bad in ["-5", "abc", "99999999999999999999999"] {
+            let input = format!("Content-Length: {bad}\r\n\r\n{{\"id\":1}}{ok}");
+            let got = frames(input.as_bytes());
+            assert!(matches!(got[0], Frame::Bad(_)), "{bad}");
+            assert!(
+                matches!(got.last(), Some(Frame::Message(Message::Request(r))) if r.id == 7.into()),
+                "{bad}: {got:?}"
+            );
+        }
+    }
 }
