@@ -601,3 +601,77 @@ fn a_statement_being_typed_leaves_the_rest_of_the_document_working() {
     );
     assert_eq!(c.shutdown(), 0);
 }
+
+/// Issue 24's probe findings on the wire: ids outside i32, a bad
+/// Content-Length, the schema of the current text, CR-only line ends and
+/// UTF-16 columns.
+#[test]
+fn probe_findings_are_answered_on_the_wire() {
+    let mut c = Client::spawn();
+    c.initialize();
+    // Ids outside i32 are requests, answered with the id as sent; an `exit`
+    // with such an id is a request (unknown as one), not the notification.
+    for id in [
+        json!(2_147_483_648u64),
+        json!(1_099_511_627_776u64),
+        json!("x"),
+    ] {
+        let m = json!({"jsonrpc": "2.0", "id": id, "method": "shutdown-not", "params": null});
+        c.send_raw(m.to_string().as_bytes());
+        let r = c.reply_to(id.clone());
+        assert_eq!(r["error"]["code"], -32601, "{r}");
+    }
+    c.send_raw(br#"{"jsonrpc":"2.0","id":4294967296,"method":"exit"}"#);
+    assert_eq!(c.reply_to(json!(4_294_967_296u64))["error"]["code"], -32601);
+    // A negative Content-Length: a parse error, and the next request is answered.
+    c.stdin
+        .write_all(b"Content-Length: -5\r\n\r\n{\"jsonrpc\":\"2.0\",\"id\":77,\"method\":\"x\"}")
+        .expect("write");
+    assert_eq!(c.next()["error"]["code"], -32700);
+    let r = c.request("qsd/still-there", json!({}));
+    assert_eq!(r["error"]["code"], -32601, "{r}");
+    // The schema is the current text's: Hopper's streams are gone after the `env` changes.
+    c.open(URI, &fixture("bd_specs/hopper.bd"));
+    let atari = "env atari\nbd x = count(action has ";
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 2}, "contentChanges": [{"text": atari}]}),
+    );
+    c.diagnostics();
+    let labels = |r: Value| -> Vec<String> {
+        r["result"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .map(|i| i["label"].as_str().expect("label").to_string())
+            .collect()
+    };
+    let has = labels(c.at("textDocument/completion", URI, 1, 24));
+    assert!(has.contains(&"FIRE".to_string()), "{has:?}");
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 3}, "contentChanges": [{"text": "env atari\nbd x = "}]}),
+    );
+    c.diagnostics();
+    let operands = labels(c.at("textDocument/completion", URI, 1, 7));
+    assert!(operands.contains(&"lives".to_string()), "{operands:?}");
+    assert!(
+        !operands.contains(&"x_velocity".to_string()),
+        "{operands:?}"
+    );
+    // CR-only line ends, and a column after a character of two UTF-16 units.
+    let cr = "env atari\r# \u{1f600}\rlet a = count(action has FIRE)\rbd b = a / len # \u{e9}\rbd c = \u{1f600}\r";
+    let d = c.open("file:///cr.bd", cr);
+    assert_eq!(
+        d["diagnostics"][0]["range"]["start"],
+        json!({"line": 4, "character": 7}),
+        "{d}"
+    );
+    let def = c.at("textDocument/definition", "file:///cr.bd", 3, 7);
+    assert_eq!(
+        def["result"]["range"],
+        json!({"start": {"line": 2, "character": 4}, "end": {"line": 2, "character": 5}}),
+        "{def}"
+    );
+    assert_eq!(c.shutdown(), 0);
+}

@@ -57,7 +57,7 @@ fn check_depth(source: &str) -> Result<(), Diagnostic> {
         let b = bytes[i];
         match b {
             b'#' => {
-                while i < bytes.len() && bytes[i] != b'\n' {
+                while i < bytes.len() && bytes[i] != b'\n' && bytes[i] != b'\r' {
                     i += 1;
                 }
                 continue;
@@ -208,7 +208,7 @@ pub fn trim_trivia(source: &str, span: Span) -> Span {
     loop {
         let text = &source[span.start..end];
         let trimmed = text.trim_end();
-        let line_start = trimmed.rfind('\n').map_or(0, |n| n + 1);
+        let line_start = trimmed.rfind(['\n', '\r']).map_or(0, |n| n + 1);
         let cut = match trimmed[line_start..].find('#') {
             Some(hash) => line_start + hash,
             None => trimmed.len(),

@@ -69,7 +69,7 @@ pub fn parse_recovering(source: &str) -> Recovered {
 pub fn statements(source: &str) -> Vec<Span> {
     let mut starts = vec![0];
     let mut at = 0;
-    for line in source.split_inclusive('\n') {
+    for line in source.split_inclusive(['\n', '\r']) {
         let word = line.trim_start();
         let starts_item = ITEM_KEYWORDS.iter().any(|k| {
             word.strip_prefix(k).is_some_and(|rest| {

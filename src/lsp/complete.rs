@@ -10,25 +10,21 @@ use lsp_types::{CompletionItem, CompletionItemKind};
 
 use crate::lang::functions::signature;
 
-const KEYWORDS: &[&str] = &[
-    "env",
-    "streams",
-    "const",
-    "let",
-    "bd",
-    "scale",
-    "normalize",
-    "in",
-    "where",
-    "if",
-    "then",
-    "else",
+/// Keywords that start an item (a statement).
+const ITEM_KEYWORDS: &[&str] = &["env", "streams", "const", "let", "bd"];
+/// Keywords that start an operand.
+const OPERAND_KEYWORDS: &[&str] = &["if", "not", "true", "false"];
+/// Keywords written after a complete operand.
+const INFIX_KEYWORDS: &[&str] = &[
     "and",
     "or",
-    "not",
     "has",
-    "true",
-    "false",
+    "in",
+    "where",
+    "then",
+    "else",
+    "scale",
+    "normalize",
 ];
 
 fn is_ident(b: u8) -> bool {
@@ -65,13 +61,65 @@ pub fn complete(doc: &Document, offset: usize) -> Vec<CompletionItem> {
     if let Some(stream) = inside_set(before) {
         return discrete_names(schema, stream, false);
     }
-    if word_before(before, before.len()).0 == "env" {
+    let (last, _) = word_before(before, before.len());
+    if last == "env" {
         return crate::schema::builtins::builtin_names()
             .into_iter()
             .map(|n| item(n, CompletionItemKind::MODULE, "built-in schema"))
             .collect();
     }
-    general(doc, schema, typed)
+    match context(text, before, typed) {
+        Context::Nothing => Vec::new(),
+        Context::Item => keywords(ITEM_KEYWORDS),
+        Context::AfterOperand => keywords(INFIX_KEYWORDS),
+        Context::Operand => operands(doc, schema, typed),
+    }
+}
+
+/// What may be written at the cursor.
+#[derive(Debug, PartialEq)]
+enum Context {
+    /// Inside a comment, or where a new name is being written (`bd `).
+    Nothing,
+    /// At the start of a statement.
+    Item,
+    /// After a complete operand: an infix keyword.
+    AfterOperand,
+    /// After an operator, `(`, `=` or `,`: a value.
+    Operand,
+}
+
+fn context(text: &str, before: &str, typed: usize) -> Context {
+    let line_start = text[..typed].rfind(['\n', '\r']).map_or(0, |i| i + 1);
+    if text[line_start..typed].contains('#') {
+        return Context::Nothing;
+    }
+    let (last, _) = word_before(before, before.len());
+    let ends_word = !last.is_empty() && before.ends_with(last);
+    if ends_word && ["bd", "let", "const", "streams"].contains(&last) {
+        return Context::Nothing;
+    }
+    let first_on_line = text[line_start..typed].trim().is_empty();
+    let operator_before = before.is_empty()
+        || before.ends_with([
+            '(', '[', '{', ',', '=', '+', '-', '*', '/', '^', '<', '>', '!',
+        ])
+        || (ends_word && (INFIX_KEYWORDS.contains(&last) || OPERAND_KEYWORDS[..2].contains(&last)));
+    if first_on_line && (before.is_empty() || !operator_before) {
+        return Context::Item;
+    }
+    if operator_before {
+        Context::Operand
+    } else {
+        Context::AfterOperand
+    }
+}
+
+fn keywords(words: &[&str]) -> Vec<CompletionItem> {
+    words
+        .iter()
+        .map(|k| item(k, CompletionItemKind::KEYWORD, "keyword"))
+        .collect()
 }
 
 /// In `e in { A, ` : the stream before `in`.
@@ -115,7 +163,9 @@ fn discrete_names(schema: Option<&Schema>, stream: &str, components: bool) -> Ve
         .collect()
 }
 
-fn general(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<CompletionItem> {
+/// What an operand may be: streams, the `let`s and `const`s above (a BD
+/// cannot be used in an expression), functions, `len`, `t`.
+fn operands(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<CompletionItem> {
     let mut out = Vec::new();
     for s in schema.map(|s| s.streams.as_slice()).unwrap_or_default() {
         out.push(item(
@@ -128,7 +178,7 @@ fn general(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<Comple
         let kind = match kw {
             "const" => CompletionItemKind::CONSTANT,
             "let" => CompletionItemKind::VARIABLE,
-            _ => CompletionItemKind::PROPERTY,
+            _ => continue,
         };
         out.push(item(name, kind, kw));
     }
@@ -147,9 +197,7 @@ fn general(doc: &Document, schema: Option<&Schema>, offset: usize) -> Vec<Comple
         CompletionItemKind::VARIABLE,
         "the step index, from 0",
     ));
-    for k in KEYWORDS {
-        out.push(item(k, CompletionItemKind::KEYWORD, "keyword"));
-    }
+    out.extend(keywords(OPERAND_KEYWORDS));
     out
 }
 
@@ -208,9 +256,42 @@ mod tests {
             ["LEFT", "RIGHT"]
         );
         assert!(labels("env ").contains(&"atari".to_string()));
-        let general = labels(&format!("{head}let speed = 1\nbd b = mean(s"));
-        for want in ["a", "x", "speed", "mean", "discounted", "len"] {
+        let general = labels(&format!("{head}let speed = 1\nbd c = 1\nbd b = mean(s"));
+        for want in ["a", "x", "speed", "mean", "discounted", "len", "if"] {
             assert!(general.contains(&want.to_string()), "{want} in {general:?}");
+        }
+        for not in ["c", "bd", "where"] {
+            assert!(
+                !general.contains(&not.to_string()),
+                "no {not} in {general:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn completion_follows_the_context() {
+        let head = "streams { a: discrete { LEFT, RIGHT }  x: number }\nlet k = 1\n";
+        let none: [&str; 0] = [];
+        assert_eq!(labels(&format!("{head}# a comment ")), none);
+        assert_eq!(labels(&format!("{head}bd x = 1 # mean(")), none);
+        assert_eq!(labels(&format!("{head}bd ")), none);
+        assert_eq!(labels(&format!("{head}let ")), none);
+        assert_eq!(labels(&format!("{head}")), ITEM_KEYWORDS);
+        assert_eq!(labels(&format!("{head}bd b = x\n")), ITEM_KEYWORDS);
+        assert_eq!(labels(&format!("{head}bd b = mean(x) ")), INFIX_KEYWORDS);
+        for after in [
+            "bd b = x / ",
+            "bd b = x /",
+            "bd b = ",
+            "bd b = mean(x where ",
+            "bd b = x +\n  ",
+        ] {
+            let got = labels(&format!("{head}{after}"));
+            assert!(
+                got.contains(&"k".to_string()) && got.contains(&"x".to_string()),
+                "{after:?}: {got:?}"
+            );
+            assert!(!got.contains(&"bd".to_string()), "{after:?}: {got:?}");
         }
     }
 

@@ -314,12 +314,13 @@ pub fn code_actions(doc: &Document, range: Range) -> Vec<CodeActionOrCommand> {
             let fix = super::fixes::fix(d, doc.checked.spec.as_ref(), text)?;
             let edit = TextEdit::new(doc.lines.range(text, fix.span), fix.text);
             let changes = HashMap::from([(doc.uri.clone(), vec![edit])]);
+            let preferred = fix.preferred;
             Some(CodeActionOrCommand::CodeAction(CodeAction {
                 title: fix.title,
                 kind: Some(CodeActionKind::QUICKFIX),
                 diagnostics: Some(vec![lsp_d]),
                 edit: Some(WorkspaceEdit::new(changes)),
-                is_preferred: Some(true),
+                is_preferred: Some(preferred),
                 ..CodeAction::default()
             }))
         })

@@ -3,10 +3,14 @@
 //!
 //! - a did-you-mean name, or `action has X` for a bare discrete name:
 //!   replace the diagnostic's span (the help spells the replacement);
-//! - a divisor that may be 0 (`bd::maybe-undefined`): `a / max(b, 1)`;
-//! - `sum(a - mean(a))` / `mean(a - mean(a))` (`bd::nested-aggregate`, not
-//!   streamable): `var(a)`; squared, `sum((a - mean(a)) ^ 2)` is
-//!   `var(a) * len` and `mean((a - mean(a)) ^ 2)` is `var(a)`.
+//! - a divisor that may be 0 (`bd::maybe-undefined`): `a / max(b, 1)`, which
+//!   also changes the result where the divisor is in (0, 1): titled so, and
+//!   not the preferred fix;
+//! - `sum((a - mean(a)) ^ 2)` (`bd::nested-aggregate`, not streamable) is
+//!   `var(a) * len` and `mean((a - mean(a)) ^ 2)` is `var(a)`: the same
+//!   value. Unsquared, `sum(a - mean(a))` and `mean(a - mean(a))` are always
+//!   0 and `var(a)` is only what was probably meant: titled as changing the
+//!   meaning, and not preferred.
 
 use super::document::suggestion;
 use crate::diag::codes::Code;
@@ -19,6 +23,9 @@ pub struct Fix {
     pub title: String,
     pub span: Span,
     pub text: String,
+    /// Whether the edit keeps the spec's meaning where it is defined (an
+    /// editor may apply a preferred fix without showing its title).
+    pub preferred: bool,
 }
 
 pub fn fix(d: &Diagnostic, spec: Option<&Spec>, source: &str) -> Option<Fix> {
@@ -27,6 +34,7 @@ pub fn fix(d: &Diagnostic, spec: Option<&Spec>, source: &str) -> Option<Fix> {
             title: format!("Replace with `{new}`"),
             span: d.span,
             text: new,
+            preferred: true,
         });
     }
     let spec = spec?;
@@ -48,9 +56,12 @@ fn guard_divisor(spec: &Spec, span: Span, source: &str) -> Option<Fix> {
     };
     let text = format!("max({}, 1)", source.get(b.span.start..b.span.end)?);
     Some(Fix {
-        title: format!("Guard the divisor: `{text}`"),
+        title: format!(
+            "Guard the divisor: `{text}` (changes the result where the divisor is between 0 and 1)"
+        ),
         span: b.span,
         text,
+        preferred: false,
     })
 }
 
@@ -89,10 +100,19 @@ fn variance(spec: &Spec, d: &Diagnostic) -> Option<Fix> {
         ("sum" | "mean", _) => var,
         _ => return None,
     };
+    let title = if squared {
+        format!("Use `{text}` (the same value, streamable)")
+    } else {
+        format!(
+            "Use `{text}` (changes the meaning: `{}(a - mean(a))` is always 0)",
+            f.name
+        )
+    };
     Some(Fix {
-        title: format!("Use `{text}` (streamable)"),
+        title,
         span: call.span,
         text,
+        preferred: squared,
     })
 }
 
@@ -137,6 +157,7 @@ mod tests {
             .iter()
             .filter_map(|d| fix(d, c.spec.as_ref(), src))
             .map(|f| {
+                assert_eq!(f.preferred, !f.title.contains("change"), "{}", f.title);
                 let mut out = src.to_string();
                 out.replace_range(f.span.start..f.span.end, &f.text);
                 out
@@ -158,5 +179,30 @@ mod tests {
         assert_eq!(fixes(&src), vec![format!("{env}bd a = var(x) * len\n")]);
         let src = format!("{env}bd a = mean(xx)\n");
         assert_eq!(fixes(&src), vec![format!("{env}bd a = mean(x)\n")]);
+    }
+
+    #[test]
+    fn fixes_that_change_the_meaning_say_so_and_are_not_preferred() {
+        let env = "streams { x: number in [0, 1]  n: number in [0, 3] }\n";
+        let preferred = |body: &str| {
+            let src = format!("{env}{body}");
+            let c = crate::lang::check_source(&src);
+            c.diagnostics
+                .iter()
+                .filter_map(|d| fix(d, c.spec.as_ref(), &src))
+                .map(|f| (f.preferred, f.title.contains("changes")))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(preferred("bd a = sum(x - mean(x))\n"), [(false, true)]);
+        assert_eq!(preferred("bd a = mean(x - mean(x))\n"), [(false, true)]);
+        assert_eq!(
+            preferred("bd a = mean((x - mean(x)) ^ 2)\n"),
+            [(true, false)]
+        );
+        assert_eq!(
+            preferred("bd a = mean(x) / (mean(n) - 1)\n"),
+            [(false, true)]
+        );
+        assert_eq!(preferred("bd a = mean(xx)\n"), [(true, false)]);
     }
 }

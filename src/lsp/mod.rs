@@ -72,12 +72,7 @@ pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> 
                 }
             }
         })?;
-    let mut server = Server {
-        state: State::Uninitialized,
-        docs: HashMap::new(),
-        pending: HashMap::new(),
-        cancelled: HashSet::new(),
-    };
+    let mut server = Server::new();
     while let Ok(first) = rx.recv() {
         let mut batch = vec![first];
         batch.extend(std::iter::from_fn(|| rx.try_recv().ok()).take(READ_AHEAD));
@@ -90,23 +85,12 @@ pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> 
                 None => ended = true,
             }
         }
-        server.note_cancellations(&messages);
-        for message in messages {
-            if let Message::Notification(n) = &message {
-                if n.method == note::Exit::METHOD {
-                    return Ok(if server.state == State::ShutDown {
-                        0
-                    } else {
-                        1
-                    });
-                }
-            }
-            for out in server.handle_guarded(message) {
-                transport::write(output, out)?;
-            }
+        let (out, exit) = server.batch(messages);
+        for m in out {
+            transport::write(output, m)?;
         }
-        for out in server.check_pending() {
-            transport::write(output, out)?;
+        if let Some(status) = exit {
+            return Ok(status);
         }
         if ended {
             break;
@@ -116,6 +100,34 @@ pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> 
 }
 
 impl Server {
+    fn new() -> Self {
+        Server {
+            state: State::Uninitialized,
+            docs: HashMap::new(),
+            pending: HashMap::new(),
+            cancelled: HashSet::new(),
+        }
+    }
+
+    /// Handles the messages received together: what to send back, and the
+    /// exit status when one of them is `exit`. Changed documents are checked
+    /// once, when a request needs them or at the end.
+    fn batch(&mut self, messages: Vec<Message>) -> (Vec<Message>, Option<u8>) {
+        self.note_cancellations(&messages);
+        let mut out = Vec::new();
+        for message in messages {
+            if let Message::Notification(n) = &message {
+                if n.method == note::Exit::METHOD {
+                    let status = if self.state == State::ShutDown { 0 } else { 1 };
+                    return (out, Some(status));
+                }
+            }
+            out.extend(self.handle_guarded(message));
+        }
+        out.extend(self.check_pending());
+        (out, None)
+    }
+
     /// Handles one message; a panic becomes an `InternalError` response.
     fn handle_guarded(&mut self, message: Message) -> Vec<Message> {
         let id = match &message {
@@ -415,3 +427,6 @@ fn json(v: impl serde::Serialize) -> Result<Value, Failure> {
 fn error(id: RequestId, code: ErrorCode, message: String) -> Message {
     Response::new_err(id, code as i32, message).into()
 }
+
+#[cfg(test)]
+mod tests;

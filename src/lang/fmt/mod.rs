@@ -91,7 +91,9 @@ fn comments(source: &str) -> Vec<Span> {
     let mut i = 0;
     while i < bytes.len() {
         if bytes[i] == b'#' {
-            let end = source[i..].find('\n').map_or(source.len(), |n| i + n);
+            let end = source[i..]
+                .find(['\n', '\r'])
+                .map_or(source.len(), |n| i + n);
             out.push(Span::new(i, end));
             i = end;
         } else {
@@ -115,13 +117,18 @@ struct Layout {
     block_start: usize,
 }
 
+/// The line breaks in `s`: `\n`, `\r\n` or a lone `\r`.
+fn line_breaks(s: &str) -> usize {
+    s.matches('\n').count() + s.matches('\r').count() - s.matches("\r\n").count()
+}
+
 impl Layout {
     /// Places the comments of the source between two items (or tokens of a
     /// block) and the blank lines that separate them.
     fn gap(&mut self, src: &str, from: usize, to: usize, comments: &[Span], indent: &str) {
         let mut pos = from;
         for c in inside(comments, from, to) {
-            let newlines = src[pos..c.start].matches('\n').count();
+            let newlines = line_breaks(&src[pos..c.start]);
             let text = src[c.start..c.end].trim_end();
             // On the line of the item (or `{`) before it: a trailing comment.
             if newlines == 0 && !self.lines.is_empty() {
@@ -134,7 +141,7 @@ impl Layout {
             }
             pos = c.end;
         }
-        let newlines = src[pos..to].matches('\n').count();
+        let newlines = line_breaks(&src[pos..to]);
         self.blank_if(newlines >= 2 && to < src.len());
     }
 

@@ -96,3 +96,9 @@ fn a_spec_over_the_size_limit_is_refused() {
     let d = format(&big).unwrap_err();
     assert_eq!(d.code, crate::diag::codes::Code::Limit);
 }
+
+#[test]
+fn cr_only_line_ends_end_comments() {
+    let out = format("env atari\r# c\rbd b = 1 # d\rbd e = 2\r").expect("formats");
+    assert_eq!(out, "env atari\n# c\nbd b = 1 # d\nbd e = 2\n");
+}
