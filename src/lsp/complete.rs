@@ -276,7 +276,7 @@ mod tests {
         assert_eq!(labels(&format!("{head}bd x = 1 # mean(")), none);
         assert_eq!(labels(&format!("{head}bd ")), none);
         assert_eq!(labels(&format!("{head}let ")), none);
-        assert_eq!(labels(&format!("{head}")), ITEM_KEYWORDS);
+        assert_eq!(labels(head), ITEM_KEYWORDS);
         assert_eq!(labels(&format!("{head}bd b = x\n")), ITEM_KEYWORDS);
         assert_eq!(labels(&format!("{head}bd b = mean(x) ")), INFIX_KEYWORDS);
         for after in [
