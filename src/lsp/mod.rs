@@ -27,6 +27,7 @@ use lsp_types::*;
 use serde_json::Value;
 use std::collections::{HashMap, HashSet};
 use std::io::{self, BufRead, Write};
+use std::sync::mpsc::RecvTimeoutError;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum State {
@@ -52,12 +53,18 @@ pub struct Server {
 /// Frames read ahead of the one being handled (bounded: the reader waits).
 const READ_AHEAD: usize = 64;
 
+/// How long changed documents wait for the next change before they are
+/// checked (a request that needs them checks them at once).
+const DEBOUNCE: std::time::Duration = std::time::Duration::from_millis(50);
+
 /// Serves one client until `exit` or the end of the input. Returns the exit
 /// status the protocol asks for: 0 after `shutdown`, 1 otherwise.
 ///
 /// A thread reads the frames; this one handles every frame already read
-/// before it checks changed documents, so rapid changes are coalesced and a
-/// `$/cancelRequest` sent behind a request is seen before it is answered.
+/// before it checks changed documents, and checks them only once changes
+/// pause for [`DEBOUNCE`] or a request needs them: rapid changes are
+/// checked once, and a `$/cancelRequest` sent behind a request is seen
+/// before it is answered.
 pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> io::Result<u8> {
     let (tx, rx) = std::sync::mpsc::sync_channel(READ_AHEAD);
     std::thread::Builder::new()
@@ -73,7 +80,24 @@ pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> 
             }
         })?;
     let mut server = Server::new();
-    while let Ok(first) = rx.recv() {
+    loop {
+        // With changes not checked yet, wait a little for the next keystroke
+        // before checking them.
+        let first = if server.pending.is_empty() {
+            rx.recv().map_err(|_| RecvTimeoutError::Disconnected)
+        } else {
+            rx.recv_timeout(DEBOUNCE)
+        };
+        let first = match first {
+            Ok(frame) => frame,
+            Err(RecvTimeoutError::Timeout) => {
+                for m in server.check_pending() {
+                    transport::write(output, m)?;
+                }
+                continue;
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
         let mut batch = vec![first];
         batch.extend(std::iter::from_fn(|| rx.try_recv().ok()).take(READ_AHEAD));
         let mut messages = Vec::new();
@@ -111,7 +135,7 @@ impl Server {
 
     /// Handles the messages received together: what to send back, and the
     /// exit status when one of them is `exit`. Changed documents are checked
-    /// once, when a request needs them or at the end.
+    /// when a request needs them, or by [`serve`] once changes pause.
     fn batch(&mut self, messages: Vec<Message>) -> (Vec<Message>, Option<u8>) {
         self.note_cancellations(&messages);
         let mut out = Vec::new();
@@ -124,7 +148,6 @@ impl Server {
             }
             out.extend(self.handle_guarded(message));
         }
-        out.extend(self.check_pending());
         (out, None)
     }
 

@@ -39,6 +39,7 @@ fn running(text: &str) -> Server {
         ),
     ]);
     assert_eq!(exit, None);
+    s.check_pending();
     s
 }
 
@@ -132,5 +133,9 @@ fn closing_a_document_frees_it() {
         json!({"textDocument": {"uri": URI}}),
     )]);
     assert_eq!(published(&out), [None]);
+    let (out, _) = s.batch(vec![change(2, "env atari\n")]);
+    assert!(out
+        .iter()
+        .any(|m| matches!(m, Message::Notification(n) if n.method == "window/logMessage")));
     assert!(s.docs.is_empty() && s.pending.is_empty());
 }
