@@ -337,9 +337,10 @@ impl Server {
             note::DidOpenTextDocument::METHOD => {
                 match parse::<DidOpenTextDocumentParams>(n.params) {
                     Ok(p) => {
+                        // Checked at once: an opened file shows its diagnostics now.
                         let d = p.text_document;
                         self.pending.insert(d.uri, (d.version, d.text));
-                        Vec::new()
+                        self.check_pending()
                     }
                     Err((_, why)) => {
                         vec![log_error(format!("textDocument/didOpen ignored: {why}"))]

@@ -39,7 +39,6 @@ fn running(text: &str) -> Server {
         ),
     ]);
     assert_eq!(exit, None);
-    s.check_pending();
     s
 }
 
