@@ -448,7 +448,8 @@ fn fuzzed_documents_never_crash_the_server() {
 }
 
 /// Opens `text` and sends every request at a few positions: none may fail
-/// but formatting an unparseable spec (`RequestFailed`).
+/// but formatting an unparseable spec and a rename that cannot be made
+/// (`RequestFailed`).
 fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) -> usize) {
     c.open(uri, text);
     let lines = text.lines().count().max(1);
@@ -457,6 +458,8 @@ fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) 
         "textDocument/completion",
         "textDocument/definition",
         "textDocument/references",
+        "textDocument/prepareRename",
+        "textDocument/signatureHelp",
     ] {
         let (line, ch) = (next(lines) as u32, next(60) as u32);
         let r = c.at(method, uri, line, ch);
@@ -465,9 +468,17 @@ fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) 
             "{method} at {line}:{ch} of\n{text}\n{r}"
         );
     }
-    for method in ["textDocument/documentSymbol", "textDocument/formatting"] {
-        let params =
-            json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true}});
+    for method in [
+        "textDocument/documentSymbol",
+        "textDocument/formatting",
+        "textDocument/rename",
+        "textDocument/inlayHint",
+        "textDocument/semanticTokens/full",
+    ] {
+        let (line, ch) = (next(lines) as u32, next(60) as u32);
+        let params = json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true},
+            "position": {"line": line, "character": ch}, "newName": "renamed",
+            "range": {"start": {"line": 0, "character": 0}, "end": {"line": line, "character": ch}}});
         let r = c.request(method, params);
         let code = r["error"]["code"].as_i64();
         assert!(
@@ -672,6 +683,66 @@ fn probe_findings_are_answered_on_the_wire() {
         def["result"]["range"],
         json!({"start": {"line": 2, "character": 4}, "end": {"line": 2, "character": 5}}),
         "{def}"
+    );
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Rename, inlay hints, semantic tokens and signature help, as an editor asks for them.
+#[test]
+fn rename_hints_tokens_and_signature_help() {
+    let mut c = Client::spawn();
+    c.initialize();
+    c.open(URI, SPEC);
+    let doc = json!({"uri": URI});
+    let prepare = c.request(
+        "textDocument/prepareRename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}}),
+    );
+    assert_eq!(
+        prepare["result"]["start"],
+        json!({"line": 3, "character": 21}),
+        "{prepare}"
+    );
+    let edit = c.request(
+        "textDocument/rename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}, "newName": "fires"}),
+    );
+    let edits = edit["result"]["changes"][URI].as_array().expect("edits");
+    assert_eq!(edits.len(), 2, "the let and its use: {edit}");
+    assert!(edits.iter().all(|e| e["newText"] == "fires"));
+    let refused = c.request(
+        "textDocument/rename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}, "newName": "fps"}),
+    );
+    assert_eq!(refused["error"]["code"], -32803, "{refused}");
+    let hints = c.request(
+        "textDocument/inlayHint",
+        json!({"textDocument": doc, "range": {"start": {"line": 0, "character": 0}, "end": {"line": 9, "character": 0}}}),
+    );
+    let labels: Vec<&str> = hints["result"]
+        .as_array()
+        .expect("hints")
+        .iter()
+        .map(|h| h["label"].as_str().expect("label"))
+        .collect();
+    assert_eq!(
+        labels,
+        [": dim 1 · [0, 1]", ": dim 1 · [-inf, inf]"],
+        "{hints}"
+    );
+    let tokens = c.request(
+        "textDocument/semanticTokens/full",
+        json!({"textDocument": doc}),
+    );
+    let data = tokens["result"]["data"].as_array().expect("data");
+    assert!(data.len() > 5 * 20 && data.len() % 5 == 0, "{tokens}");
+    let help = c.request(
+        "textDocument/signatureHelp",
+        json!({"textDocument": doc, "position": {"line": 4, "character": 17}}),
+    );
+    assert_eq!(
+        help["result"]["signatures"][0]["label"], "mean(e [where p])",
+        "{help}"
     );
     assert_eq!(c.shutdown(), 0);
 }

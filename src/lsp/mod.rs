@@ -16,7 +16,10 @@ mod complete;
 mod document;
 mod features;
 mod fixes;
+mod hints;
 pub mod position;
+mod rename;
+mod tokens;
 pub mod transport;
 
 use document::Document;
@@ -262,6 +265,33 @@ impl Server {
                 let doc = self.doc(&p.text_document.uri)?;
                 json(features::code_actions(doc, p.range))
             }
+            req::PrepareRenameRequest::METHOD => {
+                let p: TextDocumentPositionParams = parse(params)?;
+                let (doc, at) = self.at(&p)?;
+                json(rename::prepare(doc, at))
+            }
+            req::Rename::METHOD => {
+                let p: RenameParams = parse(params)?;
+                let (doc, at) = self.at(&p.text_document_position)?;
+                let edit = rename::rename(doc, at, &p.new_name)
+                    .map_err(|m| (ErrorCode::RequestFailed, format!("cannot rename: {m}")))?;
+                json(edit)
+            }
+            req::InlayHintRequest::METHOD => {
+                let p: InlayHintParams = parse(params)?;
+                let doc = self.doc(&p.text_document.uri)?;
+                json(hints::inlay_hints(doc, p.range))
+            }
+            req::SignatureHelpRequest::METHOD => {
+                let p: SignatureHelpParams = parse(params)?;
+                let (doc, at) = self.at(&p.text_document_position_params)?;
+                json(hints::signature_help(doc, at))
+            }
+            req::SemanticTokensFullRequest::METHOD => {
+                let p: SemanticTokensParams = parse(params)?;
+                let doc = self.doc(&p.text_document.uri)?;
+                json(SemanticTokensResult::Tokens(tokens::tokens(doc)))
+            }
             _ => Err((
                 ErrorCode::MethodNotFound,
                 format!("unknown method `{method}`"),
@@ -430,6 +460,23 @@ fn initialize_result() -> InitializeResult {
             document_symbol_provider: Some(OneOf::Left(true)),
             document_formatting_provider: Some(OneOf::Left(true)),
             code_action_provider: Some(CodeActionProviderCapability::Simple(true)),
+            rename_provider: Some(OneOf::Right(RenameOptions {
+                prepare_provider: Some(true),
+                work_done_progress_options: WorkDoneProgressOptions::default(),
+            })),
+            inlay_hint_provider: Some(OneOf::Left(true)),
+            signature_help_provider: Some(SignatureHelpOptions {
+                trigger_characters: Some(vec!["(".into(), ",".into()]),
+                ..SignatureHelpOptions::default()
+            }),
+            semantic_tokens_provider: Some(
+                SemanticTokensOptions {
+                    legend: tokens::legend(),
+                    full: Some(SemanticTokensFullOptions::Bool(true)),
+                    ..SemanticTokensOptions::default()
+                }
+                .into(),
+            ),
             ..ServerCapabilities::default()
         },
         server_info: Some(ServerInfo {

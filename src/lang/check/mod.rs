@@ -13,6 +13,7 @@ mod index;
 mod schema;
 
 pub use index::{BdInfo, Def, DefKind, Facts, Index, Ref};
+pub use schema::RESERVED;
 
 use super::ast::{self, Item, Normalization, Span, Spec};
 use super::limits;
