@@ -7,11 +7,15 @@
 //! cargo run --example fuzz_gen -- one KIND WHICH SEED OUT_FILE   # one test case
 //! ```
 //!
-//! KIND is spec, train, diversity, archive, jsonl or npz. Input `i` uses seed
+//! KIND is spec, train, diversity, archive, jsonl, npz or lsp (a session of
+//! framed messages for `qsd lsp`'s stdin, `tests/common/lsp_session.rs`,
+//! built from the spec seeds). Input `i` uses seed
 //! file `i mod n` and RNG seed `FIRST_SEED + i`. The files a kind needs beside
 //! its inputs (the `.bd` specs trajectories and training configs name) are
 //! copied into OUT_DIR.
 
+#[path = "../tests/common/lsp_session.rs"]
+mod lsp_session;
 #[path = "../tests/common/mutate.rs"]
 mod mutate;
 
@@ -37,8 +41,40 @@ fn main() -> ExitCode {
     }
 }
 
-fn kind(name: &str) -> Result<Kind, String> {
-    Kind::from_name(name).ok_or_else(|| format!("unknown kind `{name}`"))
+/// What a kind's inputs are made of: the mutated seeds of a kind, or LSP
+/// sessions built from the spec seeds.
+#[derive(Clone, Copy)]
+struct Gen {
+    kind: Kind,
+    lsp: bool,
+}
+
+impl Gen {
+    fn input(self, seed: &[u8], rng: &mut Rng) -> Vec<u8> {
+        if self.lsp {
+            lsp_session::session(seed, rng)
+        } else {
+            mutate(self.kind, seed, rng)
+        }
+    }
+    fn ext(self) -> &'static str {
+        if self.lsp {
+            "lsp"
+        } else {
+            self.kind.ext()
+        }
+    }
+}
+
+fn kind(name: &str) -> Result<Gen, String> {
+    if name == "lsp" {
+        return Ok(Gen {
+            kind: Kind::Spec,
+            lsp: true,
+        });
+    }
+    let kind = Kind::from_name(name).ok_or_else(|| format!("unknown kind `{name}`"))?;
+    Ok(Gen { kind, lsp: false })
 }
 
 fn number(s: &str) -> Result<u64, String> {
@@ -46,15 +82,16 @@ fn number(s: &str) -> Result<u64, String> {
 }
 
 fn one(k: &str, which: &str, seed: &str, out: &str) -> Result<(), String> {
-    let k = kind(k)?;
-    let seeds = corpus(k);
+    let g = kind(k)?;
+    let seeds = corpus(g.kind);
     let (_, bytes) = &seeds[number(which)? as usize % seeds.len()];
-    let input = mutate(k, bytes, &mut Rng::new(number(seed)?));
+    let input = g.input(bytes, &mut Rng::new(number(seed)?));
     std::fs::write(out, input).map_err(|e| format!("{out}: {e}"))
 }
 
 fn many(k: &str, count: &str, out: &str, first: Option<&String>) -> Result<(), String> {
-    let k = kind(k)?;
+    let g = kind(k)?;
+    let k = g.kind;
     let count = number(count)? as usize;
     let first = first.map(|s| number(s)).transpose()?.unwrap_or(0);
     let out = Path::new(out);
@@ -63,13 +100,13 @@ fn many(k: &str, count: &str, out: &str, first: Option<&String>) -> Result<(), S
     let seeds = corpus(k);
     for i in 0..count {
         let (name, bytes) = &seeds[i % seeds.len()];
-        let input = mutate(k, bytes, &mut Rng::new(first + i as u64));
+        let input = g.input(bytes, &mut Rng::new(first + i as u64));
         // Trajectories keep their `<spec>__` prefix: it names the spec to evaluate with.
         let prefix = match name.split_once("__") {
             Some((spec, _)) => format!("{spec}__"),
             None => String::new(),
         };
-        let path = out.join(format!("{prefix}{i:06}.{}", k.ext()));
+        let path = out.join(format!("{prefix}{i:06}.{}", g.ext()));
         std::fs::write(&path, input).map_err(|e| format!("{}: {e}", path.display()))?;
     }
     Ok(())

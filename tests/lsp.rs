@@ -735,7 +735,10 @@ fn rename_hints_tokens_and_signature_help() {
         json!({"textDocument": doc}),
     );
     let data = tokens["result"]["data"].as_array().expect("data");
-    assert!(data.len() > 5 * 20 && data.len().is_multiple_of(5), "{tokens}");
+    assert!(
+        data.len() > 5 * 20 && data.len().is_multiple_of(5),
+        "{tokens}"
+    );
     let help = c.request(
         "textDocument/signatureHelp",
         json!({"textDocument": doc, "position": {"line": 4, "character": 17}}),
