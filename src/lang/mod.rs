@@ -126,14 +126,7 @@ pub fn check_source(source: &str) -> Checked {
             (program, diagnostics, Some(spec), index)
         }
     };
-    let (program, diagnostics, spec, index) = on_front_end_stack(run);
-    Checked {
-        source: source.to_string(),
-        program,
-        diagnostics,
-        spec,
-        index,
-    }
+    on_front_end_stack(source, run)
 }
 
 /// Checks a spec's source text as an editor needs it while it is typed: the
@@ -161,20 +154,21 @@ pub fn check_recovering(source: &str) -> Checked {
         diagnostics.sort_by_key(|d| (d.span.start, d.code));
         (program.filter(|_| whole), diagnostics, Some(spec), index)
     };
-    let (program, diagnostics, spec, index) = on_front_end_stack(run);
-    Checked {
-        source: source.to_string(),
-        program,
-        diagnostics,
-        spec,
-        index,
-    }
+    on_front_end_stack(source, run)
 }
+
+/// What a front end run gives: the program, the diagnostics, the tree, the side table.
+type Run = (
+    Option<Program>,
+    Vec<Diagnostic>,
+    Option<ast::Spec>,
+    check::Index,
+);
 
 /// Runs `run` on a thread with [`FRONT_END_STACK`] (on this one when no
 /// thread can be started); a panic is passed on.
-fn on_front_end_stack<T: Send>(run: impl FnOnce() -> T + Send + Copy) -> T {
-    std::thread::scope(|s| {
+fn on_front_end_stack(source: &str, run: impl FnOnce() -> Run + Send + Copy) -> Checked {
+    let (program, diagnostics, spec, index) = std::thread::scope(|s| {
         std::thread::Builder::new()
             .name("bd-front-end".into())
             .stack_size(FRONT_END_STACK)
@@ -182,5 +176,12 @@ fn on_front_end_stack<T: Send>(run: impl FnOnce() -> T + Send + Copy) -> T {
             .map(|h| h.join())
     })
     .unwrap_or_else(|_| Ok(run()))
-    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+    Checked {
+        source: source.to_string(),
+        program,
+        diagnostics,
+        spec,
+        index,
+    }
 }

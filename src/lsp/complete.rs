@@ -236,8 +236,7 @@ mod tests {
     use super::*;
 
     fn labels(text: &str) -> Vec<String> {
-        let uri = lsp_types::Url::parse("file:///a.bd").expect("uri");
-        let doc = Document::new(uri, 1, text.to_string());
+        let doc = crate::lsp::document::test_doc(text);
         complete(&doc, text.len())
             .into_iter()
             .map(|i| i.label)

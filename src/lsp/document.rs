@@ -113,3 +113,9 @@ pub fn suggestion(d: &Diagnostic) -> Option<String> {
     let end = help[at..].find('`')?;
     Some(help[at..at + end].to_string())
 }
+
+/// A document of `text` at `file:///a.bd`, for tests.
+#[cfg(test)]
+pub fn test_doc(text: &str) -> Document {
+    Document::new(Url::parse("file:///a.bd").expect("a URI"), 1, text.into())
+}

@@ -126,13 +126,7 @@ pub fn signature_help(doc: &Document, offset: usize) -> Option<SignatureHelp> {
 mod tests {
     use super::*;
 
-    fn doc(text: &str) -> Document {
-        Document::new(
-            lsp_types::Url::parse("file:///a.bd").expect("uri"),
-            1,
-            text.into(),
-        )
-    }
+    use crate::lsp::document::test_doc as doc;
 
     #[test]
     fn each_bd_gets_its_dimension_and_range() {

@@ -117,13 +117,7 @@ fn broken_use(doc: &Document, name: &str) -> Option<usize> {
 mod tests {
     use super::*;
 
-    fn doc(text: &str) -> Document {
-        Document::new(
-            lsp_types::Url::parse("file:///a.bd").expect("uri"),
-            1,
-            text.into(),
-        )
-    }
+    use crate::lsp::document::test_doc as doc;
 
     fn renamed(text: &str, at: &str, new: &str) -> Result<String, String> {
         let d = doc(text);

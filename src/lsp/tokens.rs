@@ -175,11 +175,7 @@ mod tests {
     #[test]
     fn tokens_are_classified_and_encoded_relative() {
         let text = "env atari # \u{1f600}\nconst k = 2\nlet f = count(action has FIRE)\nbd a = k * f / len\nbd b = count(action in { UP, DOWN }) / len\n";
-        let doc = Document::new(
-            lsp_types::Url::parse("file:///a.bd").expect("uri"),
-            1,
-            text.into(),
-        );
+        let doc = crate::lsp::document::test_doc(text);
         let t = tokens(&doc);
         let mut line = 0;
         let mut col = 0;
