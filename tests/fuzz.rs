@@ -2,7 +2,8 @@
 //! end, the training YAML, the diversity YAML, archives, JSONL and NPZ
 //! trajectories), each mutating the seed corpus in `tests/fuzz_corpus/<kind>/`
 //! (the repository's fixtures and issue 10's reproducers; see
-//! `tests/common/mutate.rs`).
+//! `tests/common/mutate.rs`), and the language server, fed generated editor
+//! sessions (`tests/common/lsp_session.rs`).
 //!
 //! Each target asserts what the README promises for any input: no panic,
 //! an answer within a bound, and an error that says where (a line, an
@@ -19,6 +20,8 @@
 //! in `tests/fuzz.proptest-regressions` so the next run replays it first.
 //! `scripts/fuzz-campaign` runs the same generator against the `qsd` binary.
 
+#[path = "common/lsp_session.rs"]
+mod lsp_session;
 #[path = "common/mutate.rs"]
 mod mutate;
 
@@ -192,6 +195,26 @@ proptest! {
         if let Err(m) = timed(&name, || evaluate(program, &path)) {
             prop_assert!(!m.is_empty(), "{name}");
         }
+    }
+}
+
+proptest! {
+    // A session checks a document many times: fewer cases than the others.
+    #![proptest_config(ProptestConfig { cases: (cases() / 4).max(4), ..config() })]
+
+    /// A generated editor session, served in-process: the server ends with
+    /// the status `exit` asks for (or 1 when garbage ate the end of the
+    /// input), and no handler panicked (a caught panic answers `InternalError`).
+    #[test]
+    fn language_server_sessions(which in 0usize..1000, seed in any::<u64>()) {
+        let seeds = corpus(Kind::Spec);
+        let (name, spec) = &seeds[which % seeds.len()];
+        let session = lsp_session::session(spec, &mut Rng::new(seed));
+        let mut out = Vec::new();
+        let status = timed(name, || qsd::lsp::serve(std::io::Cursor::new(session), &mut out));
+        prop_assert!(matches!(status, Ok(0 | 1)), "{name} {seed}: {status:?}");
+        let internal = out.windows(15).any(|w| w == b"\"code\":-32603");
+        prop_assert!(!internal, "{name} {seed}: an InternalError");
     }
 }
 
