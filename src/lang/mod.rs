@@ -146,11 +146,8 @@ pub fn check_recovering(source: &str) -> Checked {
         let (program, checked, index) = check::check_indexed(&spec);
         let mut diagnostics = r.errors;
         let whole = diagnostics.is_empty();
-        diagnostics.extend(
-            checked
-                .into_iter()
-                .filter(|d| !recover::caused_by_broken(d, source, &r.broken)),
-        );
+        let broken = recover::BrokenNames::new(source, &r.broken);
+        diagnostics.extend(checked.into_iter().filter(|d| !broken.explain(d, source)));
         diagnostics.sort_by_key(|d| (d.span.start, d.code));
         (program.filter(|_| whole), diagnostics, Some(spec), index)
     };

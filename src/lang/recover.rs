@@ -13,6 +13,7 @@ use super::ast::{Span, Spec};
 use super::parse::parse;
 use crate::diag::codes::Code;
 use crate::diag::Diagnostic;
+use std::collections::HashSet;
 
 const ITEM_KEYWORDS: [&str; 5] = ["env", "streams", "const", "let", "bd"];
 
@@ -112,28 +113,48 @@ fn shifted(mut d: Diagnostic, by: usize) -> Diagnostic {
     d
 }
 
-/// Whether a checker diagnostic on the recovered spec only reflects a
-/// statement it could not see: a use of a name that a broken statement
-/// defines, a `let` used only there, "no BD" while a BD is being written.
-pub fn caused_by_broken(d: &Diagnostic, source: &str, broken: &[Span]) -> bool {
-    let text = |s: Span| source.get(s.start..s.end).unwrap_or("");
-    let name = text(d.span);
-    let words = |s: Span| {
-        text(s)
-            .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
-            .filter(|w| !w.is_empty())
-            .collect::<Vec<_>>()
-    };
-    match d.code {
-        Code::UnknownName => broken.iter().any(|&s| {
-            let w = words(s);
-            w.len() >= 2 && ["const", "let", "bd"].contains(&w[0]) && w[1] == name
-        }),
-        Code::Unused => broken.iter().any(|&s| words(s).contains(&name)),
-        Code::NoBd => broken
-            .iter()
-            .any(|&s| text(s).trim_start().starts_with("bd")),
-        _ => false,
+/// What the broken statements would have defined and used, for telling
+/// which checker diagnostics on the recovered spec only reflect them.
+#[derive(Debug, Default)]
+pub struct BrokenNames<'a> {
+    /// The names broken `const`, `let` and `bd` statements define.
+    defined: HashSet<&'a str>,
+    /// Every word written in a broken statement.
+    written: HashSet<&'a str>,
+    /// Whether a broken statement is a BD.
+    bd: bool,
+}
+
+impl<'a> BrokenNames<'a> {
+    pub fn new(source: &'a str, broken: &[Span]) -> Self {
+        let mut names = BrokenNames::default();
+        for s in broken {
+            let text = source.get(s.start..s.end).unwrap_or("");
+            let words: Vec<&str> = text
+                .split(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+                .filter(|w| !w.is_empty())
+                .collect();
+            if let [kw @ ("const" | "let" | "bd"), name, ..] = words[..] {
+                names.defined.insert(name);
+                names.bd |= kw == "bd";
+            }
+            names.bd |= words.first() == Some(&"bd");
+            names.written.extend(words);
+        }
+        names
+    }
+
+    /// Whether a checker diagnostic only reflects a statement it could not
+    /// see: a use of a name that a broken statement defines, a `let` used
+    /// only there, "no BD" while a BD is being written.
+    pub fn explain(&self, d: &Diagnostic, source: &str) -> bool {
+        let name = source.get(d.span.start..d.span.end).unwrap_or("");
+        match d.code {
+            Code::UnknownName => self.defined.contains(name),
+            Code::Unused => self.written.contains(name),
+            Code::NoBd => self.bd,
+            _ => false,
+        }
     }
 }
 
@@ -220,6 +241,6 @@ mod tests {
             .iter()
             .find(|d| d.code == Code::UnknownName)
             .expect("`a` is unknown to the checker");
-        assert!(caused_by_broken(unknown, src, &r.broken));
+        assert!(BrokenNames::new(src, &r.broken).explain(unknown, src));
     }
 }

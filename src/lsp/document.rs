@@ -10,6 +10,11 @@ use lsp_types::{
     self as lsp, DiagnosticRelatedInformation, DiagnosticSeverity, Location, NumberOrString, Url,
 };
 
+/// The most diagnostics sent for one document: a machine-written spec can
+/// have one per line, and tens of thousands help nobody while they cost the
+/// editor (and the server) seconds and hundreds of MB of JSON.
+pub const MAX_PUBLISHED: usize = 1000;
+
 pub struct Document {
     pub uri: Url,
     pub version: i32,
@@ -57,12 +62,33 @@ impl Document {
     }
 
     /// The front end's diagnostics, as `qsd check` reports them.
+    /// The first [`MAX_PUBLISHED`] of them.
     pub fn diagnostics(&self) -> Vec<lsp::Diagnostic> {
         self.checked
             .diagnostics
             .iter()
+            .take(MAX_PUBLISHED)
             .map(|d| self.diagnostic(d))
             .collect()
+    }
+
+    /// What the editor is sent: [`Self::diagnostics`], and a note after the
+    /// last one when there were more.
+    pub fn published(&self) -> Vec<lsp::Diagnostic> {
+        let mut out = self.diagnostics();
+        let more = self.checked.diagnostics.len().saturating_sub(MAX_PUBLISHED);
+        if let Some(last) = out.last().filter(|_| more > 0) {
+            out.push(lsp::Diagnostic {
+                range: last.range,
+                severity: Some(DiagnosticSeverity::INFORMATION),
+                source: Some("qsd".into()),
+                message: format!(
+                    "{more} more diagnostics after this one are not shown (`qsd check` lists them all)"
+                ),
+                ..lsp::Diagnostic::default()
+            });
+        }
+        out
     }
 
     fn diagnostic(&self, d: &Diagnostic) -> lsp::Diagnostic {

@@ -345,7 +345,7 @@ impl Server {
             }));
             match checked {
                 Ok(doc) => {
-                    out.push(publish(uri.clone(), doc.diagnostics(), Some(doc.version)));
+                    out.push(publish(uri.clone(), doc.published(), Some(doc.version)));
                     self.docs.insert(uri, doc);
                 }
                 Err(_) => {

@@ -138,3 +138,17 @@ fn closing_a_document_frees_it() {
         .any(|m| matches!(m, Message::Notification(n) if n.method == "window/logMessage")));
     assert!(s.docs.is_empty() && s.pending.is_empty());
 }
+
+#[test]
+fn at_most_max_published_diagnostics_are_sent_and_a_note_says_how_many_more() {
+    let text: String = std::iter::once("env cartpole\n".to_string())
+        .chain((0..1500).map(|i| format!("bd b{i} = nope{i}\n")))
+        .collect();
+    let doc = Document::new(Url::parse(URI).expect("uri"), 1, text);
+    assert_eq!(doc.checked.diagnostics.len(), 1500);
+    let sent = doc.published();
+    assert_eq!(sent.len(), document::MAX_PUBLISHED + 1);
+    let note = sent.last().expect("a note");
+    assert_eq!(note.severity, Some(DiagnosticSeverity::INFORMATION));
+    assert!(note.message.starts_with("500 more"), "{}", note.message);
+}
