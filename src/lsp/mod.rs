@@ -175,11 +175,18 @@ impl Server {
 
     fn handle(&mut self, message: Message) -> Vec<Message> {
         match message {
-            Message::Request(r) if self.cancelled.remove(&r.id) => vec![error(
-                r.id,
-                ErrorCode::RequestCanceled,
-                "cancelled by the client".into(),
-            )],
+            // `initialize` and `shutdown` change the server's state: always done.
+            Message::Request(r)
+                if ![req::Initialize::METHOD, req::Shutdown::METHOD]
+                    .contains(&r.method.as_str())
+                    && self.cancelled.remove(&r.id) =>
+            {
+                vec![error(
+                    r.id,
+                    ErrorCode::RequestCanceled,
+                    "cancelled by the client".into(),
+                )]
+            }
             Message::Request(r) => {
                 // Answers reflect every change sent before the request.
                 let mut out = self.check_pending();

@@ -152,3 +152,23 @@ fn at_most_max_published_diagnostics_are_sent_and_a_note_says_how_many_more() {
     assert_eq!(note.severity, Some(DiagnosticSeverity::INFORMATION));
     assert!(note.message.starts_with("500 more"), "{}", note.message);
 }
+
+#[test]
+fn initialize_and_shutdown_are_not_cancelled() {
+    let mut s = Server::new();
+    let (out, _) = s.batch(vec![
+        request(0, "initialize", json!({"capabilities": {}})),
+        note("$/cancelRequest", json!({"id": 0})),
+        request(1, "shutdown", Value::Null),
+        note("$/cancelRequest", json!({"id": 1})),
+    ]);
+    let errors: Vec<_> = out
+        .iter()
+        .filter_map(|m| match m {
+            Message::Response(r) => Some(r.error.is_some()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(errors, [false, false]);
+    assert_eq!(s.state, State::ShutDown);
+}
