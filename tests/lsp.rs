@@ -448,7 +448,8 @@ fn fuzzed_documents_never_crash_the_server() {
 }
 
 /// Opens `text` and sends every request at a few positions: none may fail
-/// but formatting an unparseable spec (`RequestFailed`).
+/// but formatting an unparseable spec and a rename that cannot be made
+/// (`RequestFailed`).
 fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) -> usize) {
     c.open(uri, text);
     let lines = text.lines().count().max(1);
@@ -457,6 +458,8 @@ fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) 
         "textDocument/completion",
         "textDocument/definition",
         "textDocument/references",
+        "textDocument/prepareRename",
+        "textDocument/signatureHelp",
     ] {
         let (line, ch) = (next(lines) as u32, next(60) as u32);
         let r = c.at(method, uri, line, ch);
@@ -465,9 +468,17 @@ fn exercise(c: &mut Client, uri: &str, text: &str, next: &mut impl FnMut(usize) 
             "{method} at {line}:{ch} of\n{text}\n{r}"
         );
     }
-    for method in ["textDocument/documentSymbol", "textDocument/formatting"] {
-        let params =
-            json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true}});
+    for method in [
+        "textDocument/documentSymbol",
+        "textDocument/formatting",
+        "textDocument/rename",
+        "textDocument/inlayHint",
+        "textDocument/semanticTokens/full",
+    ] {
+        let (line, ch) = (next(lines) as u32, next(60) as u32);
+        let params = json!({"textDocument": {"uri": uri}, "options": {"tabSize": 4, "insertSpaces": true},
+            "position": {"line": line, "character": ch}, "newName": "renamed",
+            "range": {"start": {"line": 0, "character": 0}, "end": {"line": line, "character": ch}}});
         let r = c.request(method, params);
         let code = r["error"]["code"].as_i64();
         assert!(
@@ -507,5 +518,234 @@ fn fixtures_and_the_fuzz_corpus_never_crash_the_server() {
             exercise(&mut c, &format!("file:///corpus{i}.bd"), &text, &mut next);
         }
     }
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Issue 24's editor sequence: the last line is being typed, and definition,
+/// references, hover, symbols and diagnostics still answer on the rest.
+#[test]
+fn a_statement_being_typed_leaves_the_rest_of_the_document_working() {
+    let typing = "env atari\n\
+                  let lefts = count(action has LEFT)\n\
+                  bd l = lefts / len\n\
+                  bd f = count(action has";
+    let mut c = Client::spawn();
+    c.initialize();
+    let d = c.open(
+        URI,
+        "env atari\nlet lefts = count(action has LEFT)\nbd l = lefts / len\n",
+    );
+    assert_eq!(d["diagnostics"], json!([]));
+    for (version, text) in [
+        (
+            2,
+            "env atari\nlet lefts = count(action has LEFT)\nbd l = lefts / len\nbd f",
+        ),
+        (3, typing),
+    ] {
+        c.notify(
+            "textDocument/didChange",
+            json!({"textDocument": {"uri": URI, "version": version}, "contentChanges": [{"text": text}]}),
+        );
+    }
+    let d = c.diagnostics();
+    let diags = d["diagnostics"].as_array().expect("diagnostics");
+    assert_eq!(diags.len(), 1, "only the statement being typed: {d}");
+    assert_eq!(diags[0]["code"], "bd::syntax");
+    assert_eq!(diags[0]["range"]["start"]["line"], 3, "{d}");
+    // Definition of `lefts` from its use on line 3 (index 2): its `let`.
+    let def = c.at("textDocument/definition", URI, 2, 8);
+    assert_eq!(
+        def["result"]["range"],
+        json!({"start": {"line": 1, "character": 4}, "end": {"line": 1, "character": 9}}),
+        "{def}"
+    );
+    let refs = c.at("textDocument/references", URI, 1, 6)["result"].clone();
+    assert_eq!(refs.as_array().map(Vec::len), Some(2), "{refs}");
+    // Hover on `l`: the BD, its range and dimension.
+    let hover = c.at("textDocument/hover", URI, 2, 3);
+    let text = hover["result"]["contents"]["value"]
+        .as_str()
+        .unwrap_or_default();
+    assert!(
+        text.contains("bd l") && text.contains("BD of dimension 1"),
+        "{hover}"
+    );
+    let symbols = c.request(
+        "textDocument/documentSymbol",
+        json!({"textDocument": {"uri": URI}}),
+    );
+    let names: Vec<&str> = symbols["result"]
+        .as_array()
+        .expect("symbols")
+        .iter()
+        .map(|s| s["name"].as_str().expect("name"))
+        .collect();
+    assert_eq!(names, ["atari", "lefts", "l"]);
+    // A space typed: completion offers the values `has` can test, from this text's schema.
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 4}, "contentChanges": [{"text": format!("{typing} ")}]}),
+    );
+    let items = c.at("textDocument/completion", URI, 3, 24)["result"].clone();
+    assert!(
+        items
+            .as_array()
+            .is_some_and(|i| i.iter().any(|i| i["label"] == "LEFT")),
+        "{items}"
+    );
+    // Formatting refuses the broken file instead of rewriting it.
+    let fmt = c.request(
+        "textDocument/formatting",
+        json!({"textDocument": {"uri": URI}, "options": {"tabSize": 4, "insertSpaces": true}}),
+    );
+    assert_eq!(fmt["error"]["code"], -32803, "{fmt}");
+    // The line finished: the same answers, and no diagnostic.
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 5}, "contentChanges": [{"text": format!("{typing} FIRE)\n")}]}),
+    );
+    assert_eq!(c.diagnostics()["diagnostics"], json!([]));
+    assert_eq!(
+        c.at("textDocument/definition", URI, 2, 8)["result"],
+        def["result"]
+    );
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Issue 24's probe findings on the wire: ids outside i32, a bad
+/// Content-Length, the schema of the current text, CR-only line ends and
+/// UTF-16 columns.
+#[test]
+fn probe_findings_are_answered_on_the_wire() {
+    let mut c = Client::spawn();
+    c.initialize();
+    // Ids outside i32 are requests, answered with the id as sent; an `exit`
+    // with such an id is a request (unknown as one), not the notification.
+    for id in [
+        json!(2_147_483_648u64),
+        json!(1_099_511_627_776u64),
+        json!("x"),
+    ] {
+        let m = json!({"jsonrpc": "2.0", "id": id, "method": "shutdown-not", "params": null});
+        c.send_raw(m.to_string().as_bytes());
+        let r = c.reply_to(id.clone());
+        assert_eq!(r["error"]["code"], -32601, "{r}");
+    }
+    c.send_raw(br#"{"jsonrpc":"2.0","id":4294967296,"method":"exit"}"#);
+    assert_eq!(c.reply_to(json!(4_294_967_296u64))["error"]["code"], -32601);
+    // A negative Content-Length: a parse error, and the next request is answered.
+    c.stdin
+        .write_all(b"Content-Length: -5\r\n\r\n{\"jsonrpc\":\"2.0\",\"id\":77,\"method\":\"x\"}")
+        .expect("write");
+    assert_eq!(c.next()["error"]["code"], -32700);
+    let r = c.request("qsd/still-there", json!({}));
+    assert_eq!(r["error"]["code"], -32601, "{r}");
+    // The schema is the current text's: Hopper's streams are gone after the `env` changes.
+    c.open(URI, &fixture("bd_specs/hopper.bd"));
+    let atari = "env atari\nbd x = count(action has ";
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 2}, "contentChanges": [{"text": atari}]}),
+    );
+    c.diagnostics();
+    let labels = |r: Value| -> Vec<String> {
+        r["result"]
+            .as_array()
+            .expect("items")
+            .iter()
+            .map(|i| i["label"].as_str().expect("label").to_string())
+            .collect()
+    };
+    let has = labels(c.at("textDocument/completion", URI, 1, 24));
+    assert!(has.contains(&"FIRE".to_string()), "{has:?}");
+    c.notify(
+        "textDocument/didChange",
+        json!({"textDocument": {"uri": URI, "version": 3}, "contentChanges": [{"text": "env atari\nbd x = "}]}),
+    );
+    c.diagnostics();
+    let operands = labels(c.at("textDocument/completion", URI, 1, 7));
+    assert!(operands.contains(&"lives".to_string()), "{operands:?}");
+    assert!(
+        !operands.contains(&"x_velocity".to_string()),
+        "{operands:?}"
+    );
+    // CR-only line ends, and a column after a character of two UTF-16 units.
+    let cr = "env atari\r# \u{1f600}\rlet a = count(action has FIRE)\rbd b = a / len # \u{e9}\rbd c = \u{1f600}\r";
+    let d = c.open("file:///cr.bd", cr);
+    assert_eq!(
+        d["diagnostics"][0]["range"]["start"],
+        json!({"line": 4, "character": 7}),
+        "{d}"
+    );
+    let def = c.at("textDocument/definition", "file:///cr.bd", 3, 7);
+    assert_eq!(
+        def["result"]["range"],
+        json!({"start": {"line": 2, "character": 4}, "end": {"line": 2, "character": 5}}),
+        "{def}"
+    );
+    assert_eq!(c.shutdown(), 0);
+}
+
+/// Rename, inlay hints, semantic tokens and signature help, as an editor asks for them.
+#[test]
+fn rename_hints_tokens_and_signature_help() {
+    let mut c = Client::spawn();
+    c.initialize();
+    c.open(URI, SPEC);
+    let doc = json!({"uri": URI});
+    let prepare = c.request(
+        "textDocument/prepareRename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}}),
+    );
+    assert_eq!(
+        prepare["result"]["start"],
+        json!({"line": 3, "character": 21}),
+        "{prepare}"
+    );
+    let edit = c.request(
+        "textDocument/rename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}, "newName": "fires"}),
+    );
+    let edits = edit["result"]["changes"][URI].as_array().expect("edits");
+    assert_eq!(edits.len(), 2, "the let and its use: {edit}");
+    assert!(edits.iter().all(|e| e["newText"] == "fires"));
+    let refused = c.request(
+        "textDocument/rename",
+        json!({"textDocument": doc, "position": {"line": 3, "character": 22}, "newName": "fps"}),
+    );
+    assert_eq!(refused["error"]["code"], -32803, "{refused}");
+    let hints = c.request(
+        "textDocument/inlayHint",
+        json!({"textDocument": doc, "range": {"start": {"line": 0, "character": 0}, "end": {"line": 9, "character": 0}}}),
+    );
+    let labels: Vec<&str> = hints["result"]
+        .as_array()
+        .expect("hints")
+        .iter()
+        .map(|h| h["label"].as_str().expect("label"))
+        .collect();
+    assert_eq!(
+        labels,
+        [": dim 1 · [0, 1]", ": dim 1 · [-inf, inf]"],
+        "{hints}"
+    );
+    let tokens = c.request(
+        "textDocument/semanticTokens/full",
+        json!({"textDocument": doc}),
+    );
+    let data = tokens["result"]["data"].as_array().expect("data");
+    assert!(
+        data.len() > 5 * 20 && data.len().is_multiple_of(5),
+        "{tokens}"
+    );
+    let help = c.request(
+        "textDocument/signatureHelp",
+        json!({"textDocument": doc, "position": {"line": 4, "character": 17}}),
+    );
+    assert_eq!(
+        help["result"]["signatures"][0]["label"], "mean(e [where p])",
+        "{help}"
+    );
     assert_eq!(c.shutdown(), 0);
 }

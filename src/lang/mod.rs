@@ -14,6 +14,7 @@ pub mod fmt;
 pub mod functions;
 pub mod limits;
 pub mod parse;
+pub mod recover;
 
 use crate::diag::Diagnostic;
 use crate::ir::Program;
@@ -125,6 +126,45 @@ pub fn check_source(source: &str) -> Checked {
             (program, diagnostics, Some(spec), index)
         }
     };
+    on_front_end_stack(source, run)
+}
+
+/// Checks a spec's source text as an editor needs it while it is typed: the
+/// statements that parse are checked ([`recover`]); each broken one adds its
+/// syntax error, and the checker's complaints that only reflect a statement
+/// it could not read (a use of a name it defines) are dropped. There is no
+/// program when any statement is broken.
+pub fn check_recovering(source: &str) -> Checked {
+    if source.len() > limits::MAX_SPEC_BYTES {
+        return check_source(source);
+    }
+    let run = || {
+        let r = recover::parse_recovering(source);
+        let Some(spec) = r.spec else {
+            return (None, r.errors, None, check::Index::default());
+        };
+        let (program, checked, index) = check::check_indexed(&spec);
+        let mut diagnostics = r.errors;
+        let whole = diagnostics.is_empty();
+        let broken = recover::BrokenNames::new(source, &r.broken);
+        diagnostics.extend(checked.into_iter().filter(|d| !broken.explain(d, source)));
+        diagnostics.sort_by_key(|d| (d.span.start, d.code));
+        (program.filter(|_| whole), diagnostics, Some(spec), index)
+    };
+    on_front_end_stack(source, run)
+}
+
+/// What a front end run gives: the program, the diagnostics, the tree, the side table.
+type Run = (
+    Option<Program>,
+    Vec<Diagnostic>,
+    Option<ast::Spec>,
+    check::Index,
+);
+
+/// Runs `run` on a thread with [`FRONT_END_STACK`] (on this one when no
+/// thread can be started); a panic is passed on.
+fn on_front_end_stack(source: &str, run: impl FnOnce() -> Run + Send + Copy) -> Checked {
     let (program, diagnostics, spec, index) = std::thread::scope(|s| {
         std::thread::Builder::new()
             .name("bd-front-end".into())

@@ -280,6 +280,12 @@ fn symbol(
 /// already is). Fails with the parse error's message.
 pub fn formatting(doc: &Document) -> Result<Vec<TextEdit>, String> {
     let text = doc.text();
+    if doc.truncated {
+        return Err(format!(
+            "cannot format: the document is larger than the limit of {} bytes",
+            crate::lang::limits::MAX_SPEC_BYTES
+        ));
+    }
     let formatted = crate::lang::fmt::format(text)
         .map_err(|d| format!("cannot format: {} ({})", d.message, d.code.id()))?;
     if formatted == text {
@@ -308,12 +314,13 @@ pub fn code_actions(doc: &Document, range: Range) -> Vec<CodeActionOrCommand> {
             let fix = super::fixes::fix(d, doc.checked.spec.as_ref(), text)?;
             let edit = TextEdit::new(doc.lines.range(text, fix.span), fix.text);
             let changes = HashMap::from([(doc.uri.clone(), vec![edit])]);
+            let preferred = fix.preferred;
             Some(CodeActionOrCommand::CodeAction(CodeAction {
                 title: fix.title,
                 kind: Some(CodeActionKind::QUICKFIX),
                 diagnostics: Some(vec![lsp_d]),
                 edit: Some(WorkspaceEdit::new(changes)),
-                is_preferred: Some(true),
+                is_preferred: Some(preferred),
                 ..CodeAction::default()
             }))
         })
