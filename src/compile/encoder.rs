@@ -25,6 +25,14 @@ use crate::diag::codes::Code;
 use crate::ir::Program;
 use std::sync::Arc;
 
+/// An encoder's episode so far ([`Encoder::save_state`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EncoderState {
+    pub steps: usize,
+    pub acc: Vec<f64>,
+    pub arena: Vec<f64>,
+}
+
 #[derive(Debug, Clone)]
 pub struct Encoder {
     plan: Arc<Plan>,
@@ -92,6 +100,34 @@ impl Encoder {
         self.unit
             .step(&mut self.arena, &mut self.state.acc, self.state.t, row);
         self.state.t += 1;
+    }
+
+    /// The episode so far: the step count, the accumulator states and the
+    /// step program's arena (its `prev` carries), for an exact resume.
+    pub fn save_state(&self) -> EncoderState {
+        EncoderState {
+            steps: self.state.t,
+            acc: self.state.acc.clone(),
+            arena: self.arena.clone(),
+        }
+    }
+
+    /// Puts back [`Encoder::save_state`] of an encoder of the same spec;
+    /// a state of another layout is an error and changes nothing.
+    pub fn load_state(&mut self, s: &EncoderState) -> Result<(), String> {
+        if s.acc.len() != self.state.acc.len() || s.arena.len() != self.arena.len() {
+            return Err(format!(
+                "an encoder state of {} accumulator words and {} step values, this spec's has {} and {}",
+                s.acc.len(),
+                s.arena.len(),
+                self.state.acc.len(),
+                self.arena.len()
+            ));
+        }
+        self.state.t = s.steps;
+        self.state.acc.clone_from(&s.acc);
+        self.arena.clone_from(&s.arena);
+        Ok(())
     }
 
     /// Number of features [`Encoder::features`] writes.

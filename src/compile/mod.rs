@@ -17,7 +17,7 @@ pub mod load;
 pub mod plan;
 pub mod unit;
 
-pub use encoder::Encoder;
+pub use encoder::{Encoder, EncoderState};
 pub use eval::{Batch, CheckedError, Column, ColumnRef, Evaluator};
 
 use crate::diag::codes::Code;

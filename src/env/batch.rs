@@ -21,6 +21,19 @@ pub trait EnvBatch: Send {
     fn reset(&mut self, seeds: &[u64]) -> Result<Vec<Vec<f64>>, EnvError>;
     /// Steps env `k` with `actions[k]`; `reset_obs` is set where it ended.
     fn step(&mut self, actions: &[Action]) -> Result<Vec<VecStep>, EnvError>;
+    /// Every env's [`Env::save_state`], in env order; `None` when some env
+    /// cannot save its state (the default: envs made outside qsd).
+    fn save_states(&self) -> Option<Vec<Vec<u8>>> {
+        None
+    }
+    /// Puts back [`EnvBatch::save_states`]: one state per env, each checked
+    /// before any env changes.
+    fn load_states(&mut self, _states: &[Vec<u8>]) -> Result<(), EnvError> {
+        Err(EnvError::State {
+            id: "env batch".into(),
+            message: "these envs cannot restore a saved state".into(),
+        })
+    }
 }
 
 /// Separate envs stepped one after another in this thread.
@@ -58,6 +71,33 @@ impl EnvBatch for Each {
                 Ok(VecStep { step, reset_obs })
             })
             .collect()
+    }
+
+    fn save_states(&self) -> Option<Vec<Vec<u8>>> {
+        self.0.iter().map(|e| e.save_state()).collect()
+    }
+
+    /// All or nothing: a state that one env refuses leaves the others'
+    /// restores undone (they are put back from their own saved states).
+    fn load_states(&mut self, states: &[Vec<u8>]) -> Result<(), EnvError> {
+        if states.len() != self.0.len() {
+            return Err(EnvError::BatchSize {
+                got: states.len(),
+                envs: self.0.len(),
+            });
+        }
+        let before = self.save_states();
+        for (k, (e, s)) in self.0.iter_mut().zip(states).enumerate() {
+            if let Err(err) = e.load_state(s) {
+                if let Some(before) = &before {
+                    for (e, b) in self.0.iter_mut().zip(before).take(k) {
+                        e.load_state(b)?;
+                    }
+                }
+                return Err(err);
+            }
+        }
+        Ok(())
     }
 }
 

@@ -5,7 +5,10 @@
 //! truncation at 500 steps. Observations are the f64 state rounded to f32,
 //! as Gymnasium returns `np.array(state, dtype=float32)`.
 
-use super::{discrete_action, Action, Env, EnvError, EnvOptions, EnvRng, Space, Step, StreamValue};
+use super::{
+    discrete_action, Action, Env, EnvError, EnvOptions, EnvRng, Space, StateReader, StateWriter,
+    Step, StreamValue,
+};
 use crate::schema::{self, Schema};
 
 const GRAVITY: f64 = 9.8;
@@ -17,6 +20,8 @@ const POLEMASS_LENGTH: f64 = MASSPOLE * LENGTH;
 const FORCE_MAG: f64 = 10.0;
 const TAU: f64 = 0.02;
 const X_THRESHOLD: f64 = 2.4;
+/// The layout of [`Env::save_state`]'s fields.
+const STATE_VERSION: u32 = 1;
 
 /// 12 degrees, computed as Gymnasium does (`12 * 2 * math.pi / 360`).
 fn theta_threshold() -> f64 {
@@ -149,5 +154,28 @@ impl Env for CartPole {
                 ("theta", StreamValue::Number(theta)),
             ],
         })
+    }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new(Self::ID, STATE_VERSION);
+        w.usize(self.max_steps).f64(self.noise);
+        w.f64s(&self.state).usize(self.steps);
+        w.rng(&self.rng).bool(self.live);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
+        let mut r = StateReader::open(state, Self::ID, STATE_VERSION)?;
+        r.expect_usize("max_episode_steps", self.max_steps)?;
+        r.expect_f64("reset_noise", self.noise)?;
+        let s = r.f64s()?;
+        let s: [f64; 4] = s
+            .try_into()
+            .map_err(|s: Vec<f64>| r.invalid(format!("{} state entries", s.len())))?;
+        let steps = r.usize()?;
+        let (rng, live) = (r.rng()?, r.bool()?);
+        r.finish()?;
+        (self.state, self.steps, self.rng, self.live) = (s, steps, rng, live);
+        Ok(())
     }
 }

@@ -17,6 +17,7 @@ mod cartpole;
 #[cfg(feature = "mujoco")]
 mod mujoco;
 mod registry;
+mod saved;
 mod stream;
 mod torque;
 mod tunnel;
@@ -29,6 +30,7 @@ pub use cartpole::CartPole;
 #[cfg(feature = "mujoco")]
 pub use mujoco::Mujoco;
 pub use registry::{list, make, EnvInfo};
+pub use saved::{StateReader, StateWriter};
 pub use stream::{StepValue, StreamSource};
 pub use torque::Torque;
 pub use tunnel::Tunnel;
@@ -177,6 +179,9 @@ pub enum EnvError {
         "environment `{id}`: step() called before reset() or after the episode ended; call reset()"
     )]
     NeedsReset { id: String },
+    /// A saved state ([`StateReader`]) that does not fit.
+    #[error("`{id}`'s saved state: {message}")]
+    State { id: String, message: String },
     #[error("vectorized step: got {got} actions for {envs} environments")]
     BatchSize { got: usize, envs: usize },
 }
@@ -195,6 +200,22 @@ pub trait Env: Send {
     /// Advances one step. After `terminated` or `truncated`, `reset` must
     /// be called before the next `step`.
     fn step(&mut self, action: &Action) -> Result<Step, EnvError>;
+    /// The env's whole state, mid-episode included (its RNG's position
+    /// too), as a checked blob ([`StateWriter`]) for an exact `--resume`;
+    /// `None` where the env cannot give it (the default: an env made
+    /// outside qsd).
+    fn save_state(&self) -> Option<Vec<u8>> {
+        None
+    }
+    /// Puts back a state from [`Env::save_state`] of an env of the same id,
+    /// options and state version. Anything else is an error that leaves
+    /// the env as it was.
+    fn load_state(&mut self, _state: &[u8]) -> Result<(), EnvError> {
+        Err(saved::state_error(
+            self.id(),
+            "this env cannot restore a saved state".into(),
+        ))
+    }
 }
 
 /// The seeded RNG every built-in env uses: ChaCha8, seeded from a `u64`.

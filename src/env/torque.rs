@@ -14,7 +14,9 @@
 //! `ctrlrange`); a wrong length or a non-finite entry is an error.
 //! Observation: `[v, t/100, previous action (3)]`, all in [-3, 3].
 
-use super::{Action, Env, EnvError, EnvOptions, EnvRng, Space, Step, StreamValue};
+use super::{
+    Action, Env, EnvError, EnvOptions, EnvRng, Space, StateReader, StateWriter, Step, StreamValue,
+};
 use crate::schema::{self, Schema};
 
 pub const MOTORS: usize = crate::schema::builtins::TORQUE_MOTORS;
@@ -23,6 +25,8 @@ pub const OBS_LEN: usize = crate::schema::builtins::TORQUE_OBS;
 pub const TARGET_SPEED: f64 = 1.0;
 const LAG: f64 = 0.1;
 const DT: f64 = 0.1;
+/// The layout of [`Env::save_state`]'s fields.
+const STATE_VERSION: u32 = 1;
 
 pub struct Torque {
     v: f64,
@@ -123,5 +127,31 @@ impl Env for Torque {
                 ("x_position", StreamValue::Number(self.x)),
             ],
         })
+    }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new(Self::ID, STATE_VERSION);
+        w.usize(self.max_steps).f64(self.noise);
+        w.f64(self.v).f64(self.x).usize(self.t).f64s(&self.prev);
+        w.rng(&self.rng).bool(self.live);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
+        let mut r = StateReader::open(state, Self::ID, STATE_VERSION)?;
+        r.expect_usize("max_episode_steps", self.max_steps)?;
+        r.expect_f64("reset_noise", self.noise)?;
+        let (v, x, t, prev) = (r.f64()?, r.f64()?, r.usize()?, r.f64s()?);
+        let prev: [f64; MOTORS] = prev
+            .try_into()
+            .map_err(|p: Vec<f64>| r.invalid(format!("{} motors", p.len())))?;
+        if t > self.max_steps {
+            return Err(r.invalid(format!("step {t}")));
+        }
+        let (rng, live) = (r.rng()?, r.bool()?);
+        r.finish()?;
+        (self.v, self.x, self.t, self.prev) = (v, x, t, prev);
+        (self.rng, self.live) = (rng, live);
+        Ok(())
     }
 }

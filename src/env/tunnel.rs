@@ -16,7 +16,10 @@
 //! down whether the neighbour holds a pellet on arrival, whether it is a wall,
 //! and t/128. The start column is uniform over the tunnel row (seeded).
 
-use super::{discrete_action, Action, Env, EnvError, EnvOptions, EnvRng, Space, Step, StreamValue};
+use super::{
+    discrete_action, Action, Env, EnvError, EnvOptions, EnvRng, Space, StateReader, StateWriter,
+    Step, StreamValue,
+};
 use crate::schema::{self, Schema};
 
 pub use crate::schema::builtins::{
@@ -27,6 +30,10 @@ pub const TUNNEL_ROW: usize = 2;
 pub const REGROW: usize = WIDTH;
 pub const EPISODE_STEPS: usize = 128;
 pub const OBS_LEN: usize = crate::schema::builtins::TUNNEL_OBS;
+/// The layout of [`Env::save_state`]'s fields.
+const STATE_VERSION: u32 = 1;
+/// `eaten_at`'s "never" in a saved state.
+const NEVER: u64 = u64::MAX;
 
 /// (dx, dy) of each action in `ACTIONS` order; y grows downward.
 const MOVES: [(i64, i64); 10] = [
@@ -174,5 +181,42 @@ impl Env for Tunnel {
                 ("wrapped", StreamValue::Bool(wrapped)),
             ],
         })
+    }
+
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new(Self::ID, STATE_VERSION);
+        w.usize(self.max_steps)
+            .usize(self.x)
+            .usize(self.y)
+            .usize(self.t);
+        w.usize(self.eaten_at.len());
+        for e in &self.eaten_at {
+            w.u64(e.map_or(NEVER, |t| t as u64));
+        }
+        w.rng(&self.rng).bool(self.live);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
+        let mut r = StateReader::open(state, Self::ID, STATE_VERSION)?;
+        r.expect_usize("max_episode_steps", self.max_steps)?;
+        let (x, y, t) = (r.usize()?, r.usize()?, r.usize()?);
+        if x >= WIDTH || y >= HEIGHT || t > self.max_steps {
+            return Err(r.invalid(format!("the position ({x}, {y}) at step {t}")));
+        }
+        r.expect_usize("cells", WIDTH * HEIGHT)?;
+        let mut eaten_at = Vec::with_capacity(WIDTH * HEIGHT);
+        for _ in 0..WIDTH * HEIGHT {
+            eaten_at.push(match r.u64()? {
+                NEVER => None,
+                e if e <= t as u64 => Some(e as usize),
+                e => return Err(r.invalid(format!("a pellet eaten at step {e} > {t}"))),
+            });
+        }
+        let (rng, live) = (r.rng()?, r.bool()?);
+        r.finish()?;
+        (self.x, self.y, self.t, self.eaten_at) = (x, y, t, eaten_at);
+        (self.rng, self.live) = (rng, live);
+        Ok(())
     }
 }

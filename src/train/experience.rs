@@ -3,8 +3,8 @@
 //! [`Step`] that any backbone can learn from.
 
 use super::rows::RowLayout;
-use crate::compile::{Encoder, EvalError};
-use crate::env::{Action, EnvBatch};
+use crate::compile::{Encoder, EncoderState, EvalError};
+use crate::env::{Action, EnvBatch, EnvError, StateReader, StateWriter};
 use std::time::Instant;
 
 /// One vector step of an agent's envs (`envs` of them, rows in env order).
@@ -73,6 +73,10 @@ pub enum ActorError {
     Bd(EvalError),
 }
 
+/// The owner and layout of [`Envs::save_state`]'s blob.
+const STATE_OWNER: &str = "qsd/experience";
+const STATE_VERSION: u32 = 1;
+
 /// An agent's envs mid-episode, each with its encoder. The envs are one
 /// [`EnvBatch`], stepped in one call per vector step (one crossing into
 /// Python for an env made there, not one per env).
@@ -139,6 +143,55 @@ impl Envs {
     /// The current encoder features, `len() × feats`.
     pub fn feats(&self) -> &[f32] {
         &self.feats
+    }
+
+    /// Every env's episode so far, for an exact resume: the envs' own
+    /// states ([`EnvBatch::save_states`]), and per env its encoder's state,
+    /// its current observation and its partial return. `None` when the
+    /// envs cannot save their state (envs made in Python).
+    pub fn save_state(&self) -> Option<Vec<u8>> {
+        let states = self.envs.save_states()?;
+        let mut w = StateWriter::new(STATE_OWNER, STATE_VERSION);
+        w.usize(states.len());
+        for (k, s) in states.iter().enumerate() {
+            let enc = self.encoders[k].save_state();
+            w.bytes(s).usize(enc.steps).f64s(&enc.acc).f64s(&enc.arena);
+            w.f64s(&self.obs[k]).f64(self.returns[k]);
+        }
+        Some(w.finish())
+    }
+
+    /// Puts back [`Envs::save_state`]: checked whole (the envs', the
+    /// encoders' layouts, the observation widths) before anything changes.
+    pub fn load_state(&mut self, blob: &[u8]) -> Result<(), EnvError> {
+        let mut r = StateReader::open(blob, STATE_OWNER, STATE_VERSION)?;
+        let n = self.envs.len();
+        r.expect_usize("envs", n)?;
+        let (mut states, mut encoders) = (Vec::with_capacity(n), self.encoders.clone());
+        let (mut obs, mut returns) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for (k, enc) in encoders.iter_mut().enumerate() {
+            states.push(r.bytes()?.to_vec());
+            let s = EncoderState {
+                steps: r.usize()?,
+                acc: r.f64s()?,
+                arena: r.f64s()?,
+            };
+            enc.load_state(&s)
+                .map_err(|e| r.invalid(format!("for env {k} {e}")))?;
+            let o = r.f64s()?;
+            r.expect("an observation width", o.len(), self.obs[k].len())?;
+            obs.push(o);
+            returns.push(r.f64()?);
+        }
+        r.finish()?;
+        self.envs.load_states(&states)?;
+        (self.encoders, self.obs, self.returns) = (encoders, obs, returns);
+        let (mut obs, mut feats) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            self.append_state(k, &mut obs, &mut feats);
+        }
+        (self.obs_f32, self.feats) = (obs, feats);
+        Ok(())
     }
 
     /// Appends env `k`'s observation and encoder features to `obs`, `feats`.

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::path::{Path, PathBuf};
 
+pub mod exact;
 pub mod experience;
 mod lock;
 mod prepare;
@@ -112,6 +113,7 @@ pub fn save_state(dir: &Path, agents: &[Box<dyn Backbone>], state: State) -> Res
     for (j, a) in agents.iter().enumerate() {
         tensors.extend(state_tensors(j, a.as_ref())?);
     }
+    tensors.extend(exact::tensors(&state.agents)?);
     let experience = save_experience(dir, state.iteration, agents, 0)?;
     save_state_tensors(dir, tensors, state, experience)
 }
@@ -202,7 +204,7 @@ pub fn save_state_tensors(
 
 /// Reads the resume point and restores every agent's tensors from it.
 pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State, String> {
-    let (state, bytes) = read_state(dir)?;
+    let (mut state, bytes) = read_state(dir)?;
     if state.agents.len() != agents.len() {
         return Err(format!(
             "{}: {} agents, the config has {}",
@@ -213,6 +215,7 @@ pub fn load_state(dir: &Path, agents: &mut [Box<dyn Backbone>]) -> Result<State,
     }
     let tp = dir.join("state").join(&state.tensors);
     let map = tensors_from_bytes(&bytes).map_err(|e| format!("{}: {e}", tp.display()))?;
+    exact::apply(&map, &mut state.agents).map_err(|e| format!("{}: {e}", tp.display()))?;
     restore(dir, &state, &map, agents, 0).map_err(|e| format!("{}: {e}", tp.display()))?;
     Ok(state)
 }

@@ -1,6 +1,9 @@
 //! Comparing a training run with its reference (`tests/data/ref_NAME/`,
 //! made by `scripts/make-reference-runs.sh`): shared by
-//! `tests/train_reference.rs` and `tests/mpi.rs`.
+//! `tests/train_reference.rs` and `tests/mpi.rs`; and comparing two runs
+//! (`tests/train_resume.rs`).
+// Each test crate uses a part of these.
+#![allow(dead_code)]
 
 use std::path::Path;
 
@@ -45,5 +48,45 @@ pub fn compare_run(run_dir: &Path, config: &str, name: &str) {
     assert_eq!(got.len(), want.len(), "{config}: metrics lines");
     for (k, (g, w)) in got.iter().zip(&want).enumerate() {
         assert_eq!(g, w, "{config}: metrics line {}", k + 1);
+    }
+}
+
+/// Compares two runs of one config (an uninterrupted one and one that was
+/// stopped and resumed): `archive.jsonl` byte for byte, `metrics.jsonl`
+/// line by line without its timing fields, and every checkpoint (the same
+/// files, byte for byte).
+pub fn compare_runs(a: &Path, b: &Path, what: &str) {
+    let read = |p: &Path| std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let text = |p: &Path| String::from_utf8(read(p)).unwrap();
+    let (aa, ab) = (
+        text(&a.join("archive.jsonl")),
+        text(&b.join("archive.jsonl")),
+    );
+    assert!(
+        aa == ab,
+        "{what}: archive.jsonl differs\n--- uninterrupted\n{aa}\n--- resumed\n{ab}"
+    );
+    let (ma, mb) = (
+        results_of(&text(&a.join("metrics.jsonl"))),
+        results_of(&text(&b.join("metrics.jsonl"))),
+    );
+    assert_eq!(ma.len(), mb.len(), "{what}: metrics lines");
+    for (k, (x, y)) in ma.iter().zip(&mb).enumerate() {
+        assert_eq!(x, y, "{what}: metrics line {}", k + 1);
+    }
+    let list = |d: &Path| {
+        let mut v: Vec<String> = std::fs::read_dir(d.join("ckpt"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let (ca, cb) = (list(a), list(b));
+    assert_eq!(ca, cb, "{what}: checkpoints");
+    assert!(!ca.is_empty(), "{what}: no checkpoint");
+    for c in &ca {
+        let (x, y) = (read(&a.join("ckpt").join(c)), read(&b.join("ckpt").join(c)));
+        assert!(x == y, "{what}: checkpoint {c} differs");
     }
 }

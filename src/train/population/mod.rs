@@ -8,6 +8,7 @@
 //! rank plays its block of agents and the population steps run on every
 //! rank from the same all-gathered numbers; rank 0 writes the run directory.
 
+mod carried;
 mod evaluate;
 pub mod methods;
 mod monitor;
@@ -204,6 +205,7 @@ impl<'a> Population<'a> {
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
         let archive_path = path.join("archive.jsonl");
         let metrics_path = path.join("metrics.jsonl");
+        let mut saved = None;
         if resumed {
             let (st, tensors) = ranks.resume(path, &mut agents)?;
             pop_state = st;
@@ -219,6 +221,7 @@ impl<'a> Population<'a> {
                 rundir::truncate_jsonl(&archive_path, pop_state.steps).map_err(TrainError::Io)?;
                 rundir::truncate_jsonl(&metrics_path, pop_state.steps).map_err(TrainError::Io)?;
             }
+            saved = Some(tensors);
         }
         let (archive, metrics) = match root {
             true => (
@@ -236,8 +239,19 @@ impl<'a> Population<'a> {
             ),
             false => (None, None),
         };
-        let (envs, eval_envs) =
+        let (mut envs, eval_envs) =
             Self::make_envs(cfg, setup, ranks.mine.clone(), pop_state.iteration)?;
+        if let Some(tensors) = saved {
+            let file = path.join("state").join(&pop_state.tensors);
+            let how = carried::restore(&mut envs, &tensors, ranks.mine.start, &file)?;
+            if let (carried::Restored::Fresh(why), true) = (how, root) {
+                eprintln!(
+                    "warning: {}: {why}: the envs start fresh episodes, so the resumed run is \
+                     valid but not identical to an uninterrupted one",
+                    file.display()
+                );
+            }
+        }
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(cfg.threads)
             .build()
@@ -263,7 +277,8 @@ impl<'a> Population<'a> {
     }
 
     /// Every agent's training envs and its evaluation env. Envs start fresh
-    /// episodes at every (re)start, seeded by the start point `epoch`.
+    /// episodes, seeded by the start point `epoch`; a resume then puts back
+    /// the episodes they were playing (`carried`).
     #[allow(clippy::type_complexity)]
     fn make_envs(
         cfg: &TrainConfig,
@@ -537,9 +552,11 @@ impl<'a> Population<'a> {
             local.push(r.map_err(|x| self.setup.actor_error(x))?);
         }
         let evals = self.ranks.all_gather_evals(&local)?;
-        let Some(all) = self
-            .ranks
-            .gather_agents(&self.agents, self.state.iteration)?
+        let Some(all) = self.ranks.gather_agents(
+            &self.agents,
+            self.state.iteration,
+            carried::tensors(&self.envs, self.ranks.mine.start)?,
+        )?
         else {
             return Ok(0);
         };
@@ -574,6 +591,7 @@ impl<'a> Population<'a> {
             })
             .collect();
         let mut tensors: Vec<_> = all.tensors.into_iter().collect();
+        tensors.extend(rundir::exact::tensors(&self.state.agents).map_err(TrainError::Internal)?);
         let saved = self.method.save()?;
         tensors.extend(saved.tensors);
         self.state.method = saved.scalars;

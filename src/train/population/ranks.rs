@@ -101,7 +101,7 @@ impl<'c> Ranks<'c> {
         };
         let json = self.comm.broadcast_bytes(0, json).map_err(comm_error)?;
         let bytes = self.comm.broadcast_bytes(0, bytes).map_err(comm_error)?;
-        let state: State = serde_json::from_slice(&json).map_err(json_error)?;
+        let mut state: State = serde_json::from_slice(&json).map_err(json_error)?;
         let file = dir.join("state").join(&state.tensors);
         let at = |e: String| TrainError::Io(format!("{}: {e}", file.display()));
         if state.agents.len() != self.n() {
@@ -112,6 +112,7 @@ impl<'c> Ranks<'c> {
             )));
         }
         let map = rundir::tensors_from_bytes(&bytes).map_err(at)?;
+        rundir::exact::apply(&map, &mut state.agents).map_err(at)?;
         let received = self.send_experience(dir, &state)?;
         let from = received.as_ref().map_or(dir, |t| t.path());
         rundir::restore(from, &state, &map, local, self.mine.start).map_err(at)?;
@@ -303,13 +304,15 @@ impl<'c> Ranks<'c> {
     /// with the experience files (TD3's replay buffers) of the agents on the
     /// other ranks, in the same message; `None` on the other ranks. `local`
     /// are this rank's agents; rank 0 writes its own agents' experience
-    /// itself.
+    /// itself. `carried`: this rank's other resume tensors (its agents'
+    /// envs mid-episode), gathered with them.
     pub fn gather_agents(
         &self,
         local: &[Box<dyn Backbone>],
         iteration: u64,
+        carried: Vec<(String, Tensor)>,
     ) -> Result<Option<Gathered>, TrainError> {
-        let mut named = Vec::new();
+        let mut named = carried;
         let mut scalars = Vec::new();
         for (a, j) in local.iter().zip(self.mine.clone()) {
             named.extend(rundir::state_tensors(j, a.as_ref()).map_err(TrainError::Internal)?);

@@ -48,6 +48,10 @@ const CRITIC_OPT: &str = "critic";
 /// The counters' names in [`OptimizerState::counters`].
 const ENV_STEPS: &str = "env_steps";
 const OWED_UPDATES: &str = "owed_updates";
+/// The last actor loss, which a round whose last update makes no actor
+/// step reports: kept so a resumed run reports what the uninterrupted one
+/// does (optional on load: an earlier resume state lacks it).
+const LAST_ACTOR: &str = "last_actor";
 
 pub struct Td3 {
     cfg: Td3Config,
@@ -304,6 +308,7 @@ impl Backbone for Td3 {
         s.extend(self.opt.critic.state(CRITIC_OPT));
         s.counters.insert(ENV_STEPS.into(), self.env_steps as f64);
         s.counters.insert(OWED_UPDATES.into(), self.owed_updates);
+        s.counters.insert(LAST_ACTOR.into(), self.last_actor);
         s
     }
 
@@ -327,6 +332,9 @@ impl Backbone for Td3 {
         self.opt.critic.load_state(CRITIC_OPT, s)?;
         self.env_steps = env_steps as u64;
         self.owed_updates = owed;
+        if let Some(&last) = s.counters.get(LAST_ACTOR) {
+            self.last_actor = last;
+        }
         Ok(())
     }
 

@@ -1,0 +1,168 @@
+//! Exact resume (issue 26): a run stopped after an archive point and
+//! resumed, once or several times, ends with `archive.jsonl`, the metrics
+//! (less their timings) and every checkpoint byte-identical to the
+//! uninterrupted run. A stop leaves what kill -9 leaves: the resume point
+//! of the last archive point on disk, archive and metrics lines after it
+//! (which the resume drops), and no process (`scripts/kill9-resume` kills
+//! the real binary). The episodes are cut mid-way at the resume points
+//! (episode lengths are not multiples of a round), so the envs' states,
+//! their RNGs, the encoders and the partial returns all matter.
+
+#[path = "common/reference.rs"]
+mod reference;
+#[path = "common/runs.rs"]
+mod runs;
+
+use qsd::train::Options;
+use reference::compare_runs;
+use runs::{resuming, run};
+use std::path::Path;
+
+/// Trains `src` (in `dir`) uninterrupted as `a`, and as `b` stopped after each of
+/// `stops` updates (of that process) and resumed, then compares the two.
+fn resumed_equals_uninterrupted(dir: &Path, src: &str, stops: &[u64], what: &str) {
+    let a = run(dir, "a", src, &Options::default()).unwrap();
+    assert!(a.finished, "{what}");
+    let mut opts = Options::default();
+    let mut resumes = 0;
+    for &k in stops {
+        let s = run(
+            dir,
+            "b",
+            src,
+            &Options {
+                stop_after: Some(k),
+                ..opts.clone()
+            },
+        )
+        .unwrap();
+        assert!(!s.finished, "{what}: stopped after {k} updates");
+        opts = resuming(&s.run_dir);
+        resumes += 1;
+    }
+    let b = run(dir, "b", src, &opts).unwrap();
+    assert!(b.finished && resumes == stops.len(), "{what}");
+    assert!(b.updates < a.updates, "{what}: the last part resumed");
+    compare_runs(&a.run_dir, &b.run_dir, what);
+}
+
+/// PPO on the tunnel with 100-step episodes (rounds of 64 steps per env).
+fn ppo(dir_method: (&Path, &str)) -> String {
+    let (dir, method) = dir_method;
+    runs::ppo_config(dir, method, runs::TUNNEL_SPEC, "pbt: { interval: 256 }\n")
+        .replace("num_envs: 2 }", "num_envs: 2, max_episode_steps: 100 }")
+}
+
+#[test]
+fn ppo_on_the_tunnel_resumes_exactly() {
+    for method in ["pbt", "qsd-pbt"] {
+        let d = tempfile::tempdir().unwrap();
+        let src = ppo((d.path(), method));
+        // Stopped at 384 (resume point 256) and at 640 (resume point 512).
+        resumed_equals_uninterrupted(d.path(), &src, &[3, 3], &format!("PPO {method}"));
+    }
+}
+
+/// TD3 on torque with 70-step episodes, 3 envs and 45-step rounds: 135
+/// gradient steps a round (69 in the first that learns), so every other
+/// round ends between actor steps (`policy_delay` 2) and reports the last
+/// actor loss of the round before: the first round after each resume point
+/// does (checked to fail when that loss is not restored).
+fn td3(dir: &Path, method: &str) -> String {
+    runs::td3_config(dir, method, "pbt: { interval: 270 }\n")
+        .replace(
+            "num_envs: 2, max_episode_steps: 50",
+            "num_envs: 3, max_episode_steps: 70",
+        )
+        .replace("round_steps: 50", "round_steps: 45")
+        .replace("total_steps: 600", "total_steps: 810")
+        .replace("every: 200", "every: 270")
+        .replace("learning_starts: 200", "learning_starts: 204")
+}
+
+#[test]
+fn td3_on_torque_resumes_exactly() {
+    for method in ["qsd-pbt", "pbt"] {
+        let d = tempfile::tempdir().unwrap();
+        let src = td3(d.path(), method);
+        // Stopped at 405 (resume point 270) and at 675 (resume point 540).
+        resumed_equals_uninterrupted(d.path(), &src, &[3, 3], &format!("TD3 {method}"));
+    }
+}
+
+/// A resume point whose env state is damaged, or missing for one agent,
+/// is refused with the agent and the reason, before anything trains.
+#[test]
+fn a_damaged_or_partial_env_state_is_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let src = ppo((d.path(), "independent"));
+    let stop = Options {
+        stop_after: Some(3),
+        ..Options::default()
+    };
+    let s = run(d.path(), "r", &src, &stop).unwrap();
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(s.run_dir.join("state/state.json")).unwrap())
+            .unwrap();
+    let file = s
+        .run_dir
+        .join("state")
+        .join(state["tensors"].as_str().unwrap());
+    let original = candle_core::safetensors::load(&file, &candle_core::Device::Cpu).unwrap();
+    assert!(original.contains_key("envs.a2"), "the env states are saved");
+    let rewrite = |edit: &dyn Fn(&mut std::collections::HashMap<String, candle_core::Tensor>)| {
+        let mut m = original.clone();
+        edit(&mut m);
+        candle_core::safetensors::save(&m, &file).unwrap();
+        run(d.path(), "r", &src, &resuming(&s.run_dir))
+            .unwrap_err()
+            .to_string()
+    };
+    let e = rewrite(&|m| {
+        let mut b: Vec<u8> = m["envs.a1"].to_vec1().unwrap();
+        b[40] ^= 0x10;
+        let n = b.len();
+        m.insert(
+            "envs.a1".into(),
+            candle_core::Tensor::from_vec(b, n, &candle_core::Device::Cpu).unwrap(),
+        );
+    });
+    assert!(
+        e.contains("agent 1's env state") && e.contains("damaged"),
+        "{e}"
+    );
+    let e = rewrite(&|m| {
+        m.remove("envs.a0");
+    });
+    assert!(
+        e.contains("agent 0's env state") && e.contains("missing"),
+        "{e}"
+    );
+    // Put back, it resumes.
+    candle_core::safetensors::save(&original, &file).unwrap();
+    assert!(
+        run(d.path(), "r", &src, &resuming(&s.run_dir))
+            .unwrap()
+            .finished
+    );
+}
+
+/// TD3 with rounds of one vector step on one env: a round whose update
+/// makes no actor step (`policy_delay` 2) reports the actor loss of the
+/// round before, so the first round after the resume point (at 45: the
+/// round to 45 made an actor step, the one to 46 makes none) reports the
+/// restored one (checked to fail when it is not restored).
+#[test]
+fn td3_reports_the_restored_last_actor_loss() {
+    let d = tempfile::tempdir().unwrap();
+    let src = runs::td3_config(d.path(), "qsd-pbt", "")
+        .replace(
+            "num_envs: 2, max_episode_steps: 50",
+            "num_envs: 1, max_episode_steps: 20",
+        )
+        .replace("round_steps: 50", "round_steps: 1")
+        .replace("learning_starts: 200", "learning_starts: 30")
+        .replace("total_steps: 600", "total_steps: 60")
+        .replace("every: 200", "every: 45");
+    resumed_equals_uninterrupted(d.path(), &src, &[50], "TD3 one-step rounds");
+}
