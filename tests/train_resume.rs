@@ -166,3 +166,48 @@ fn td3_reports_the_restored_last_actor_loss() {
         .replace("every: 200", "every: 45");
     resumed_equals_uninterrupted(d.path(), &src, &[50], "TD3 one-step rounds");
 }
+
+/// TD3 on MuJoCo's Hopper (feature `mujoco`): 70-step episodes cut by
+/// 50-step rounds, stopped twice.
+#[cfg(feature = "mujoco")]
+#[test]
+fn td3_on_hopper_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/bd_specs/hopper.bd");
+    let src = runs::td3_config(d.path(), "qsd-pbt", "")
+        .replace(
+            "env: { id: testbed/torque, num_envs: 2, max_episode_steps: 50 }",
+            "env: { id: mujoco/hopper, num_envs: 2, max_episode_steps: 70 }",
+        )
+        .replace("bd: t.bd", &format!("bd: {spec}"));
+    // Stopped at 300 (resume point 200) and at 400 (resume point 400).
+    resumed_equals_uninterrupted(d.path(), &src, &[3, 2], "TD3 on Hopper");
+}
+
+/// PPO with the Nature CNN on Atari Boxing (feature `atari`): 50-step
+/// episodes cut by 16-step rounds, stopped twice.
+#[cfg(feature = "atari")]
+#[test]
+fn ppo_on_boxing_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/bd_specs/atari_train.bd");
+    let src = format!(
+        "env: {{ id: atari/boxing, num_envs: 1, max_episode_steps: 50 }}
+bd: {spec}
+diversity: {{ measure: mean_pairwise }}
+method: pbt
+population: 2
+total_steps: 96
+seed: 2
+threads: 2
+out_dir: {out}
+ppo: {{ rollout_steps: 16, minibatch_size: 16, update_epochs: 1 }}
+network: {{ kind: nature_cnn }}
+pbt: {{ interval: 32 }}
+archive: {{ every: 32, eval_episodes: 1 }}
+",
+        out = d.path().join("runs").display()
+    );
+    // Stopped at 48 (resume point 32) and at 80 (resume point 64).
+    resumed_equals_uninterrupted(d.path(), &src, &[3, 3], "PPO on Boxing");
+}

@@ -8,9 +8,12 @@
 //! qpos noise then qvel noise, `mj_forward`; 1000-step truncation.
 //! Assets (Gymnasium's MJCF files) come from scripts/setup.sh.
 
-use super::{Action, Env, EnvError, EnvOptions, EnvRng, Space, Step, StreamValue};
+use super::{
+    Action, Env, EnvError, EnvOptions, EnvRng, Space, StateReader, StateWriter, Step, StreamValue,
+};
 use crate::schema::{self, Schema};
 use mujoco_rs::prelude::{MjData, MjModel};
+use mujoco_rs::wrappers::mj_data::MjtState;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -51,6 +54,12 @@ impl Robot {
         }
     }
 }
+
+/// The layout of [`Env::save_state`]'s fields.
+const STATE_VERSION: u32 = 1;
+/// What `mj_getState` saves: everything `mj_step` reads (qpos, qvel, act,
+/// time, ctrl, warm start, applied forces, mocap, plugin and history state).
+const SIM_STATE: u32 = MjtState::mjSTATE_INTEGRATION as u32;
 
 /// Where the MJCF files are: `$QSD_MUJOCO_ASSETS`, else the folder
 /// scripts/setup.sh fills.
@@ -313,5 +322,42 @@ impl Env for Mujoco {
                 ("x_velocity", StreamValue::Number(x_velocity)),
             ],
         })
+    }
+
+    /// MuJoCo's integration state (`mj_getState`), and the bodies' centres
+    /// of mass as the last step left them: the humanoid's next step reads
+    /// them (its `x_before`) before it steps, and `mj_forward` at the
+    /// restored state would compute them at the state after the last
+    /// substep, not before it, as the step did.
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let mut w = StateWriter::new(self.robot.id(), STATE_VERSION);
+        w.usize(self.max_steps).f64(self.noise).usize(self.steps);
+        w.rng(&self.rng).bool(self.live);
+        w.f64s(&self.data.state(SIM_STATE));
+        let xipos: Vec<f64> = self.data.xipos().iter().flatten().copied().collect();
+        w.f64s(&xipos);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
+        let mut r = StateReader::open(state, self.robot.id(), STATE_VERSION)?;
+        r.expect_usize("max_episode_steps", self.max_steps)?;
+        r.expect_f64("reset_noise", self.noise)?;
+        let steps = r.usize()?;
+        let (rng, live) = (r.rng()?, r.bool()?);
+        let sim = r.f64s()?;
+        let size = self.data.model().state_size(SIM_STATE);
+        r.expect("a MuJoCo state size", sim.len(), size)?;
+        let xipos = r.f64s()?;
+        r.expect("a body count", xipos.len(), 3 * self.data.xipos().len())?;
+        r.finish()?;
+        self.data
+            .set_state(&sim, SIM_STATE)
+            .map_err(|e| super::saved::state_error(self.robot.id(), e.to_string()))?;
+        for (d, s) in self.data.xipos_mut().iter_mut().zip(xipos.chunks_exact(3)) {
+            d.copy_from_slice(s);
+        }
+        (self.steps, self.rng, self.live) = (steps, rng, live);
+        Ok(())
     }
 }
