@@ -24,8 +24,25 @@ namespace {
 struct Handle {
   ale::ALEInterface ale;
   std::vector<unsigned char> gray;
+  // The last qsd_ale_clone_state's bytes (valid until the next call).
+  std::string saved;
   bool loaded = false;
 };
+
+// The sticky-action memory (the action the last frame played) is a private
+// member of StellaEnvironment, outside ALEState, and an exact restore needs
+// it. An explicit instantiation may name a private member ([temp.spec]:
+// access is not checked there), the standard-conforming way to reach it
+// without editing ALE's sources.
+struct PlayerAAction {
+  using type = ale::Action ale::StellaEnvironment::*;
+  friend type member(PlayerAAction);
+};
+template <typename Tag, typename Tag::type M>
+struct Reach {
+  friend typename Tag::type member(Tag) { return M; }
+};
+template struct Reach<PlayerAAction, &ale::StellaEnvironment::m_player_a_action>;
 
 void write_err(char* err, size_t cap, const std::string& msg) {
   if (err == nullptr || cap == 0) return;
@@ -196,6 +213,31 @@ int qsd_ale_screen_gray(void* h, unsigned char* out, size_t cap) {
     s.ale.getScreenGrayscale(s.gray);
     std::memcpy(out, s.gray.data(), n);
     return static_cast<int>(n);
+  });
+}
+
+// The emulator's whole state with its RNG (ALEState::serialize of
+// cloneState(true)) and the sticky-action memory: `*data` points at
+// `*len` bytes owned by the handle until the next call. 0 on success.
+int qsd_ale_clone_state(void* h, const unsigned char** data, size_t* len, int* last_action) {
+  if (data == nullptr || len == nullptr || last_action == nullptr) return -1;
+  return guarded(h, [&](Handle& s) {
+    s.saved = s.ale.cloneState(true).serialize();
+    *data = reinterpret_cast<const unsigned char*>(s.saved.data());
+    *len = s.saved.size();
+    *last_action = static_cast<int>((*s.ale.environment).*member(PlayerAAction{}));
+    return 0;
+  });
+}
+
+// Puts back a qsd_ale_clone_state. 0 on success.
+int qsd_ale_restore_state(void* h, const unsigned char* data, size_t len, int last_action) {
+  if (data == nullptr || last_action < 0 || last_action >= PLAYER_A_MAX) return -1;
+  return guarded(h, [&](Handle& s) {
+    ale::ALEState state(std::string(reinterpret_cast<const char*>(data), len));
+    s.ale.restoreState(state);
+    (*s.ale.environment).*member(PlayerAAction{}) = static_cast<ale::Action>(last_action);
+    return 0;
   });
 }
 

@@ -44,14 +44,22 @@ fn roundtrip(id: &str, opts: &EnvOptions, before: usize, after: usize) {
     let mut a = make(id, opts).unwrap();
     a.reset(Some(11)).unwrap();
     play(a.as_mut(), 0, before);
-    let state = a.save_state().unwrap_or_else(|| panic!("{id} saves its state"));
+    let state = a
+        .save_state()
+        .unwrap_or_else(|| panic!("{id} saves its state"));
     let mut b = make(id, opts).unwrap();
     b.reset(Some(99)).unwrap();
     play(b.as_mut(), 0, 3);
     b.load_state(&state).unwrap();
     assert_eq!(b.save_state().unwrap(), state, "{id}: the state reads back");
-    let (x, y) = (play(a.as_mut(), before, after), play(b.as_mut(), before, after));
-    assert!(x.iter().any(|s| s.starts_with("reset")), "{id}: no episode ended");
+    let (x, y) = (
+        play(a.as_mut(), before, after),
+        play(b.as_mut(), before, after),
+    );
+    assert!(
+        x.iter().any(|s| s.starts_with("reset")),
+        "{id}: no episode ended"
+    );
     for (k, (x, y)) in x.iter().zip(&y).enumerate() {
         assert_eq!(x, y, "{id}: entry {k} after the restore");
     }
@@ -69,7 +77,11 @@ fn roundtrip(id: &str, opts: &EnvOptions, before: usize, after: usize) {
     let mut c = make(id, &other).unwrap();
     let e = c.load_state(&state).unwrap_err().to_string();
     assert!(e.contains("max_episode_steps"), "{id}: {e}");
-    assert_eq!(b.save_state().unwrap(), kept, "{id}: a refused state changed the env");
+    assert_eq!(
+        b.save_state().unwrap(),
+        kept,
+        "{id}: a refused state changed the env"
+    );
 }
 
 fn short(steps: usize) -> EnvOptions {

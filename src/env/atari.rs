@@ -40,7 +40,10 @@
 //! is an [`EnvError::InvalidAction`]; every shim call is checked, and the
 //! shim catches C++ exceptions and refuses ROMs ALE would `exit()` on.
 
-use super::{discrete_action, Action, Env, EnvError, EnvOptions, Space, Step, StreamValue};
+use super::{
+    discrete_action, Action, Env, EnvError, EnvOptions, Space, StateReader, StateWriter, Step,
+    StreamValue,
+};
 use crate::schema::{self, builtins::ALE_ACTIONS, Schema};
 use std::ffi::{c_char, c_int, c_void, CString};
 use std::path::PathBuf;
@@ -71,7 +74,22 @@ extern "C" {
     fn qsd_ale_ram(h: *mut c_void, out: *mut u8, cap: c_int) -> c_int;
     fn qsd_ale_screen_dims(h: *mut c_void, width: *mut c_int, height: *mut c_int) -> c_int;
     fn qsd_ale_screen_gray(h: *mut c_void, out: *mut u8, cap: usize) -> c_int;
+    fn qsd_ale_clone_state(
+        h: *mut c_void,
+        data: *mut *const u8,
+        len: *mut usize,
+        last_action: *mut c_int,
+    ) -> c_int;
+    fn qsd_ale_restore_state(
+        h: *mut c_void,
+        data: *const u8,
+        len: usize,
+        last_action: c_int,
+    ) -> c_int;
 }
+
+/// The layout of [`Env::save_state`]'s fields.
+const STATE_VERSION: u32 = 1;
 
 /// Agent steps repeat the action this many emulator frames.
 pub const FRAME_SKIP: usize = 4;
@@ -236,6 +254,26 @@ impl Ale {
         let w = usize::try_from(w).ok()?;
         let h = usize::try_from(h).ok()?;
         (rc == 0 && w > 0 && h > 0).then_some((w, h))
+    }
+    /// The emulator's state with its RNG (ALE's `cloneState(true)`,
+    /// serialized) and the action the sticky-action rule repeats. `&self`
+    /// as the other queries: the shim writes only the handle's own buffer.
+    fn clone_state(&self) -> Option<(Vec<u8>, i32)> {
+        let (mut data, mut len, mut last) = (std::ptr::null(), 0usize, 0 as c_int);
+        // SAFETY: valid handle and out-pointers; on success `data` points at
+        // `len` bytes the handle owns until its next call, copied at once.
+        let rc = unsafe { qsd_ale_clone_state(self.ptr(), &mut data, &mut len, &mut last) };
+        if rc != 0 || data.is_null() {
+            return None;
+        }
+        // SAFETY: as above.
+        let bytes = unsafe { std::slice::from_raw_parts(data, len) }.to_vec();
+        Some((bytes, last))
+    }
+    fn restore_state(&mut self, data: &[u8], last: i32) -> bool {
+        // SAFETY: valid handle; `data` holds `data.len()` bytes; the shim
+        // range-checks the action and catches a malformed state.
+        unsafe { qsd_ale_restore_state(self.ptr(), data.as_ptr(), data.len(), last) == 0 }
     }
     fn screen_gray(&mut self, out: &mut [u8]) -> bool {
         // SAFETY: valid handle; `out` holds `out.len()` bytes and the shim checks the size.
@@ -604,6 +642,62 @@ impl Env for Atari {
                 ),
             ],
         })
+    }
+
+    /// ALE's state (see [`Ale::clone_state`]) and this wrapper's: step count,
+    /// the two last screens, the frame stack and its head, the RAM copy.
+    fn save_state(&self) -> Option<Vec<u8>> {
+        let (ale, last) = self.ale.clone_state()?;
+        let mut w = StateWriter::new(self.game.id(), STATE_VERSION);
+        w.usize(self.max_steps.unwrap_or(0))
+            .usize(self.actions.len());
+        for &a in &self.actions {
+            w.usize(a);
+        }
+        w.usize(self.steps).bool(self.live).usize(self.head);
+        w.bytes(&self.screens[0])
+            .bytes(&self.screens[1])
+            .bytes(&self.stack);
+        w.bytes(&self.ram).bytes(&ale).u64(last as u64);
+        Some(w.finish())
+    }
+
+    fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
+        let id = self.game.id();
+        let mut r = StateReader::open(state, id, STATE_VERSION)?;
+        r.expect_usize("max_episode_steps", self.max_steps.unwrap_or(0))?;
+        r.expect_usize("actions", self.actions.len())?;
+        for &a in &self.actions {
+            r.expect_usize("an action", a)?;
+        }
+        let (steps, live, head) = (r.usize()?, r.bool()?, r.usize()?);
+        let screens = [r.bytes()?.to_vec(), r.bytes()?.to_vec()];
+        let stack = r.bytes()?.to_vec();
+        let ram: [u8; RAM_SIZE] = r
+            .bytes()?
+            .try_into()
+            .map_err(|_| r.invalid("a RAM of another size".into()))?;
+        let (ale, last) = (r.bytes()?, r.u64()?);
+        r.finish()?;
+        let sizes_fit = screens.iter().all(|s| s.len() == self.screens[0].len())
+            && stack.len() == self.stack.len()
+            && head < STACK;
+        if !sizes_fit {
+            return Err(super::saved::state_error(
+                id,
+                "holds screens of another size".into(),
+            ));
+        }
+        let last = i32::try_from(last).unwrap_or(-1);
+        if !self.ale.restore_state(ale, last) {
+            return Err(super::saved::state_error(
+                id,
+                "ALE refused the emulator state".into(),
+            ));
+        }
+        (self.steps, self.live, self.head) = (steps, live, head);
+        (self.screens, self.stack, self.ram) = (screens, stack, ram);
+        Ok(())
     }
 }
 

@@ -158,7 +158,7 @@ impl Env for CartPole {
 
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(Self::ID, STATE_VERSION);
-        w.usize(self.max_steps).f64(self.noise);
+        w.settings(self.max_steps, self.noise);
         w.f64s(&self.state).usize(self.steps);
         w.rng(&self.rng).bool(self.live);
         Some(w.finish())
@@ -166,13 +166,8 @@ impl Env for CartPole {
 
     fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
         let mut r = StateReader::open(state, Self::ID, STATE_VERSION)?;
-        r.expect_usize("max_episode_steps", self.max_steps)?;
-        r.expect_f64("reset_noise", self.noise)?;
-        let s = r.f64s()?;
-        let s: [f64; 4] = s
-            .try_into()
-            .map_err(|s: Vec<f64>| r.invalid(format!("{} state entries", s.len())))?;
-        let steps = r.usize()?;
+        r.settings(self.max_steps, self.noise)?;
+        let (s, steps) = (r.f64_array::<4>("state entries")?, r.usize()?);
         let (rng, live) = (r.rng()?, r.bool()?);
         r.finish()?;
         (self.state, self.steps, self.rng, self.live) = (s, steps, rng, live);

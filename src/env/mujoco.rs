@@ -331,7 +331,7 @@ impl Env for Mujoco {
     /// substep, not before it, as the step did.
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(self.robot.id(), STATE_VERSION);
-        w.usize(self.max_steps).f64(self.noise).usize(self.steps);
+        w.settings(self.max_steps, self.noise).usize(self.steps);
         w.rng(&self.rng).bool(self.live);
         w.f64s(&self.data.state(SIM_STATE));
         let xipos: Vec<f64> = self.data.xipos().iter().flatten().copied().collect();
@@ -341,8 +341,7 @@ impl Env for Mujoco {
 
     fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
         let mut r = StateReader::open(state, self.robot.id(), STATE_VERSION)?;
-        r.expect_usize("max_episode_steps", self.max_steps)?;
-        r.expect_f64("reset_noise", self.noise)?;
+        r.settings(self.max_steps, self.noise)?;
         let steps = r.usize()?;
         let (rng, live) = (r.rng()?, r.bool()?);
         let sim = r.f64s()?;

@@ -83,6 +83,12 @@ impl StateWriter {
         self.bytes(&rng.0.serialize_state())
     }
 
+    /// The two settings most envs are saved under (their options): the
+    /// episode step limit and the reset noise; read by [`StateReader::settings`].
+    pub fn settings(&mut self, max_steps: usize, noise: f64) -> &mut Self {
+        self.usize(max_steps).f64(noise)
+    }
+
     /// The blob, with its CRC-32.
     pub fn finish(mut self) -> Vec<u8> {
         let crc = crc32fast::hash(&self.buf);
@@ -243,6 +249,19 @@ impl<'a> StateReader<'a> {
             true => Ok(()),
             false => self.expect(what, got, want),
         }
+    }
+
+    /// Requires the settings [`StateWriter::settings`] wrote to be these.
+    pub fn settings(&mut self, max_steps: usize, noise: f64) -> Result<(), EnvError> {
+        self.expect_usize("max_episode_steps", max_steps)?;
+        self.expect_f64("reset_noise", noise)
+    }
+
+    /// `N` numbers written by [`StateWriter::f64s`] (`what` names them).
+    pub fn f64_array<const N: usize>(&mut self, what: &str) -> Result<[f64; N], EnvError> {
+        let v = self.f64s()?;
+        v.try_into()
+            .map_err(|v: Vec<f64>| self.invalid(format!("{} {what}, not {N}", v.len())))
     }
 
     /// Every field was read: nothing may be left over.

@@ -131,7 +131,7 @@ impl Env for Torque {
 
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(Self::ID, STATE_VERSION);
-        w.usize(self.max_steps).f64(self.noise);
+        w.settings(self.max_steps, self.noise);
         w.f64(self.v).f64(self.x).usize(self.t).f64s(&self.prev);
         w.rng(&self.rng).bool(self.live);
         Some(w.finish())
@@ -139,12 +139,9 @@ impl Env for Torque {
 
     fn load_state(&mut self, state: &[u8]) -> Result<(), EnvError> {
         let mut r = StateReader::open(state, Self::ID, STATE_VERSION)?;
-        r.expect_usize("max_episode_steps", self.max_steps)?;
-        r.expect_f64("reset_noise", self.noise)?;
-        let (v, x, t, prev) = (r.f64()?, r.f64()?, r.usize()?, r.f64s()?);
-        let prev: [f64; MOTORS] = prev
-            .try_into()
-            .map_err(|p: Vec<f64>| r.invalid(format!("{} motors", p.len())))?;
+        r.settings(self.max_steps, self.noise)?;
+        let (v, x, t) = (r.f64()?, r.f64()?, r.usize()?);
+        let prev = r.f64_array::<MOTORS>("motors")?;
         if t > self.max_steps {
             return Err(r.invalid(format!("step {t}")));
         }
