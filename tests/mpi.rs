@@ -407,10 +407,12 @@ fn ranks_of(mpirun: u32) -> Vec<u32> {
 fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
     let d = tempfile::tempdir().unwrap();
     let cfg = train_config(d.path(), "qsd-pbt", 4, "");
-    // 30 updates: the kill lands well before the end.
+    // 30 updates: the kill lands well before the end; 100-step episodes, so
+    // the resume point cuts them mid-way.
     let text = std::fs::read_to_string(&cfg)
         .unwrap()
-        .replace("total_steps: 768", "total_steps: 3840");
+        .replace("total_steps: 768", "total_steps: 3840")
+        .replace("num_envs: 2 }", "num_envs: 2, max_episode_steps: 100 }");
     std::fs::write(&cfg, text).unwrap();
     let rd = run_dir(d.path());
     let status = kill_at_first_resume_point(&cfg, &rd);
@@ -443,6 +445,27 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
     assert!(
         a == b && ack == bck,
         "resumed on 4 ranks and on one process differ"
+    );
+    // And both equal the run never killed (issue 26: the envs, encoders and
+    // partial returns of every rank's agents are in the resume point).
+    let whole = tempfile::tempdir().unwrap();
+    let wcfg = train_config(whole.path(), "qsd-pbt", 4, "");
+    let text = std::fs::read_to_string(&wcfg)
+        .unwrap()
+        .replace("total_steps: 768", "total_steps: 3840")
+        .replace("num_envs: 2 }", "num_envs: 2, max_episode_steps: 100 }");
+    std::fs::write(&wcfg, text).unwrap();
+    let (status, log) = run(qsd_train(2, &[wcfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| s.success()), "uninterrupted:\n{log}");
+    reference::compare_runs(
+        &run_dir(whole.path()),
+        &rd,
+        "killed on 2 ranks, resumed on 4",
+    );
+    reference::compare_runs(
+        &run_dir(whole.path()),
+        &copy,
+        "killed on 2 ranks, resumed on 1",
     );
 }
 
