@@ -14,7 +14,8 @@
 //! 3. [`PopulationMethod::end_round`] with mutable access to the agents
 //!    (PBT copies, DvD takes the picked observations);
 //! 4. [`PopulationMethod::report`] into the round's metrics line, and at an
-//!    archive point [`PopulationMethod::save`].
+//!    archive point [`PopulationMethod::archived`] with every agent's exact
+//!    evaluation, then [`PopulationMethod::save`].
 //!
 //! ARCHITECTURE.md ("Adding a population method") says how a method whose
 //! population is an archive (MAP-Elites style) plugs in here.
