@@ -65,7 +65,7 @@ const DEBOUNCE: std::time::Duration = std::time::Duration::from_millis(50);
 ///
 /// A thread reads the frames; this one handles every frame already read
 /// before it checks changed documents, and checks them only once changes
-/// pause for [`DEBOUNCE`] or a request needs them: rapid changes are
+/// pause for `DEBOUNCE` (50 ms) or a request needs them: rapid changes are
 /// checked once, and a `$/cancelRequest` sent behind a request is seen
 /// before it is answered.
 pub fn serve<R: BufRead + Send + 'static>(input: R, output: &mut impl Write) -> io::Result<u8> {
