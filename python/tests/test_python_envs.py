@@ -65,9 +65,14 @@ def test_a_vector_env_of_the_wrong_size_is_named(tmp_path):
         qsd.train(cfg, env_fn=lambda: gym.make_vec("CartPole-v1", num_envs=2, vectorization_mode="sync"))
 
 
+# The child gets Python's own SIGINT handler whatever it inherited: a
+# process started from a non-interactive shell's background job inherits
+# SIGINT ignored, and Python then installs no handler (found when the suite
+# ran under `.ci/run &`: the interrupt never arrived).
 SCRIPT = """
-import json, sys
+import json, signal, sys
 import gymnasium as gym, qsd
+signal.signal(signal.SIGINT, signal.default_int_handler)
 env_fn = (lambda: gym.make("CartPole-v1")) if sys.argv[2] == "gym" else None
 try:
     qsd.train(sys.argv[1], env_fn=env_fn)
