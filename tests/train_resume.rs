@@ -104,6 +104,21 @@ fn td3_on_torque_resumes_exactly() {
     }
 }
 
+/// The exact action push (`td3.action_gradient`): the envs' shifted
+/// encoders and each agent's running sensitivity cross the resume.
+#[test]
+fn td3_with_the_exact_action_push_resumes_exactly() {
+    for how in ["exact", "both"] {
+        let d = tempfile::tempdir().unwrap();
+        let src = td3(d.path(), "qsd-pbt").replace(
+            "round_steps: 45 }",
+            &format!("round_steps: 45, action_gradient: {how} }}"),
+        );
+        assert!(src.contains("action_gradient"), "{src}");
+        resumed_equals_uninterrupted(d.path(), &src, &[3, 3], &format!("TD3 {how}"));
+    }
+}
+
 /// A resume point whose env state is damaged, or missing for one agent,
 /// is refused with the agent and the reason, before anything trains.
 #[test]

@@ -3,6 +3,7 @@
 //! [`Step`] that any backbone can learn from.
 
 use super::rows::RowLayout;
+use super::sensitivity::ActionSensitivity;
 use crate::compile::{Encoder, EncoderState, EvalError};
 use crate::env::{Action, EnvBatch, EnvError, StateReader, StateWriter};
 use std::time::Instant;
@@ -35,6 +36,10 @@ pub struct Step {
     /// the BD value so far over this step (`L` values; they sum to the final
     /// BD over an episode); empty otherwise.
     pub bd_reward: Vec<Vec<f64>>,
+    /// With the BDs' action sensitivity ([`Envs::with_action_sensitivity`]),
+    /// per env the episode's `S` (`L × A`, [`crate::train::sensitivity`])
+    /// where it ended at this step; empty otherwise.
+    pub sensitivity: Vec<Option<Vec<f64>>>,
 }
 
 impl Step {
@@ -98,6 +103,8 @@ pub struct Envs {
     /// Dense BD credit: per env the BD value so far after the last step
     /// where it was defined (0 before), `None` when not asked for.
     bd_so_far: Option<Vec<Vec<f64>>>,
+    /// The BDs' exact action sensitivity, when asked for.
+    sensitivity: Option<ActionSensitivity>,
 }
 
 impl Envs {
@@ -126,6 +133,7 @@ impl Envs {
             row: vec![0.0; encoder.row_width()],
             feat: vec![0.0; encoder.num_features()],
             bd_so_far: None,
+            sensitivity: None,
         };
         let (mut obs, mut feats) = (Vec::new(), Vec::new());
         for k in 0..n {
@@ -144,6 +152,19 @@ impl Envs {
             .map_or(0, |e| e.program().entry_names().len());
         self.bd_so_far = Some(vec![vec![0.0; l]; self.len()]);
         self
+    }
+
+    /// Reports each episode's action sensitivity (`Step::sensitivity`;
+    /// `bd_estimator.action_gradient`), which costs one more encoder
+    /// update per action component per env step; an error where the env's
+    /// action is not continuous.
+    pub fn with_action_sensitivity(
+        mut self,
+        schema: &crate::schema::Schema,
+        encoder: &Encoder,
+    ) -> Result<Envs, String> {
+        self.sensitivity = Some(ActionSensitivity::new(schema, encoder, self.len())?);
+        Ok(self)
     }
 
     pub fn len(&self) -> usize {
@@ -202,6 +223,9 @@ impl Envs {
             w.bytes(s).usize(enc.steps).f64s(&enc.acc).f64s(&enc.arena);
             w.f64s(&self.obs[k]).f64(self.returns[k]);
             w.f64s(self.bd_so_far.as_ref().map_or(&[][..], |b| &b[k][..]));
+            if let Some(sens) = &self.sensitivity {
+                sens.save(k, &mut w);
+            }
         }
         Some(w.finish())
     }
@@ -215,6 +239,7 @@ impl Envs {
         let (mut states, mut encoders) = (Vec::with_capacity(n), self.encoders.clone());
         let (mut obs, mut returns) = (Vec::with_capacity(n), Vec::with_capacity(n));
         let mut so_far = self.bd_so_far.clone();
+        let mut sensitivity = self.sensitivity.clone();
         for (k, enc) in encoders.iter_mut().enumerate() {
             states.push(r.bytes()?.to_vec());
             let s = EncoderState {
@@ -240,11 +265,15 @@ impl Envs {
                 }
                 None => r.expect("a BD-so-far width (no dense BD credit)", b.len(), 0)?,
             }
+            if let Some(sens) = sensitivity.as_mut() {
+                sens.load(k, &mut r)?;
+            }
         }
         r.finish()?;
         self.envs.load_states(&states)?;
         (self.encoders, self.obs, self.returns) = (encoders, obs, returns);
         self.bd_so_far = so_far;
+        self.sensitivity = sensitivity;
         let (mut obs, mut feats) = (Vec::new(), Vec::new());
         for k in 0..n {
             self.append_state(k, &mut obs, &mut feats);
@@ -291,6 +320,7 @@ impl Envs {
             terminated: Vec::with_capacity(n),
             truncated: Vec::with_capacity(n),
             final_bd: Vec::with_capacity(n),
+            sensitivity: Vec::new(),
             ..Step::default()
         };
         let mut episodes = Vec::new();
@@ -308,6 +338,9 @@ impl Envs {
                 .fill(&mut self.row, action, &self.obs[k], &out)
                 .map_err(ActorError::Env)?;
             self.encoders[k].update(&self.row);
+            if let Some(sens) = self.sensitivity.as_mut() {
+                sens.update(k, &self.row);
+            }
             self.returns[k] += out.reward;
             self.obs[k] = out.obs;
             self.append_state(k, &mut next_obs, &mut next_feats);
@@ -317,6 +350,10 @@ impl Envs {
             match (out.terminated || out.truncated, reset_obs) {
                 (true, Some(first)) => {
                     let bd = self.encoders[k].finalize().map_err(ActorError::Bd)?;
+                    if let Some(sens) = self.sensitivity.as_mut() {
+                        let steps = self.encoders[k].steps();
+                        step.sensitivity.push(Some(sens.finish(k, &bd, steps)));
+                    }
                     episodes.push(Episode {
                         ret: self.returns[k],
                         bd: bd.clone(),
@@ -329,6 +366,9 @@ impl Envs {
                     self.obs[k] = first;
                 }
                 (false, None) => {
+                    if self.sensitivity.is_some() {
+                        step.sensitivity.push(None);
+                    }
                     let reward = self.bd_reward(k, None);
                     step.bd_reward.push(reward);
                     step.final_bd.push(None);

@@ -24,6 +24,7 @@ pub mod population;
 pub mod replay;
 pub mod rows;
 pub mod rundir;
+pub mod sensitivity;
 pub mod setup;
 
 pub use backbone::ppo::returns::gae;

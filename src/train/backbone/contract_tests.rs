@@ -58,6 +58,7 @@ fn play_a_round(b: &mut dyn Backbone, dims: &Dims) {
             next_feats: feats.clone(),
             final_bd: vec![ends.then(|| vec![0.5; dims.bds]); ENVS],
             bd_reward: vec![],
+            sensitivity: vec![],
         };
         let losses = b.observe(&step, &Round::default(), &mut rng).unwrap();
         if let Some(l) = losses {

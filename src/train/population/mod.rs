@@ -258,8 +258,13 @@ impl<'a> Population<'a> {
             ),
             false => (None, None),
         };
-        let (mut envs, eval_envs) =
-            Self::make_envs(cfg, setup, ranks.mine.clone(), pop_state.iteration)?;
+        let (mut envs, eval_envs) = Self::make_envs(
+            cfg,
+            setup,
+            method.as_ref(),
+            ranks.mine.clone(),
+            pop_state.iteration,
+        )?;
         if let Some(tensors) = saved {
             let file = path.join("state").join(&pop_state.tensors);
             let how = carried::restore(&mut envs, &tensors, ranks.mine.start, &file)?;
@@ -302,6 +307,7 @@ impl<'a> Population<'a> {
     fn make_envs(
         cfg: &TrainConfig,
         setup: &Setup,
+        method: &dyn PopulationMethod,
         agents: std::ops::Range<usize>,
         epoch: u64,
     ) -> Result<(Vec<Envs>, Vec<Box<dyn crate::env::Env>>), TrainError> {
@@ -315,9 +321,15 @@ impl<'a> Population<'a> {
                 .collect();
             let batch =
                 Envs::new(group, &setup.encoder, &seeds).map_err(|x| setup.actor_error(x))?;
-            envs.push(match cfg.bd_estimator.credit {
+            let batch = match cfg.bd_estimator.credit {
                 BdCredit::Dense => batch.with_dense_bd(),
                 BdCredit::Terminal => batch,
+            };
+            envs.push(match exact_action_gradient(cfg, method.needs()) {
+                true => batch
+                    .with_action_sensitivity(&setup.encoder.program().schema, &setup.encoder)
+                    .map_err(TrainError::Env)?,
+                false => batch,
             });
             eval_envs.push(setup.make_env()?);
         }
@@ -760,4 +772,16 @@ fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
 
 fn archive_len(path: &Path) -> usize {
     crate::score::read(path).map_or(0, |a| a.records.len())
+}
+
+/// The run's TD3 agents push with the BDs' exact action sensitivity
+/// (`td3.action_gradient: exact | both` under a method that pushes with the
+/// BD estimator), so their envs measure it.
+fn exact_action_gradient(cfg: &TrainConfig, needs: backbone::Needs) -> bool {
+    cfg.backbone == crate::train::config::Backbone::Td3
+        && cfg
+            .td3
+            .as_ref()
+            .is_some_and(|t| t.action_gradient.uses_exact())
+        && needs.bd_estimator
 }

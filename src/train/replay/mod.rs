@@ -520,6 +520,7 @@ mod tests {
             next_feats: vec![0.75, 1.0],
             final_bd: vec![None, Some(vec![0.5, -0.5])],
             bd_reward: vec![],
+            sensitivity: vec![],
         };
         for cut_is_terminal in [false, true] {
             let mut buf = ReplayBuffer::new(W, 4);

@@ -48,6 +48,7 @@ fn signal() -> Terms<'static> {
         diversity: Some(Diversity {
             weights: &WEIGHTS,
             lambda: 0.3,
+            exact: None,
         }),
         ..Terms::default()
     }
@@ -76,6 +77,7 @@ fn step(a: &mut Td3, k: usize) -> Step {
         next_feats: vec![x, 0.2],
         final_bd: vec![ended.then(|| vec![x as f64, 1.0 - x as f64])],
         bd_reward: vec![],
+        sensitivity: vec![],
     }
 }
 
@@ -338,6 +340,7 @@ fn a_cut_is_terminal_only_when_bootstrap_truncated_is_off() {
             next_feats: vec![0.0; 2],
             final_bd: vec![Some(vec![0.5, 0.5])],
             bd_reward: vec![],
+            sensitivity: vec![],
         };
         a.learn_from(&cut, &signal()).unwrap();
         let b = a.buffer.gather(&[0]).unwrap();

@@ -40,6 +40,44 @@ pub struct Td3Config {
     /// archive checks).
     pub round_steps: usize,
     pub adam_eps: f64,
+    /// Where the diversity push on the action comes from (docs/training.md,
+    /// "The push on the action"): Q_B's action gradient (eq. 8, the
+    /// paper), the spec's exact action sensitivity, or both.
+    #[serde(skip_serializing_if = "ActionGradient::is_learned")]
+    pub action_gradient: ActionGradient,
+}
+
+/// The source of the diversity term's gradient on the action
+/// (`td3.action_gradient`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionGradient {
+    /// `∂/∂a Σ_i w_i Q_{B,i}(s, a)`: the learned estimator (eq. 8).
+    #[default]
+    Learned,
+    /// `Σ_i w_i S_i`: the BDs' exact direct dependence on the action,
+    /// measured from the spec on the agent's recent episodes
+    /// (`train::sensitivity`); Q_B is not trained.
+    Exact,
+    /// The sum of the two: the exact direct part plus Q_B's (which also
+    /// carries the action's effect through the states it leads to).
+    Both,
+}
+
+impl ActionGradient {
+    pub fn is_learned(&self) -> bool {
+        *self == ActionGradient::Learned
+    }
+
+    /// Q_B's gradient enters the push.
+    pub fn uses_q_bd(self) -> bool {
+        self != ActionGradient::Exact
+    }
+
+    /// The exact sensitivity enters the push.
+    pub fn uses_exact(self) -> bool {
+        self != ActionGradient::Learned
+    }
 }
 
 impl Default for Td3Config {
@@ -61,12 +99,15 @@ impl Default for Td3Config {
             normalize_terms: true,
             round_steps: 1000,
             adam_eps: 1e-8,
+            action_gradient: ActionGradient::Learned,
         }
     }
 }
 
 impl Td3Config {
-    /// The update's hyperparameters; `train_q_bd`: whether Q_B trains.
+    /// The update's hyperparameters; `train_q_bd`: whether the method
+    /// pushes with the BD estimator (Q_B then trains unless the push is
+    /// the exact sensitivity alone).
     pub fn hyper(&self, train_q_bd: bool) -> Hyper {
         Hyper {
             gamma: self.gamma,
@@ -75,7 +116,8 @@ impl Td3Config {
             noise_clip: self.noise_clip,
             policy_delay: self.policy_delay,
             normalize: self.normalize_terms,
-            train_q_bd,
+            train_q_bd: train_q_bd && self.action_gradient.uses_q_bd(),
+            action_gradient: self.action_gradient,
         }
     }
 }

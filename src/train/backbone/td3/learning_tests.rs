@@ -17,7 +17,11 @@ use crate::train::rows::RowLayout;
 /// Eq. 8's push with the weights `w` and λ.
 fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
     Terms {
-        diversity: Some(Diversity { weights, lambda }),
+        diversity: Some(Diversity {
+            weights,
+            lambda,
+            exact: None,
+        }),
         ..Terms::default()
     }
 }
@@ -61,6 +65,7 @@ fn one_env_step(
         next_feats: next_feats.to_vec(),
         final_bd: vec![final_bd],
         bd_reward: vec![],
+        sensitivity: vec![],
     }
 }
 

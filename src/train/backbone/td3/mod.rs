@@ -23,6 +23,7 @@ use crate::train::backbone::{ActSpace, Actor, Backbone, Dims, Losses, OptimizerS
 use crate::train::experience::Step;
 use crate::train::nn::{normal, rng_for, unit_f32, Result};
 use crate::train::replay::{self, ReplayBuffer, Widths};
+use crate::train::sensitivity::RunningSensitivity;
 use candle_core::{DType, Device, Tensor};
 use nets::{Shape, Td3Nets};
 use rand::rngs::ChaCha8Rng;
@@ -68,7 +69,18 @@ pub struct Td3 {
     seed: u64,
     /// The last actor loss (the actor learns every `policy_delay` updates).
     last_actor: f64,
+    /// The running mean of its episodes' action sensitivity `S`
+    /// (`td3.action_gradient: exact | both`; empty otherwise).
+    sensitivity: RunningSensitivity,
 }
+
+/// Episodes in [`Td3::sensitivity`]'s running mean: the monitor's default
+/// window, so `S` follows the policy as B̂ does.
+const SENSITIVITY_WINDOW: usize = 20;
+/// The counters that keep [`Td3::sensitivity`] in [`OptimizerState`]:
+/// its episode count, and `sensitivity.I` per entry.
+const SENSITIVITY_EPISODES: &str = "sensitivity.episodes";
+const SENSITIVITY_ENTRY: &str = "sensitivity.";
 
 impl Td3 {
     /// `train_q_bd`: whether the run's method pushes with Q_B (only then
@@ -114,6 +126,7 @@ impl Td3 {
             owed_updates: 0.0,
             seed,
             last_actor: f64::NAN,
+            sensitivity: RunningSensitivity::new(SENSITIVITY_WINDOW),
         })
     }
 
@@ -123,6 +136,10 @@ impl Td3 {
         let diversity = round.bd_gradient().map(|s| Diversity {
             weights: &s.grad,
             lambda: s.lambda,
+            exact: match self.cfg.action_gradient.uses_exact() {
+                true => self.sensitivity.push_on_action(&s.grad),
+                false => None,
+            },
         });
         let dvd = match round.embedding() {
             Some(push) => Some(Dvd::new(
@@ -147,6 +164,9 @@ impl Td3 {
         self.buffer
             .push_step(step, cut_is_terminal)
             .map_err(candle_core::Error::Msg)?;
+        for s in step.sensitivity.iter().flatten() {
+            self.sensitivity.push(s);
+        }
         self.env_steps += step.envs as u64;
         if self.env_steps < self.cfg.learning_starts as u64 {
             return Ok(None);
@@ -309,6 +329,14 @@ impl Backbone for Td3 {
         s.counters.insert(ENV_STEPS.into(), self.env_steps as f64);
         s.counters.insert(OWED_UPDATES.into(), self.owed_updates);
         s.counters.insert(LAST_ACTOR.into(), self.last_actor);
+        if self.sensitivity.episodes > 0 {
+            let r = &self.sensitivity;
+            s.counters
+                .insert(SENSITIVITY_EPISODES.into(), r.episodes as f64);
+            for (i, &x) in r.mean.iter().enumerate() {
+                s.counters.insert(format!("{SENSITIVITY_ENTRY}{i}"), x);
+            }
+        }
         s
     }
 
@@ -334,6 +362,13 @@ impl Backbone for Td3 {
         self.owed_updates = owed;
         if let Some(&last) = s.counters.get(LAST_ACTOR) {
             self.last_actor = last;
+        }
+        self.sensitivity = RunningSensitivity::new(SENSITIVITY_WINDOW);
+        if let Some(&n) = s.counters.get(SENSITIVITY_EPISODES) {
+            self.sensitivity.episodes = n as u64;
+            self.sensitivity.mean = (0..)
+                .map_while(|i| s.counters.get(&format!("{SENSITIVITY_ENTRY}{i}")).copied())
+                .collect();
         }
         Ok(())
     }

@@ -34,6 +34,7 @@
 //! whose gradient in the actor's parameters is that of `L` by the chain
 //! rule (tested against central finite differences).
 
+use super::config::ActionGradient;
 use super::nets::{forward_frozen, q, q_bd, Td3Nets, NETS};
 use crate::train::backbone::{EmbeddingPush, Guide, Losses};
 use crate::train::nn::{normal, Adam, Result};
@@ -55,6 +56,8 @@ pub struct Hyper {
     /// for the others it would be ~a third of every update for nothing, so
     /// it keeps its initial weights (its target too).
     pub train_q_bd: bool,
+    /// Where the diversity push on the action comes from.
+    pub action_gradient: ActionGradient,
 }
 
 /// What a round adds to the actor's loss, in TD3's terms. `Td3::terms` is
@@ -68,11 +71,14 @@ pub struct Terms<'a> {
 }
 
 /// Agent j's diversity signal: its row of ∂f/∂B̂ (one weight per Q_B
-/// output) and λ_j.
-#[derive(Debug, Clone, Copy)]
+/// output) and λ_j; with `td3.action_gradient` `exact` or `both`, the
+/// exact direct push on the action `Σ_i w_i S_i` (one entry per action
+/// component; `None` before the agent's first episode).
+#[derive(Debug, Clone)]
 pub struct Diversity<'a> {
     pub weights: &'a [f64],
     pub lambda: f64,
+    pub exact: Option<Vec<f64>>,
 }
 
 impl Diversity<'_> {
@@ -219,18 +225,12 @@ pub fn actor_loss(
     let mut push = (&g_r * c_r)?;
     let mut value = -scalar(&q_r.mean_all()?)? * c_r;
     let mut c_d = 0.0;
-    if let Some(d) = terms.diversity.filter(|d| !d.is_off()) {
-        let w = Tensor::from_vec(d.weights.to_vec(), (d.weights.len(), 1), &Device::Cpu)?
-            .to_dtype(nets.dtype)?;
-        let qb = forward_frozen(
-            &nets.q_bd,
-            &Tensor::cat(&[obs, feats, a_in.as_tensor()], 1)?,
-        )?;
-        let div = qb.matmul(&w)?;
-        let g_d = action_grad(&div, &a_in)?;
-        c_d = scale_of(h, &g_d, batch)?;
-        push = (push + (g_d * (d.lambda * c_d))?)?;
-        value -= d.lambda * c_d * scalar(&div.mean_all()?)?;
+    if let Some(d) = terms.diversity.as_ref().filter(|d| !d.is_off()) {
+        if let Some((g_d, v_d)) = diversity_gradient(nets, h, d, obs, feats, &a_in)? {
+            c_d = scale_of(h, &g_d, batch)?;
+            push = (push + (g_d * (d.lambda * c_d))?)?;
+            value -= d.lambda * c_d * v_d;
+        }
     }
     let mut loss = ((push.detach() * &a)?.sum_all()? * (-1.0 / batch))?;
     if let Some(d) = &terms.dvd {
@@ -246,6 +246,40 @@ pub fn actor_loss(
         value,
         scales: (c_r, c_d),
     })
+}
+
+/// The diversity term's gradient on the actions `a` `[B, A]` and its
+/// value (`td3.action_gradient`): Q_B's `∂/∂a Σ_i w_i Q_{B,i}(s, a)`, the
+/// exact direct push `Σ_i w_i S_i` (the same for every state), or their
+/// sum; `None` when neither is available yet.
+fn diversity_gradient(
+    nets: &Td3Nets,
+    h: &Hyper,
+    d: &Diversity,
+    obs: &Tensor,
+    feats: &Tensor,
+    a: &Var,
+) -> Result<Option<(Tensor, f64)>> {
+    let mut out: Option<(Tensor, f64)> = None;
+    if h.action_gradient.uses_q_bd() {
+        let w = Tensor::from_vec(d.weights.to_vec(), (d.weights.len(), 1), &Device::Cpu)?
+            .to_dtype(nets.dtype)?;
+        let qb = forward_frozen(&nets.q_bd, &Tensor::cat(&[obs, feats, a.as_tensor()], 1)?)?;
+        let div = qb.matmul(&w)?;
+        out = Some((action_grad(&div, a)?, scalar(&div.mean_all()?)?));
+    }
+    if let (true, Some(p)) = (h.action_gradient.uses_exact(), &d.exact) {
+        let (rows, width) = a.as_tensor().dims2()?;
+        let p = Tensor::from_vec(p.clone(), (1, width), &Device::Cpu)?.to_dtype(nets.dtype)?;
+        let g = p.broadcast_as((rows, width))?.contiguous()?;
+        // Its value: the BDs' first-order change along the push, per step.
+        let v = scalar(&(a.as_tensor() * &g)?.sum(1)?.mean_all()?)?;
+        out = Some(match out {
+            Some((g_q, v_q)) => ((g_q + g)?, v_q + v),
+            None => (g, v),
+        });
+    }
+    Ok(out)
 }
 
 /// The guide's actions on the batch's states, `[B, A]` like `shape`

@@ -2,6 +2,7 @@
 //! differences (f64 networks): eq. 8's gradient, the scaling of its terms,
 //! guidance's pull and DvD's push.
 
+use super::config::ActionGradient;
 use super::nets::{q, q_bd, Shape, Td3Nets};
 use super::update::{self, actor_loss, Diversity, Dvd, Hyper, Optimizers, Terms};
 use super::Td3Policy;
@@ -48,13 +49,18 @@ fn hyper(normalize: bool) -> Hyper {
         policy_delay: 2,
         normalize,
         train_q_bd: true,
+        action_gradient: ActionGradient::Learned,
     }
 }
 
 /// Eq. 8's push with the weights `w` and λ.
 fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
     Terms {
-        diversity: Some(Diversity { weights, lambda }),
+        diversity: Some(Diversity {
+            weights,
+            lambda,
+            exact: None,
+        }),
         ..Terms::default()
     }
 }
@@ -251,29 +257,89 @@ fn actor_loss_gradient_matches_central_finite_differences() {
             loss()
         );
         let analytic = actor_grads(&n, &h, &obs, &feats, &terms);
-        let mut k = 0;
-        let step = 1e-6;
-        for (name, var) in n.params_of(&["actor"]) {
-            let base = col(var.as_tensor());
-            for i in 0..base.len() {
-                let shifted = |d: f64| {
-                    let mut v = base.clone();
-                    v[i] += d;
-                    var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
-                        .unwrap();
-                    loss()
-                };
-                let fd = (shifted(step) - shifted(-step)) / (2.0 * step);
-                shifted(0.0);
-                let g = analytic[k];
-                assert!(
-                    (g - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
-                    "{name}[{i}]: autograd {g}, central difference {fd}"
-                );
-                k += 1;
+        assert_matches_central_differences(&n, &analytic, &loss);
+    }
+}
+
+/// `analytic` (the actor's gradients in name order) against central
+/// differences of `loss` in each actor parameter.
+fn assert_matches_central_differences(n: &Td3Nets, analytic: &[f64], loss: &dyn Fn() -> f64) {
+    let mut k = 0;
+    let step = 1e-6;
+    for (name, var) in n.params_of(&["actor"]) {
+        let base = col(var.as_tensor());
+        for i in 0..base.len() {
+            let shifted = |d: f64| {
+                let mut v = base.clone();
+                v[i] += d;
+                var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+                    .unwrap();
+                loss()
+            };
+            let fd = (shifted(step) - shifted(-step)) / (2.0 * step);
+            shifted(0.0);
+            let g = analytic[k];
+            assert!(
+                (g - fd).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "{name}[{i}]: autograd {g}, central difference {fd}"
+            );
+            k += 1;
+        }
+    }
+    assert_eq!(k, analytic.len());
+}
+
+/// `td3.action_gradient: exact | both`: the push on the action is the
+/// exact `p = Σ_i w_i S_i` (alone, or added to Q_B's), so the actor
+/// descends `−c_R·Q_R − λ·c_D·(mean_b p·π(s_b) [+ Σ_i w_i Q_{B,i}])`.
+#[test]
+fn the_exact_action_push_is_the_gradient_of_its_surrogate() {
+    for how in [ActionGradient::Exact, ActionGradient::Both] {
+        for normalize in [true, false] {
+            let (n, _, obs, feats) = fd_setup();
+            let h = Hyper {
+                action_gradient: how,
+                ..hyper(normalize)
+            };
+            let weights = [0.7, -1.3];
+            let p = vec![0.25, -0.6];
+            let terms = Terms {
+                diversity: Some(Diversity {
+                    weights: &weights,
+                    lambda: 0.4,
+                    exact: Some(p.clone()),
+                }),
+                ..Terms::default()
+            };
+            let al = actor_loss(&n, &h, &obs, &feats, &terms).unwrap();
+            let (c_r, c_d) = al.scales;
+            assert!(c_d > 0.0, "{how:?}");
+            let w = t(&weights, (2, 1), DType::F64);
+            let pt = t(&p, (2, 1), DType::F64);
+            let loss = || -> f64 {
+                let s = |x: Tensor| x.mean_all().unwrap().to_scalar::<f64>().unwrap();
+                let a = n.act(&obs).unwrap();
+                let qr = s(q(&n.critic1, &obs, &a).unwrap());
+                let mut d = s(a.matmul(&pt).unwrap());
+                if how == ActionGradient::Both {
+                    d += s(q_bd(&n.q_bd, &obs, &feats, &a).unwrap().matmul(&w).unwrap());
+                }
+                -c_r * qr - 0.4 * c_d * d
+            };
+            assert!(
+                (al.value - loss()).abs() < 1e-12,
+                "{how:?}: {} vs {}",
+                al.value,
+                loss()
+            );
+            let analytic = actor_grads(&n, &h, &obs, &feats, &terms);
+            assert_matches_central_differences(&n, &analytic, &loss);
+            // Exact alone ignores Q_B: another Q_B gives the same gradient.
+            if how == ActionGradient::Exact {
+                scale_last_layer(&n, "q_bd", 3.0, 1.0);
+                assert_eq!(actor_grads(&n, &h, &obs, &feats, &terms), analytic);
             }
         }
-        assert_eq!(k, analytic.len());
     }
 }
 
