@@ -163,6 +163,9 @@ pub fn update(
         let l = actor_loss(nets, h, &b.obs, &b.feats, terms)?;
         opt.actor.step(&l.loss, 0.0)?;
         losses.push(("actor", l.value));
+        if let Some(align) = l.q_bd_alignment {
+            losses.push(("qb_align", align));
+        }
         let trained: Vec<&str> = NETS
             .into_iter()
             .filter(|&n| n != "q_bd" || h.train_q_bd)
@@ -206,6 +209,10 @@ pub struct ActorLoss {
     pub value: f64,
     /// (c_R, c_D).
     pub scales: (f64, f64),
+    /// With `action_gradient: both`, the batch mean of the cosine between
+    /// Q_B's push on each action and the exact one (a diagnostic: how well
+    /// Q_B knows what the action does to the BDs).
+    pub q_bd_alignment: Option<f64>,
 }
 
 /// The actor's loss on `obs` / `feats` (module docs).
@@ -224,9 +231,10 @@ pub fn actor_loss(
     let c_r = scale_of(h, &g_r, batch)?;
     let mut push = (&g_r * c_r)?;
     let mut value = -scalar(&q_r.mean_all()?)? * c_r;
-    let mut c_d = 0.0;
+    let (mut c_d, mut q_bd_alignment) = (0.0, None);
     if let Some(d) = terms.diversity.as_ref().filter(|d| !d.is_off()) {
-        if let Some((g_d, v_d)) = diversity_gradient(nets, h, d, obs, feats, &a_in)? {
+        if let Some((g_d, v_d, align)) = diversity_gradient(nets, h, d, obs, feats, &a_in)? {
+            q_bd_alignment = align;
             c_d = scale_of(h, &g_d, batch)?;
             push = (push + (g_d * (d.lambda * c_d))?)?;
             value -= d.lambda * c_d * v_d;
@@ -245,13 +253,15 @@ pub fn actor_loss(
         loss,
         value,
         scales: (c_r, c_d),
+        q_bd_alignment,
     })
 }
 
 /// The diversity term's gradient on the actions `a` `[B, A]` and its
 /// value (`td3.action_gradient`): Q_B's `∂/∂a Σ_i w_i Q_{B,i}(s, a)`, the
 /// exact direct push `Σ_i w_i S_i` (the same for every state), or their
-/// sum; `None` when neither is available yet.
+/// sum (then with the alignment of the two, [`ActorLoss::q_bd_alignment`]);
+/// `None` when neither is available yet.
 fn diversity_gradient(
     nets: &Td3Nets,
     h: &Hyper,
@@ -259,7 +269,7 @@ fn diversity_gradient(
     obs: &Tensor,
     feats: &Tensor,
     a: &Var,
-) -> Result<Option<(Tensor, f64)>> {
+) -> Result<Option<(Tensor, f64, Option<f64>)>> {
     let mut out: Option<(Tensor, f64)> = None;
     if h.action_gradient.uses_q_bd() {
         let w = Tensor::from_vec(d.weights.to_vec(), (d.weights.len(), 1), &Device::Cpu)?
@@ -274,12 +284,31 @@ fn diversity_gradient(
         let g = p.broadcast_as((rows, width))?.contiguous()?;
         // Its value: the BDs' first-order change along the push, per step.
         let v = scalar(&(a.as_tensor() * &g)?.sum(1)?.mean_all()?)?;
-        out = Some(match out {
-            Some((g_q, v_q)) => ((g_q + g)?, v_q + v),
-            None => (g, v),
-        });
+        return Ok(Some(match out {
+            Some((g_q, v_q)) => {
+                let align = mean_cosine(&g_q, &g)?;
+                ((g_q + g)?, v_q + v, Some(align))
+            }
+            None => (g, v, None),
+        }));
     }
-    Ok(out)
+    Ok(out.map(|(g, v)| (g, v, None)))
+}
+
+/// The mean over rows of the cosine between the rows of `x` and `y` `[B, A]`
+/// (0 for a zero row).
+fn mean_cosine(x: &Tensor, y: &Tensor) -> Result<f64> {
+    let dot = (x * y)?.sum(1)?;
+    let norms = (x.sqr()?.sum(1)? * y.sqr()?.sum(1)?)?.sqrt()?;
+    let (dot, norms): (Vec<f64>, Vec<f64>) = (
+        dot.to_dtype(DType::F64)?.to_vec1()?,
+        norms.to_dtype(DType::F64)?.to_vec1()?,
+    );
+    let cos = dot
+        .iter()
+        .zip(&norms)
+        .map(|(d, n)| if *n > 0.0 { d / n } else { 0.0 });
+    Ok(cos.sum::<f64>() / dot.len().max(1) as f64)
 }
 
 /// The guide's actions on the batch's states, `[B, A]` like `shape`

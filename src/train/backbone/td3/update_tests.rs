@@ -314,6 +314,14 @@ fn the_exact_action_push_is_the_gradient_of_its_surrogate() {
             let al = actor_loss(&n, &h, &obs, &feats, &terms).unwrap();
             let (c_r, c_d) = al.scales;
             assert!(c_d > 0.0, "{how:?}");
+            // Both: how far Q_B's push agrees with the exact one, a cosine.
+            match how {
+                ActionGradient::Both => {
+                    let cos = al.q_bd_alignment.expect("an alignment");
+                    assert!((-1.0..=1.0).contains(&cos) && cos != 0.0, "{cos}");
+                }
+                _ => assert_eq!(al.q_bd_alignment, None),
+            }
             let w = t(&weights, (2, 1), DType::F64);
             let pt = t(&p, (2, 1), DType::F64);
             let loss = || -> f64 {
