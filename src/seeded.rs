@@ -43,6 +43,12 @@ pub mod stream {
     pub const GUIDE_SHELL: u64 = 6;
     /// DvD's probe picks of agent `j` in round `i` (`[DVD_PICKS, j, i]`).
     pub const DVD_PICKS: u64 = 12;
+    /// A CVT archive's centroids (`[QD_CVT]`).
+    pub const QD_CVT: u64 = 0x9d_0001;
+    /// EDO-CS's perturbation of agent `j` in generation `g` (`[EDO_CS_NOISE, g, j]`).
+    pub const EDO_CS_NOISE: u64 = 0xed0_0001;
+    /// EDO-CS's k-means start in generation `g` (`[EDO_CS_SELECT, g]`).
+    pub const EDO_CS_SELECT: u64 = 0xed0_0002;
     /// TD3's networks of the agent whose own seed it is (`[TD3_INIT, index]`).
     pub const TD3_INIT: u64 = 0x7d3_0000;
     /// TD3's exploration noise at its step `t` (`[TD3_ACT, index, t]`).
@@ -56,13 +62,16 @@ pub mod stream {
     pub const RANDOM_ACTIONS: u64 = 0x5EED_AC71_0000_0000;
 
     /// Every label, for the distinctness test and for readers.
-    pub const ALL: [(&str, u64); 11] = [
+    pub const ALL: [(&str, u64); 14] = [
         ("AGENT_INIT", AGENT_INIT),
         ("AGENT_ROUND", AGENT_ROUND),
         ("EVALUATION", EVALUATION),
         ("PBT_EXPLOIT", PBT_EXPLOIT),
         ("GUIDE_SHELL", GUIDE_SHELL),
         ("DVD_PICKS", DVD_PICKS),
+        ("QD_CVT", QD_CVT),
+        ("EDO_CS_NOISE", EDO_CS_NOISE),
+        ("EDO_CS_SELECT", EDO_CS_SELECT),
         ("TD3_INIT", TD3_INIT),
         ("TD3_ACT", TD3_ACT),
         ("TD3_UPDATE", TD3_UPDATE),

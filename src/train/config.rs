@@ -5,6 +5,7 @@
 
 mod backbone;
 mod dvd;
+mod qd;
 mod required;
 
 pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
@@ -15,6 +16,7 @@ use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::check_moved_keys;
 pub use backbone::{Backbone, BdCredit, BdEstimatorConfig};
 pub use dvd::{Dvd, DvdConfig};
+pub use qd::{EdoCsConfig, QdConfig, DEFAULT_GRID_CELLS};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -63,6 +65,12 @@ pub struct TrainConfig {
     /// `method: dvd`'s section (the paper's defaults per backbone when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dvd: Option<DvdConfig>,
+    /// The QD archive of an archive method (`edo-cs`; docs/training.md).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qd: Option<QdConfig>,
+    /// `method: edo-cs`'s section (its papers' defaults when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub edo_cs: Option<EdoCsConfig>,
     #[serde(default)]
     pub monitor: MonitorConfig,
     #[serde(default)]
@@ -119,6 +127,10 @@ pub enum Method {
     /// −factor · log det of a kernel over the agents' actions on shared
     /// probe states (`dvd:`; λ = 0 for the BD term).
     Dvd,
+    /// EDO-CS (Wang et al. 2021): evolution strategies on the policy
+    /// parameters, clustering in BD space, the best of each cluster kept
+    /// (`edo_cs:`, `qd:`).
+    EdoCs,
 }
 
 impl TrainConfig {
@@ -142,6 +154,7 @@ impl Method {
             Method::Independent => "independent",
             Method::Pbt => "pbt",
             Method::Dvd => "dvd",
+            Method::EdoCs => "edo-cs",
         }
     }
 }
@@ -478,12 +491,13 @@ type Check<'a> = &'a dyn Fn(&Loaded) -> Vec<KeyProblem>;
 /// The config's checks, in the order their errors take precedence: each
 /// value on its own, its limits, then the checks across sections.
 fn validate(l: &Loaded) -> Result<(), ConfigError> {
-    let checks: [Check; 6] = [
+    let checks: [Check; 7] = [
         &|l| value_problems(&l.config),
         &super::limits::problems,
         &method_problems,
         &backbone::problems,
         &dvd::problems,
+        &qd::problems,
         &|l| shape_problems(&l.config),
     ];
     for check in checks {

@@ -123,6 +123,8 @@ pub fn train(loaded: &Loaded, opts: &Options) -> Result<Summary, TrainError> {
 pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary, TrainError> {
     let ranks = Ranks::new(comm, loaded.config.population.0)?;
     let setup = Setup::prepare_with(loaded, opts.envs.clone())?;
+    // The method's checks against the spec (an archive's cells and bounds).
+    build_method(loaded, &setup)?;
     if opts.check_only {
         let cfg = &loaded.config;
         return Ok(Summary::checked(cfg.method, cfg.population.0));
@@ -143,6 +145,14 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
         ranks.share_run_dir(dir.as_ref().map(|d| (d.dir.as_path(), d.resume_point)))?;
     let mut pop = Population::new(loaded, &setup, &path, resumed, &ranks)?;
     pop.run(opts)
+}
+
+/// The run's population method; a problem with its settings against the
+/// spec is a config error at its key.
+fn build_method(loaded: &Loaded, setup: &Setup) -> Result<Box<dyn PopulationMethod>, TrainError> {
+    let bounds = methods::qd_archive::spec_bounds(&setup.spec.program);
+    methods::build(&loaded.config, setup.dims.obs, &bounds)
+        .map_err(|(key, message)| TrainError::Config(loaded.error_at(&key, message)))
 }
 
 /// Everything one run's rounds read and write.
@@ -195,7 +205,7 @@ impl<'a> Population<'a> {
         let n = cfg.population.0;
         let e = cfg.env.num_envs.0;
         let root = ranks.is_root();
-        let mut method = methods::build(cfg, setup.dims.obs);
+        let mut method = build_method(loaded, setup)?;
         let agents = ranks
             .mine
             .clone()
@@ -490,7 +500,7 @@ impl<'a> Population<'a> {
                     let round = Round::new(terms).map_err(ActorError::Env)?;
                     let picks = method.picks(j, n, iter, steps, num_envs);
                     let mut rng = rng_for(seed, &[stream::AGENT_ROUND, j as u64, iter]);
-                    let how = (&round, &picks[..], stop);
+                    let how = (&round, &picks[..], stop, method.learns());
                     play(agent.as_mut(), envs, layout, how, &mut rng)
                 })
                 .collect()
@@ -697,14 +707,15 @@ impl<'a> Population<'a> {
 }
 
 /// One agent's round: `round_steps` vector steps, each acted, stepped and
-/// observed, until `stop` is set. Returns the round's (last) losses, the
+/// observed (unless the method moves the parameters itself: `learns`
+/// false), until `stop` is set. Returns the round's (last) losses, the
 /// finished episodes, the time split and the observations at `picks` (sorted
 /// indices `t · envs + k`; DvD's probes).
 fn play(
     agent: &mut dyn Backbone,
     envs: &mut Envs,
     layout: &super::rows::RowLayout,
-    (round, picks, stop): (&Round<'_>, &[usize], Option<&AtomicBool>),
+    (round, picks, stop, learns): (&Round<'_>, &[usize], Option<&AtomicBool>, bool),
     rng: &mut rand::rngs::ChaCha8Rng,
 ) -> Result<Played, ActorError> {
     let mut timing = Timing::default();
@@ -726,12 +737,17 @@ fn play(
             next.next();
         }
         let c0 = Instant::now();
-        let actions = agent
-            .act(envs.obs(), envs.feats(), envs.len(), rng)
-            .map_err(|x| ActorError::Env(format!("policy: {x}")))?;
+        let actions = match learns {
+            true => agent.act(envs.obs(), envs.feats(), envs.len(), rng),
+            false => agent.actor().act(envs.obs(), envs.len(), rng, true),
+        }
+        .map_err(|x| ActorError::Env(format!("policy: {x}")))?;
         timing.inference += c0.elapsed().as_secs_f64();
         let (step, eps) = envs.step(actions, layout, &mut timing)?;
         episodes.extend(eps);
+        if !learns {
+            continue;
+        }
         let l0 = Instant::now();
         if let Some(ls) = agent
             .observe(&step, round, rng)

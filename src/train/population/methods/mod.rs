@@ -21,8 +21,10 @@
 //! population is an archive (MAP-Elites style) plugs in here.
 
 pub mod dvd;
+pub mod edo_cs;
 pub mod independent;
 pub mod pbt;
+pub mod qd_archive;
 pub mod qsd_pbt;
 pub mod quality_target;
 
@@ -92,6 +94,14 @@ pub trait PopulationMethod: Send + Sync {
         Needs::default()
     }
 
+    /// Whether the agents learn from their rounds. A method that moves the
+    /// parameters itself (EDO-CS's evolution strategy) returns `false`: the
+    /// agents then act with their current policies' modes
+    /// (`Actor::act`, greedy) and observe nothing.
+    fn learns(&self) -> bool {
+        true
+    }
+
     /// Fixes the round's inputs before the agents play.
     fn begin_round(&mut self, _round: &Begin) -> Result<(), TrainError> {
         Ok(())
@@ -155,9 +165,14 @@ pub trait PopulationMethod: Send + Sync {
 }
 
 /// The method `cfg.method` names, for a population whose observations are
-/// `obs_width` wide.
-pub fn build(cfg: &TrainConfig, obs_width: usize) -> Box<dyn PopulationMethod> {
-    match cfg.method {
+/// `obs_width` wide and whose spec declares the BD entries' ranges
+/// `bd_bounds` (`qd_archive::spec_bounds`).
+pub fn build(
+    cfg: &TrainConfig,
+    obs_width: usize,
+    bd_bounds: &[(f64, f64)],
+) -> Result<Box<dyn PopulationMethod>, qd_archive::ArchiveProblem> {
+    Ok(match cfg.method {
         Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(
             cfg.lambda.clone(),
             cfg.total_steps.0 as u64,
@@ -165,5 +180,11 @@ pub fn build(cfg: &TrainConfig, obs_width: usize) -> Box<dyn PopulationMethod> {
         Method::Independent => Box::new(independent::Independent),
         Method::Pbt => Box::new(pbt::Pbt::new(cfg.pbt.clone(), cfg.seed)),
         Method::Dvd => Box::new(dvd::Dvd::new(cfg.dvd_resolved(), cfg.seed, obs_width)),
-    }
+        Method::EdoCs => Box::new(edo_cs::EdoCs::new(
+            cfg.edo_cs.clone().unwrap_or_default(),
+            cfg.seed,
+            cfg.population.0,
+            qd_archive::from_config(&cfg.qd.clone().unwrap_or_default(), bd_bounds, cfg.seed)?,
+        )),
+    })
 }

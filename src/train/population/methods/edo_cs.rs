@@ -1,0 +1,650 @@
+//! EDO-CS (`method: edo-cs`; Wang, Xue and Qian, "Evolutionary Diversity
+//! Optimization with Clustering-based Selection for Reinforcement
+//! Learning", 2021): evolution strategies on the policy parameters for
+//! quality, and a selection that keeps diversity — the candidates are
+//! clustered in BD space and only the best of each cluster survives as a
+//! parent. docs/training.md ("EDO-CS") lists the choices its paper leaves
+//! open and what this file does for each.
+//!
+//! One generation is one round. The population is K groups of `N / K`
+//! workers: slot 0 plays its group's parent θ, the others θ + σε (ε drawn
+//! from the seeded stream `[EDO_CS_NOISE, generation, agent]`). The agents
+//! do not learn ([`PopulationMethod::learns`]); every round is an archive
+//! point, whose exact evaluation (quality, BD) scores the generation. Then,
+//! in the next round's [`PopulationMethod::end_round`]:
+//!
+//! 1. each group's ES step θ' = θ + α/(mσ) Σᵢ Fᵢ εᵢ over its m
+//!    perturbations, Fᵢ = w · rank(qualityᵢ) + (1 − w) · rank(noveltyᵢ)
+//!    (centred ranks; novelty: mean BD distance to the k nearest of the
+//!    survivors and this generation);
+//! 2. w, the quality weight, adapts as NSRA-ES's: up by δ when the best
+//!    quality improved, down by δ after `patience` generations without;
+//! 3. selection: the survivors and this generation's evaluated parents are
+//!    clustered into K clusters (k-means on their BDs) and the best of each
+//!    cluster is kept; each group's next parent is a survivor, moved by its
+//!    ES step when it was just evaluated.
+//!
+//! Every evaluated policy also goes into the QD archive (`qd:`), whose
+//! metrics are in `metrics.jsonl`; the loop's `archive.jsonl` records every
+//! worker as for the other methods.
+
+use super::qd_archive::{kmeans, Archive, Elite};
+use super::{After, PopulationMethod, Saved};
+use crate::seeded::{normal, rng_for, stream};
+use crate::train::backbone::Backbone;
+use crate::train::config::EdoCsConfig;
+use crate::train::TrainError;
+use candle_core::Tensor;
+use std::collections::HashMap;
+
+/// The resume point's tensor names: survivor `i`'s parameter `name` is
+/// `edo_cs.s{i}.{name}`.
+const TENSOR_PREFIX: &str = "edo_cs.s";
+
+type Params = Vec<(String, Tensor)>;
+
+/// A policy kept by selection: its evaluation and its parameters.
+#[derive(Clone)]
+struct Survivor {
+    quality: f64,
+    bd: Vec<f64>,
+    params: Params,
+}
+
+pub struct EdoCs {
+    s: EdoCsConfig,
+    seed: u64,
+    /// Workers per group: the parent and its perturbations.
+    per: usize,
+    generation: u64,
+    /// The step of the last round, which the archive point evaluates.
+    step: u64,
+    /// The archive point's evaluation of the workers, every agent's.
+    pending: Option<Vec<(f64, Vec<f64>)>>,
+    survivors: Vec<Survivor>,
+    weight: f64,
+    best: Option<f64>,
+    stale: usize,
+    qd: Archive,
+}
+
+fn internal(e: impl std::fmt::Display) -> TrainError {
+    TrainError::Internal(format!("edo-cs: {e}"))
+}
+
+/// A copy of `agent`'s parameters, sorted by name (the noise draws follow
+/// that order).
+fn params_of(agent: &dyn Backbone) -> Result<Params, TrainError> {
+    let mut p: Params = agent
+        .parameters()
+        .into_iter()
+        .map(|(k, t)| t.copy().map(|t| (k, t)))
+        .collect::<Result<_, _>>()
+        .map_err(internal)?;
+    p.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(p)
+}
+
+/// ε for agent `j` in `generation`: one standard normal per entry of each
+/// tensor of `like`, in order.
+fn noise(like: &Params, seed: u64, generation: u64, j: usize) -> Result<Vec<Tensor>, TrainError> {
+    let mut rng = rng_for(seed, &[stream::EDO_CS_NOISE, generation, j as u64]);
+    like.iter()
+        .map(|(_, t)| {
+            let v: Vec<f32> = (0..t.elem_count())
+                .map(|_| normal(&mut rng) as f32)
+                .collect();
+            Tensor::from_vec(v, t.shape(), t.device())
+                .and_then(|n| n.to_dtype(t.dtype()))
+                .map_err(internal)
+        })
+        .collect()
+}
+
+/// `base + Σ coef · ε` per tensor.
+fn moved(base: &Params, steps: &[(f64, Vec<Tensor>)]) -> Result<Params, TrainError> {
+    base.iter()
+        .enumerate()
+        .map(|(i, (k, t))| {
+            let mut out = t.clone();
+            for (coef, eps) in steps {
+                out = (out + eps[i].affine(*coef, 0.0)?)?;
+            }
+            Ok((k.clone(), out))
+        })
+        .collect::<Result<_, candle_core::Error>>()
+        .map_err(internal)
+}
+
+fn load(agent: &mut dyn Backbone, p: &Params) -> Result<(), TrainError> {
+    let map: HashMap<String, Tensor> = p.iter().cloned().collect();
+    agent.load(&map, None).map_err(internal)
+}
+
+/// Centred ranks in [−0.5, 0.5] (ties by index), as OpenAI-ES shapes its
+/// fitness; 0 for a single value.
+pub fn centred_ranks(v: &[f64]) -> Vec<f64> {
+    let m = v.len();
+    let mut order: Vec<usize> = (0..m).collect();
+    order.sort_by(|&a, &b| v[a].total_cmp(&v[b]).then(a.cmp(&b)));
+    let mut out = vec![0.0; m];
+    for (r, &i) in order.iter().enumerate() {
+        out[i] = match m > 1 {
+            true => r as f64 / (m - 1) as f64 - 0.5,
+            false => 0.0,
+        };
+    }
+    out
+}
+
+/// Mean distance from `x` to its `k` nearest in `others`.
+pub fn novelty(x: &[f64], others: &[&[f64]], k: usize) -> f64 {
+    let mut d: Vec<f64> = others
+        .iter()
+        .map(|o| {
+            o.iter()
+                .zip(x)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .collect();
+    d.sort_by(f64::total_cmp);
+    let k = k.min(d.len());
+    match k {
+        0 => 0.0,
+        _ => d[..k].iter().sum::<f64>() / k as f64,
+    }
+}
+
+/// Clustering-based selection: the best (highest quality; first on ties)
+/// of each of `k` k-means clusters of the candidates' BDs, in cluster
+/// order. Returns the candidates' indices.
+pub fn select(
+    quality: &[f64],
+    bds: &[Vec<f64>],
+    k: usize,
+    rng: &mut rand::rngs::ChaCha8Rng,
+) -> Vec<usize> {
+    let clusters = kmeans(bds, k, rng);
+    let mut best: Vec<Option<usize>> = vec![None; clusters.centroids.len()];
+    for (i, &c) in clusters.labels.iter().enumerate() {
+        if best[c].is_none_or(|b| quality[i] > quality[b]) {
+            best[c] = Some(i);
+        }
+    }
+    best.into_iter().flatten().collect()
+}
+
+impl EdoCs {
+    pub fn new(s: EdoCsConfig, seed: u64, population: usize, qd: Archive) -> EdoCs {
+        EdoCs {
+            per: population / s.clusters.max(1),
+            weight: s.initial_weight,
+            s,
+            seed,
+            generation: 0,
+            step: 0,
+            pending: None,
+            survivors: Vec::new(),
+            best: None,
+            stale: 0,
+            qd,
+        }
+    }
+
+    fn groups(&self) -> usize {
+        self.s.clusters
+    }
+
+    /// Loads group `g`'s workers: slot 0 the parent, the others the parent
+    /// plus σ times this generation's noise.
+    fn load_group(
+        &self,
+        agents: &mut [Box<dyn Backbone>],
+        g: usize,
+        parent: &Params,
+    ) -> Result<(), TrainError> {
+        for slot in 0..self.per {
+            let j = g * self.per + slot;
+            let p = match slot {
+                0 => parent.clone(),
+                _ => {
+                    let eps = noise(parent, self.seed, self.generation, j)?;
+                    moved(parent, &[(self.s.sigma, eps)])?
+                }
+            };
+            load(agents[j].as_mut(), &p)?;
+        }
+        Ok(())
+    }
+
+    /// The quality weight after a generation whose best quality is `best`.
+    fn adapt_weight(&mut self, best: f64) {
+        let d = self.s.weight_delta;
+        if self.best.is_none_or(|b| best > b) {
+            self.best = Some(best);
+            self.weight = (self.weight + d).min(1.0);
+            self.stale = 0;
+        } else {
+            self.stale += 1;
+            if self.stale >= self.s.patience {
+                self.weight = (self.weight - d).max(0.0);
+                self.stale = 0;
+            }
+        }
+    }
+
+    /// Group `g`'s ES step from its perturbations' evaluations: the
+    /// (coefficient, ε) pairs that move its parent.
+    fn es_step(
+        &self,
+        g: usize,
+        parent: &Params,
+        evals: &[(f64, Vec<f64>)],
+    ) -> Result<Vec<(f64, Vec<Tensor>)>, TrainError> {
+        let js: Vec<usize> = (g * self.per + 1..(g + 1) * self.per).collect();
+        let others: Vec<&[f64]> = self.survivors.iter().map(|s| &s.bd[..]).collect();
+        let nov: Vec<f64> = js
+            .iter()
+            .map(|&j| {
+                let mut refs = others.clone();
+                refs.extend(
+                    evals
+                        .iter()
+                        .enumerate()
+                        .filter(|(i, _)| *i != j)
+                        .map(|(_, e)| &e.1[..]),
+                );
+                novelty(&evals[j].1, &refs, self.s.novelty_neighbours)
+            })
+            .collect();
+        let q: Vec<f64> = js.iter().map(|&j| evals[j].0).collect();
+        let (rq, rn) = (centred_ranks(&q), centred_ranks(&nov));
+        let scale = self.s.step_size / (js.len() as f64 * self.s.sigma);
+        js.iter()
+            .enumerate()
+            .map(|(i, &j)| {
+                let f = self.weight * rq[i] + (1.0 - self.weight) * rn[i];
+                Ok((scale * f, noise(parent, self.seed, self.generation, j)?))
+            })
+            .collect()
+    }
+
+    /// One generation: ES steps, the weight, selection, the next workers.
+    fn generation_step(
+        &mut self,
+        agents: &mut [Box<dyn Backbone>],
+        evals: &[(f64, Vec<f64>)],
+    ) -> Result<(), TrainError> {
+        let k = self.groups();
+        let mut candidates = self.survivors.clone();
+        let mut stepped: Vec<Option<Params>> = vec![None; candidates.len()];
+        for g in 0..k {
+            let parent = params_of(agents[g * self.per].as_ref())?;
+            let steps = self.es_step(g, &parent, evals)?;
+            stepped.push(Some(moved(&parent, &steps)?));
+            let (quality, bd) = evals[g * self.per].clone();
+            candidates.push(Survivor {
+                quality,
+                bd,
+                params: parent,
+            });
+        }
+        let best = evals.iter().map(|e| e.0).fold(f64::NEG_INFINITY, f64::max);
+        self.adapt_weight(best);
+        let q: Vec<f64> = candidates.iter().map(|c| c.quality).collect();
+        let b: Vec<Vec<f64>> = candidates.iter().map(|c| c.bd.clone()).collect();
+        let mut rng = rng_for(self.seed, &[stream::EDO_CS_SELECT, self.generation]);
+        let kept = select(&q, &b, k, &mut rng);
+        let next: Vec<Params> = kept
+            .iter()
+            .map(|&i| {
+                stepped[i]
+                    .clone()
+                    .unwrap_or_else(|| candidates[i].params.clone())
+            })
+            .collect();
+        self.survivors = kept.iter().map(|&i| candidates[i].clone()).collect();
+        self.generation += 1;
+        for g in 0..k {
+            self.load_group(agents, g, &next[g % next.len()])?;
+        }
+        Ok(())
+    }
+}
+
+impl PopulationMethod for EdoCs {
+    fn learns(&self) -> bool {
+        false
+    }
+
+    fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
+        if round.ranks.split.ranks() > 1 {
+            return Err(TrainError::Internal(
+                "`method: edo-cs` runs in one process: its selection moves parameters between \
+                 groups that another rank may hold; run it without mpirun"
+                    .into(),
+            ));
+        }
+        self.step = round.steps;
+        match self.pending.take() {
+            Some(evals) => self.generation_step(round.agents, &evals),
+            // Generation 0: each group's parent is its slot-0 agent's own
+            // initial weights.
+            None => (0..self.groups()).try_for_each(|g| {
+                let parent = params_of(round.agents[g * self.per].as_ref())?;
+                self.load_group(round.agents, g, &parent)
+            }),
+        }
+    }
+
+    fn archived(&mut self, evals: &[(f64, Vec<f64>)]) {
+        for (j, (quality, bd)) in evals.iter().enumerate() {
+            self.qd.insert(Elite {
+                quality: *quality,
+                bd: bd.clone(),
+                agent: j as u64,
+                step: self.step,
+            });
+        }
+        self.pending = Some(evals.to_vec());
+    }
+
+    fn report(&self, line: &mut serde_json::Map<String, serde_json::Value>) {
+        line.insert("qd".into(), serde_json::json!(self.qd.metrics()));
+        let survivors: Vec<(f64, &Vec<f64>)> =
+            self.survivors.iter().map(|s| (s.quality, &s.bd)).collect();
+        line.insert(
+            "edo_cs".into(),
+            serde_json::json!({"generation": self.generation, "weight": self.weight,
+                               "survivors": survivors}),
+        );
+    }
+
+    fn progress(&self) -> String {
+        let m = self.qd.metrics();
+        format!(
+            "gen {} w {:.2} QD {:.1} cov {:.0}%",
+            self.generation,
+            self.weight,
+            m.qd_score,
+            100.0 * m.coverage
+        )
+    }
+
+    fn save(&self) -> Result<Saved, TrainError> {
+        let survivors: Vec<(f64, &Vec<f64>)> =
+            self.survivors.iter().map(|s| (s.quality, &s.bd)).collect();
+        let scalars = serde_json::json!({
+            "generation": self.generation, "step": self.step, "pending": self.pending,
+            "survivors": survivors, "weight": self.weight, "best": self.best,
+            "stale": self.stale, "qd": self.qd.to_json(),
+        });
+        let tensors = self
+            .survivors
+            .iter()
+            .enumerate()
+            .flat_map(|(i, s)| {
+                s.params
+                    .iter()
+                    .map(move |(k, t)| (format!("{TENSOR_PREFIX}{i}.{k}"), t.clone()))
+            })
+            .collect();
+        match scalars {
+            serde_json::Value::Object(scalars) => Ok(Saved { scalars, tensors }),
+            _ => Err(internal("the resume scalars are not an object")),
+        }
+    }
+
+    fn restore(
+        &mut self,
+        scalars: &serde_json::Map<String, serde_json::Value>,
+        tensors: &HashMap<String, Tensor>,
+    ) -> Result<(), String> {
+        #[derive(serde::Deserialize)]
+        struct State {
+            generation: u64,
+            step: u64,
+            pending: Option<Vec<(f64, Vec<f64>)>>,
+            survivors: Vec<(f64, Vec<f64>)>,
+            weight: f64,
+            best: Option<f64>,
+            stale: usize,
+            qd: serde_json::Value,
+        }
+        let st: State = serde_json::from_value(serde_json::Value::Object(scalars.clone()))
+            .map_err(|e| format!("`method` does not read back as edo-cs's state: {e}"))?;
+        self.qd.restore(&st.qd)?;
+        self.survivors = st
+            .survivors
+            .into_iter()
+            .enumerate()
+            .map(|(i, (quality, bd))| {
+                let prefix = format!("{TENSOR_PREFIX}{i}.");
+                let mut params: Params = tensors
+                    .iter()
+                    .filter_map(|(k, t)| {
+                        k.strip_prefix(&prefix).map(|n| (n.to_string(), t.clone()))
+                    })
+                    .collect();
+                params.sort_by(|a, b| a.0.cmp(&b.0));
+                match params.is_empty() {
+                    true => Err(format!("survivor {i}'s parameters ({prefix}*) are missing")),
+                    false => Ok(Survivor {
+                        quality,
+                        bd,
+                        params,
+                    }),
+                }
+            })
+            .collect::<Result<_, _>>()?;
+        (self.generation, self.step, self.pending) = (st.generation, st.step, st.pending);
+        (self.weight, self.best, self.stale) = (st.weight, st.best, st.stale);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::backbone::{self, ActSpace, Dims, Needs};
+    use crate::train::population::methods::qd_archive::Cells;
+
+    const SIGMA: f64 = 0.1;
+    const ALPHA: f64 = 0.05;
+
+    /// `k` groups of 3 small TD3 agents, and EDO-CS over them with w = 1
+    /// fixed (quality only) unless `weight` says otherwise.
+    fn setup(k: usize, weight: f64) -> (Vec<Box<dyn Backbone>>, EdoCs) {
+        let yaml = "env: { id: testbed/torque }\nbd: x.bd\ndiversity: { measure: mean_pairwise }\n\
+                    total_steps: 1000\nbackbone: td3\ntd3: { hidden: [4], round_steps: 10, learning_starts: 100 }\n";
+        let cfg = crate::train::config::parse(yaml, "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        let dims = Dims {
+            obs: 3,
+            feats: 1,
+            bds: 1,
+            space: ActSpace::Continuous {
+                low: vec![-1.0; 2],
+                high: vec![1.0; 2],
+            },
+        };
+        let agents = (0..3 * k)
+            .map(|j| {
+                backbone::build(
+                    &cfg,
+                    dims.clone(),
+                    1,
+                    Needs::default(),
+                    &mut rng_for(9, &[j as u64]),
+                )
+                .unwrap()
+            })
+            .collect();
+        let s = EdoCsConfig {
+            clusters: k,
+            sigma: SIGMA,
+            step_size: ALPHA,
+            initial_weight: weight,
+            weight_delta: 0.0,
+            ..EdoCsConfig::default()
+        };
+        let qd = Archive::new(
+            Cells::Grid {
+                dims: vec![4],
+                bounds: vec![(0.0, 1.0)],
+            },
+            0.0,
+        );
+        (agents, EdoCs::new(s, 11, 3 * k, qd))
+    }
+
+    fn flat(p: &Params) -> Vec<f32> {
+        p.iter()
+            .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+            .collect()
+    }
+
+    /// ε of agent `j` in generation `g`, drawn here entry by entry.
+    fn eps(len: usize, g: u64, j: usize) -> Vec<f32> {
+        let mut rng = rng_for(11, &[stream::EDO_CS_NOISE, g, j as u64]);
+        (0..len).map(|_| normal(&mut rng) as f32).collect()
+    }
+
+    fn close(a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(b) {
+            assert!((x - y).abs() <= 1e-6 * (1.0 + y.abs()), "{x} vs {y}");
+        }
+    }
+
+    #[test]
+    fn workers_are_the_parent_and_its_gaussian_perturbations() {
+        let (mut agents, es) = setup(1, 1.0);
+        let parent = params_of(agents[0].as_ref()).unwrap();
+        es.load_group(&mut agents, 0, &parent).unwrap();
+        let c = flat(&parent);
+        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &c);
+        for j in 1..3 {
+            let e = eps(c.len(), 0, j);
+            let want: Vec<f32> = c
+                .iter()
+                .zip(&e)
+                .map(|(x, n)| x + SIGMA as f32 * n)
+                .collect();
+            close(&flat(&params_of(agents[j].as_ref()).unwrap()), &want);
+        }
+    }
+
+    #[test]
+    fn the_es_step_follows_the_better_perturbation_and_each_cluster_keeps_one() {
+        let (mut agents, mut es) = setup(2, 1.0);
+        for g in 0..2 {
+            let p = params_of(agents[3 * g].as_ref()).unwrap();
+            es.load_group(&mut agents, g, &p).unwrap();
+        }
+        let c0 = flat(&params_of(agents[0].as_ref()).unwrap());
+        // Group 0 (BDs near 0): perturbation 1 beats perturbation 2; group 1
+        // (BDs near 1) likewise. Parents at BDs 0 and 1: two clusters.
+        let evals: Vec<(f64, Vec<f64>)> = [
+            (1.0, 0.0),
+            (3.0, 0.05),
+            (2.0, 0.1),
+            (5.0, 1.0),
+            (6.0, 0.95),
+            (4.0, 0.9),
+        ]
+        .iter()
+        .map(|&(q, b)| (q, vec![b]))
+        .collect();
+        es.generation_step(&mut agents, &evals).unwrap();
+        // Centred ranks over two: +0.5 for the better, −0.5 for the worse.
+        let scale = (ALPHA / (2.0 * SIGMA)) as f32;
+        let (e1, e2) = (eps(c0.len(), 0, 1), eps(c0.len(), 0, 2));
+        let want: Vec<f32> = (0..c0.len())
+            .map(|i| c0[i] + scale * 0.5 * e1[i] + scale * -0.5 * e2[i])
+            .collect();
+        let survivors: Vec<(f64, Vec<f64>)> = es
+            .survivors
+            .iter()
+            .map(|s| (s.quality, s.bd.clone()))
+            .collect();
+        assert_eq!(survivors.len(), 2, "one per cluster");
+        assert!(survivors.contains(&(1.0, vec![0.0])) && survivors.contains(&(5.0, vec![1.0])));
+        // The group whose parent is survivor 0 starts from its ES step.
+        let g = (0..2).find(|&g| es.survivors[g].bd == vec![0.0]).unwrap();
+        close(&flat(&params_of(agents[3 * g].as_ref()).unwrap()), &want);
+        assert_eq!(es.generation, 1);
+    }
+
+    #[test]
+    fn an_older_survivor_that_beats_the_new_parent_in_its_cluster_is_kept_unmoved() {
+        let (mut agents, mut es) = setup(1, 1.0);
+        let old = params_of(agents[1].as_ref()).unwrap();
+        es.survivors = vec![Survivor {
+            quality: 10.0,
+            bd: vec![0.5],
+            params: old.clone(),
+        }];
+        let p = params_of(agents[0].as_ref()).unwrap();
+        es.load_group(&mut agents, 0, &p).unwrap();
+        let evals: Vec<(f64, Vec<f64>)> = (0..3).map(|j| (j as f64, vec![0.5])).collect();
+        es.generation_step(&mut agents, &evals).unwrap();
+        assert_eq!(es.survivors.len(), 1);
+        assert_eq!(es.survivors[0].quality, 10.0);
+        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &flat(&old));
+    }
+
+    #[test]
+    fn selection_keeps_the_best_of_each_cluster() {
+        let bds: Vec<Vec<f64>> = [0.0, 0.1, 0.2, 5.0, 5.1, 9.0, 9.2]
+            .iter()
+            .map(|&x| vec![x])
+            .collect();
+        let q = [1.0, 4.0, 2.0, 0.0, -1.0, 3.0, 7.0];
+        let mut kept = select(&q, &bds, 3, &mut rng_for(1, &[]));
+        kept.sort();
+        assert_eq!(kept, vec![1, 3, 6]);
+    }
+
+    #[test]
+    fn fitness_shaping_and_novelty() {
+        assert_eq!(centred_ranks(&[3.0, -1.0, 2.0]), vec![0.5, -0.5, 0.0]);
+        assert_eq!(centred_ranks(&[7.0]), vec![0.0]);
+        let others: Vec<&[f64]> = vec![&[0.0, 0.0], &[3.0, 4.0], &[6.0, 8.0]];
+        assert_eq!(novelty(&[0.0, 0.0], &others, 2), 2.5);
+        assert_eq!(novelty(&[0.0, 0.0], &[], 2), 0.0);
+    }
+
+    #[test]
+    fn the_quality_weight_rises_on_improvement_and_falls_after_patience() {
+        let (_, mut es) = setup(1, 0.5);
+        es.s.weight_delta = 0.1;
+        es.s.patience = 2;
+        es.adapt_weight(1.0);
+        assert!((es.weight - 0.6).abs() < 1e-12);
+        es.adapt_weight(0.5);
+        assert!((es.weight - 0.6).abs() < 1e-12);
+        es.adapt_weight(1.0);
+        assert!((es.weight - 0.5).abs() < 1e-12, "two stalled generations");
+    }
+
+    #[test]
+    fn novelty_ranks_drive_the_step_when_the_weight_is_zero() {
+        let (mut agents, mut es) = setup(1, 0.0);
+        let p = params_of(agents[0].as_ref()).unwrap();
+        es.load_group(&mut agents, 0, &p).unwrap();
+        let c = flat(&p);
+        // Perturbation 2 is far from everything (novel) but worse.
+        let evals = vec![(0.0, vec![0.0]), (5.0, vec![0.1]), (1.0, vec![0.9])];
+        es.generation_step(&mut agents, &evals).unwrap();
+        let scale = (ALPHA / (2.0 * SIGMA)) as f32;
+        let (e1, e2) = (eps(c.len(), 0, 1), eps(c.len(), 0, 2));
+        let want: Vec<f32> = (0..c.len())
+            .map(|i| c[i] + scale * -0.5 * e1[i] + scale * 0.5 * e2[i])
+            .collect();
+        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &want);
+    }
+}
