@@ -231,38 +231,39 @@ pub fn from_config(
             ),
         ));
     }
-    let cells =
-        match (&q.grid, q.cvt) {
-            (Some(g), _) if g.len() != l => return Err((
+    let cells = match (&q.grid, q.cvt) {
+        (Some(g), _) if g.len() != l => {
+            return Err((
                 vec!["qd", "grid"],
                 format!(
                     "{} grid dimensions for the spec's {l} BD entries; give one cell count each",
                     g.len()
                 ),
-            )),
-            (Some(g), _) => Cells::Grid {
-                dims: g.clone(),
-                bounds,
-            },
-            (None, Some(n)) => Cells::cvt(n, &bounds, &mut rng_for(seed, &[stream::QD_CVT])),
-            (None, None) => {
-                let per = DEFAULT_GRID_CELLS;
-                let total = (0..l).try_fold(1usize, |a, _| a.checked_mul(per));
-                if total.is_none_or(|n| n > MAX_CELLS) {
-                    return Err((
-                        vec!["qd"],
-                        format!(
+            ))
+        }
+        (Some(g), _) => Cells::Grid {
+            dims: g.clone(),
+            bounds,
+        },
+        (None, Some(n)) => Cells::cvt(n, &bounds, &mut rng_for(seed, &[stream::QD_CVT])),
+        (None, None) => {
+            let per = DEFAULT_GRID_CELLS;
+            let total = (0..l).try_fold(1usize, |a, _| a.checked_mul(per));
+            if total.is_none_or(|n| n > MAX_CELLS) {
+                return Err((
+                    vec!["qd"],
+                    format!(
                         "{l} BD entries at {per} cells each is more than {MAX_CELLS} cells; give \
                          `qd.grid` with fewer cells per entry, or `qd.cvt`"
                     ),
-                    ));
-                }
-                Cells::Grid {
-                    dims: vec![per; l],
-                    bounds,
-                }
+                ));
             }
-        };
+            Cells::Grid {
+                dims: vec![per; l],
+                bounds,
+            }
+        }
+    };
     Ok(Archive::new(cells, q.offset.unwrap_or(0.0)))
 }
 
