@@ -58,7 +58,7 @@ fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
     let last = &m[9];
     let (qd, es) = (&last["qd"], &last["edo_cs"]);
     let elites = qd["elites"].as_u64().unwrap();
-    assert!(elites >= 1 && elites <= 60, "{qd}");
+    assert!((1..=60).contains(&elites), "{qd}");
     assert_eq!(qd["coverage"].as_f64().unwrap(), elites as f64 / 64.0);
     assert!(qd["max_fitness"].as_f64().is_some(), "{qd}");
     assert_eq!(es["generation"], 9, "{es}");

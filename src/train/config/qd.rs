@@ -159,7 +159,7 @@ fn edo_cs_problems(l: &Loaded) -> Vec<KeyProblem> {
     let n = c.population.0;
     let mut out: Vec<KeyProblem> = Vec::new();
     let mut bad = |key: &'static str, m: String| out.push((vec!["edo_cs", key], m));
-    if e.clusters == 0 || n % e.clusters != 0 || n / e.clusters < 3 {
+    if e.clusters == 0 || !n.is_multiple_of(e.clusters) || n / e.clusters < 3 {
         bad(
             "clusters",
             format!(

@@ -527,14 +527,14 @@ mod tests {
         es.load_group(&mut agents, 0, &parent).unwrap();
         let c = flat(&parent);
         close(&flat(&params_of(agents[0].as_ref()).unwrap()), &c);
-        for j in 1..3 {
+        for (j, agent) in agents.iter().enumerate().skip(1) {
             let e = eps(c.len(), 0, j);
             let want: Vec<f32> = c
                 .iter()
                 .zip(&e)
                 .map(|(x, n)| x + SIGMA as f32 * n)
                 .collect();
-            close(&flat(&params_of(agents[j].as_ref()).unwrap()), &want);
+            close(&flat(&params_of(agent.as_ref()).unwrap()), &want);
         }
     }
 
