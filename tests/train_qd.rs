@@ -188,3 +188,28 @@ fn an_unbounded_bd_needs_qd_bounds() {
     let with = src.clone() + "qd: { bounds: [[-50, 50], [-50, 50], [-50, 50]] }\n";
     assert!(run(d.path(), "c", &with, &opts).is_ok());
 }
+
+/// EDO-CS on PPO policies too (the tunnel's discrete actions; the
+/// policies act by their argmax).
+#[test]
+fn edo_cs_runs_on_ppo_policies() {
+    let d = tempfile::tempdir().unwrap();
+    let src = runs::ppo_config(
+        d.path(),
+        "edo-cs",
+        runs::TUNNEL_SPEC,
+        "edo_cs: { clusters: 1 }\n",
+    )
+    .replace("total_steps: 768", "total_steps: 64")
+    .replace("rollout_steps: 64", "rollout_steps: 8")
+    .replace("every: 256", "every: 16");
+    let a = run(d.path(), "a", &src, &Options::default()).unwrap();
+    assert!(
+        a.finished && a.archive_records == 12,
+        "{}",
+        a.archive_records
+    );
+    let m = lines(&a.run_dir.join("metrics.jsonl"));
+    assert_eq!(m.last().unwrap()["edo_cs"]["generation"], 3);
+    assert!(m.last().unwrap()["qd"]["elites"].as_u64().unwrap() >= 1);
+}
