@@ -10,7 +10,12 @@
 # "EDO-CS"). A generation is one round: 1 vector step of training play
 # (the agents act, learn nothing) and the archive point that scores it, so
 # `total_steps` is the number of generations and the env steps that count
-# are the evaluation episodes' (up to N × 1000 per generation).
+# are the evaluation episodes' (up to N × 1000 per generation). Each
+# generation is an archive point: N checkpoints of ~1.7 MB (Table 9's TD3
+# nets, critics included, which EDO-CS does not use), so 50 generations
+# write ~1.7 GB. Measured on Hopper (2 busy cores, 20 generations):
+# ~14k evaluation env steps in 58 s, half of it the ES's noise draws over
+# every parameter and half the archive points (docs/training.md).
 env:
   id: mujoco/walker2d
   num_envs: 1
@@ -20,7 +25,7 @@ diversity:
 backbone: td3
 method: edo-cs
 population: 20
-total_steps: 200
+total_steps: 50
 seed: 0
 threads: 2
 td3:

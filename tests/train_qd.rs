@@ -213,3 +213,35 @@ fn edo_cs_runs_on_ppo_policies() {
     assert_eq!(m.last().unwrap()["edo_cs"]["generation"], 3);
     assert!(m.last().unwrap()["qd"]["elites"].as_u64().unwrap() >= 1);
 }
+
+/// The MuJoCo examples check (spec against env, the archive's CVT over the
+/// spec's ranges), and the Hopper one trains a few generations with a
+/// smaller population and nets.
+#[cfg(feature = "mujoco")]
+#[test]
+fn the_mujoco_edo_cs_examples_check_and_hopper_trains() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let d = tempfile::tempdir().unwrap();
+    for task in ["hopper", "walker2d"] {
+        let path = root.join(format!("{task}_edo_cs.yaml"));
+        let src = std::fs::read_to_string(&path).unwrap();
+        let src = src.replace("bd: ../", &format!("bd: {}/../", root.display()));
+        assert_eq!(check(d.path(), &src), "", "{task}");
+    }
+    let src = std::fs::read_to_string(root.join("hopper_edo_cs.yaml"))
+        .unwrap()
+        .replace("bd: ../", &format!("bd: {}/../", root.display()))
+        .replace("population: 20", "population: 6")
+        .replace("clusters: 4", "clusters: 2")
+        .replace("hidden: [256, 256]", "hidden: [16]")
+        .replace("total_steps: 200", "total_steps: 3")
+        + &format!("out_dir: {}\n", d.path().join("runs").display());
+    let a = run(d.path(), "h", &src, &Options::default()).unwrap();
+    assert!(
+        a.finished && a.archive_records == 18,
+        "{}",
+        a.archive_records
+    );
+    let m = lines(&a.run_dir.join("metrics.jsonl"));
+    assert!(m[2]["qd"]["elites"].as_u64().unwrap() >= 1, "{}", m[2]);
+}
