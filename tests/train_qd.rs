@@ -234,7 +234,7 @@ fn the_mujoco_edo_cs_examples_check_and_hopper_trains() {
         .replace("population: 20", "population: 6")
         .replace("clusters: 4", "clusters: 2")
         .replace("hidden: [256, 256]", "hidden: [16]")
-        .replace("total_steps: 200", "total_steps: 3")
+        .replace("total_steps: 50", "total_steps: 3")
         + &format!("out_dir: {}\n", d.path().join("runs").display());
     let a = run(d.path(), "h", &src, &Options::default()).unwrap();
     assert!(

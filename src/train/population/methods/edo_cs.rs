@@ -28,7 +28,7 @@
 //! metrics are in `metrics.jsonl`; the loop's `archive.jsonl` records every
 //! worker as for the other methods.
 
-use super::qd_archive::{kmeans, Archive, Elite};
+use super::qd_archive::{kmeans, Archive, Elite, Scored};
 use super::{After, PopulationMethod, Saved};
 use crate::seeded::{normal, rng_for, stream};
 use crate::train::backbone::Backbone;
@@ -374,12 +374,20 @@ impl PopulationMethod for EdoCs {
     }
 
     fn save(&self) -> Result<Saved, TrainError> {
-        let survivors: Vec<(f64, &Vec<f64>)> =
-            self.survivors.iter().map(|s| (s.quality, &s.bd)).collect();
+        // f64s as their bits (`Scored`): a resume must read them exactly.
+        let survivors: Vec<Scored> = self
+            .survivors
+            .iter()
+            .map(|s| Scored::of(s.quality, &s.bd))
+            .collect();
+        let pending: Option<Vec<Scored>> = self
+            .pending
+            .as_ref()
+            .map(|p| p.iter().map(|(q, b)| Scored::of(*q, b)).collect());
         let scalars = serde_json::json!({
-            "generation": self.generation, "step": self.step, "pending": self.pending,
-            "survivors": survivors, "weight": self.weight, "best": self.best,
-            "stale": self.stale, "qd": self.qd.to_json(),
+            "generation": self.generation, "step": self.step, "pending": pending,
+            "survivors": survivors, "weight": self.weight.to_bits(),
+            "best": self.best.map(f64::to_bits), "stale": self.stale, "qd": self.qd.to_json(),
         });
         let tensors = self
             .survivors
@@ -406,10 +414,10 @@ impl PopulationMethod for EdoCs {
         struct State {
             generation: u64,
             step: u64,
-            pending: Option<Vec<(f64, Vec<f64>)>>,
-            survivors: Vec<(f64, Vec<f64>)>,
-            weight: f64,
-            best: Option<f64>,
+            pending: Option<Vec<Scored>>,
+            survivors: Vec<Scored>,
+            weight: u64,
+            best: Option<u64>,
             stale: usize,
             qd: serde_json::Value,
         }
@@ -420,7 +428,8 @@ impl PopulationMethod for EdoCs {
             .survivors
             .into_iter()
             .enumerate()
-            .map(|(i, (quality, bd))| {
+            .map(|(i, scored)| {
+                let (quality, bd) = scored.value();
                 let prefix = format!("{TENSOR_PREFIX}{i}.");
                 let mut params: Params = tensors
                     .iter()
@@ -439,8 +448,10 @@ impl PopulationMethod for EdoCs {
                 }
             })
             .collect::<Result<_, _>>()?;
-        (self.generation, self.step, self.pending) = (st.generation, st.step, st.pending);
-        (self.weight, self.best, self.stale) = (st.weight, st.best, st.stale);
+        let pending = st.pending.map(|p| p.iter().map(Scored::value).collect());
+        (self.generation, self.step, self.pending) = (st.generation, st.step, pending);
+        self.weight = f64::from_bits(st.weight);
+        (self.best, self.stale) = (st.best.map(f64::from_bits), st.stale);
         Ok(())
     }
 }

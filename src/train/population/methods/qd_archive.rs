@@ -29,7 +29,7 @@ const CVT_SAMPLES_PER_CELL: usize = 10;
 const KMEANS_ITERATIONS: usize = 50;
 
 /// One elite: its quality, exact BD, and the checkpoint it came from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Elite {
     pub quality: f64,
     pub bd: Vec<f64>,
@@ -108,6 +108,25 @@ pub struct Archive {
     pub offset: f64,
 }
 
+/// A quality and a BD as their f64 bits, for the resume point:
+/// serde_json's default parser may read a decimal number one ULP off
+/// (`train::rundir::exact`), and a resumed run must equal an uninterrupted one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scored(u64, Vec<u64>);
+
+impl Scored {
+    pub fn of(quality: f64, bd: &[f64]) -> Scored {
+        Scored(quality.to_bits(), bd.iter().map(|x| x.to_bits()).collect())
+    }
+
+    pub fn value(&self) -> (f64, Vec<f64>) {
+        (
+            f64::from_bits(self.0),
+            self.1.iter().map(|&b| f64::from_bits(b)).collect(),
+        )
+    }
+}
+
 /// The QD metrics of an archive.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct QdMetrics {
@@ -153,13 +172,17 @@ impl Archive {
         }
     }
 
-    /// The filled cells as (cell, elite), for the resume point.
+    /// The filled cells as (cell, elite), for the resume point; numbers as
+    /// their bits ([`Scored`]).
     pub fn to_json(&self) -> serde_json::Value {
-        let filled: Vec<(usize, &Elite)> = self
+        let filled: Vec<(usize, Scored, u64, u64)> = self
             .elites
             .iter()
             .enumerate()
-            .filter_map(|(i, e)| e.as_ref().map(|e| (i, e)))
+            .filter_map(|(i, e)| {
+                e.as_ref()
+                    .map(|e| (i, Scored::of(e.quality, &e.bd), e.agent, e.step))
+            })
             .collect();
         serde_json::json!(filled)
     }
@@ -167,10 +190,17 @@ impl Archive {
     /// Puts back what [`Archive::to_json`] wrote into an archive of the same
     /// cells.
     pub fn restore(&mut self, v: &serde_json::Value) -> Result<(), String> {
-        let filled: Vec<(usize, Elite)> = serde_json::from_value(v.clone())
+        let filled: Vec<(usize, Scored, u64, u64)> = serde_json::from_value(v.clone())
             .map_err(|e| format!("the QD archive does not read back: {e}"))?;
         self.elites = vec![None; self.cells.len()];
-        for (i, e) in filled {
+        for (i, scored, agent, step) in filled {
+            let (quality, bd) = scored.value();
+            let e = Elite {
+                quality,
+                bd,
+                agent,
+                step,
+            };
             let slot = self.elites.get_mut(i).ok_or_else(|| {
                 format!(
                     "the QD archive has a cell {i} of {}: the config's cells changed since",
