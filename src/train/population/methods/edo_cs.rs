@@ -659,3 +659,56 @@ mod tests {
         close(&flat(&params_of(agents[0].as_ref()).unwrap()), &want);
     }
 }
+
+#[cfg(test)]
+mod resume_tests {
+    use super::tests_support::*;
+    use super::*;
+
+    /// What `save` writes goes through `state.json`'s text and comes back
+    /// bit for bit (a decimal JSON number may read back one ULP off).
+    #[test]
+    fn the_resume_scalars_read_back_bit_for_bit() {
+        let mut es = small();
+        let mut rng = rng_for(5, &[]);
+        let mut draw = || normal(&mut rng) * 1e3 / 7.0;
+        es.pending = Some((0..40).map(|_| (draw(), vec![draw(), draw()])).collect());
+        es.weight = draw();
+        es.best = Some(draw());
+        for j in 0..40 {
+            let bd = vec![draw().abs() % 1.0];
+            es.qd.insert(Elite {
+                quality: draw(),
+                bd,
+                agent: j,
+                step: 3,
+            });
+        }
+        let saved = es.save().unwrap();
+        let text = serde_json::to_string(&saved.scalars).unwrap();
+        let back: serde_json::Map<String, serde_json::Value> = serde_json::from_str(&text).unwrap();
+        let mut other = small();
+        other.restore(&back, &HashMap::new()).unwrap();
+        assert_eq!(other.pending, es.pending);
+        assert_eq!(other.weight.to_bits(), es.weight.to_bits());
+        assert_eq!(other.best, es.best);
+        assert_eq!(other.qd.elites, es.qd.elites);
+    }
+}
+
+#[cfg(test)]
+mod tests_support {
+    use super::*;
+    use crate::train::population::methods::qd_archive::Cells;
+
+    pub fn small() -> EdoCs {
+        let qd = Archive::new(
+            Cells::Grid {
+                dims: vec![8],
+                bounds: vec![(0.0, 1.0)],
+            },
+            0.0,
+        );
+        EdoCs::new(EdoCsConfig::default(), 1, 6, qd)
+    }
+}
