@@ -132,25 +132,38 @@ fn check_error(extra: &str, population: usize) -> String {
 #[test]
 fn bad_archive_and_es_settings_are_located_errors() {
     assert_eq!(check_error("", 6), "", "the base config checks");
-    let e = check_error("qd: { grid: [4, 4] }\n", 6);
-    assert!(
-        e.contains("c.yaml:14:") && e.contains("2 grid dimensions for the spec's 3"),
-        "{e}"
-    );
-    let e = check_error("qd: { grid: [100, 100, 100] }\n", 6);
-    assert!(
-        e.contains("c.yaml:14:") && e.contains("more than 100000 cells"),
-        "{e}"
-    );
-    let e = check_error("qd: { grid: [4, 4, 4], cvt: 8 }\n", 6);
-    assert!(e.contains("not both"), "{e}");
-    let e = check_error("", 4);
-    assert!(
-        e.contains("c.yaml:13:") && e.contains("at least 2 perturbations"),
-        "{e}"
-    );
-    let e = check_error("qd: { bounds: [[0, 1], [1, 1], [0, 1]] }\n", 6);
-    assert!(e.contains("finite lo < hi"), "{e}");
+    // (extra section, population, the error's place, what it says)
+    let cases = [
+        (
+            "qd: { grid: [4, 4] }\n",
+            6,
+            "c.yaml:14:",
+            "2 grid dimensions for the spec's 3",
+        ),
+        (
+            "qd: { grid: [100, 100, 100] }\n",
+            6,
+            "c.yaml:14:",
+            "more than 100000 cells",
+        ),
+        (
+            "qd: { grid: [4, 4, 4], cvt: 8 }\n",
+            6,
+            "c.yaml:14:",
+            "not both",
+        ),
+        ("", 4, "c.yaml:13:", "at least 2 perturbations"),
+        (
+            "qd: { bounds: [[0, 1], [1, 1], [0, 1]] }\n",
+            6,
+            "c.yaml:14:",
+            "finite lo < hi",
+        ),
+    ];
+    for (extra, population, at, what) in cases {
+        let e = check_error(extra, population);
+        assert!(e.contains(at) && e.contains(what), "{extra}: {e}");
+    }
     let d = tempfile::tempdir().unwrap();
     let e = check(
         d.path(),
