@@ -192,6 +192,14 @@ fn edo_cs_problems(l: &Loaded) -> Vec<KeyProblem> {
     if e.patience == 0 {
         bad("patience", "expected an integer >= 1, got 0".into());
     }
+    if c.guidance.weight.0 > 0.0 {
+        out.push((
+            vec!["guidance", "weight"],
+            "`method: edo-cs` trains no policy by gradient, so guidance's imitation term would \
+             never apply; remove `guidance.weight`"
+                .into(),
+        ));
+    }
     let round = crate::train::budget::steps_per_round(c);
     if c.archive.every.0 as u64 > round {
         out.push((
