@@ -238,7 +238,10 @@ fn the_mujoco_edo_cs_examples_check_and_hopper_trains() {
     for task in ["hopper", "walker2d"] {
         let path = root.join(format!("{task}_edo_cs.yaml"));
         let src = std::fs::read_to_string(&path).unwrap();
-        let src = src.replace("bd: ../", &format!("bd: {}/../", root.display()));
+        // A smaller CVT: its k-means is slow in a debug build.
+        let src = src
+            .replace("bd: ../", &format!("bd: {}/../", root.display()))
+            .replace("cvt: 256", "cvt: 32");
         assert_eq!(check(d.path(), &src), "", "{task}");
     }
     let src = std::fs::read_to_string(root.join("hopper_edo_cs.yaml"))
@@ -247,6 +250,7 @@ fn the_mujoco_edo_cs_examples_check_and_hopper_trains() {
         .replace("population: 20", "population: 6")
         .replace("clusters: 4", "clusters: 2")
         .replace("hidden: [256, 256]", "hidden: [16]")
+        .replace("cvt: 256", "cvt: 32")
         .replace("total_steps: 50", "total_steps: 3")
         + &format!("out_dir: {}\n", d.path().join("runs").display());
     let a = run(d.path(), "h", &src, &Options::default()).unwrap();

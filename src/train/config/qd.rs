@@ -5,7 +5,7 @@
 //! their methods and their shapes consistent.
 
 use super::{KeyProblem, Loaded, Method};
-use crate::train::population::methods::qd_archive::MAX_CELLS;
+use crate::train::population::methods::qd_archive::{MAX_CELLS, MAX_CVT_CELLS};
 use crate::yaml;
 use serde::{Deserialize, Serialize};
 
@@ -133,10 +133,13 @@ fn archive_problems(q: &QdConfig) -> Vec<KeyProblem> {
             ));
         }
     }
-    if let Some(n) = q.cvt.filter(|&n| n == 0 || n > MAX_CELLS) {
+    if let Some(n) = q.cvt.filter(|&n| n == 0 || n > MAX_CVT_CELLS) {
         out.push((
             vec!["qd", "cvt"],
-            format!("expected 1 to {MAX_CELLS} cells, got {n}"),
+            format!(
+                "expected 1 to {MAX_CVT_CELLS} cells, got {n}; its centroids are k-means on 10 \
+                 samples per cell, at start-up: for more cells use `grid`"
+            ),
         ));
     }
     for b in q.bounds.iter().flatten() {

@@ -23,6 +23,10 @@ use serde::{Deserialize, Serialize};
 
 /// The most cells an archive may have (its metrics run every round).
 pub const MAX_CELLS: usize = 100_000;
+/// The most cells of a CVT: its k-means over 10 samples per cell costs
+/// samples × cells × BD entries per iteration, a few seconds at 2048 cells
+/// in a release build (pyribs and QDax use compiled k-means for more).
+pub const MAX_CVT_CELLS: usize = 2048;
 /// Uniform samples per centroid for a CVT's k-means (pyribs' default
 /// samples 100 000 points for 10 000 cells).
 const CVT_SAMPLES_PER_CELL: usize = 10;
