@@ -24,8 +24,9 @@ use serde::{Deserialize, Serialize};
 /// The most cells an archive may have (its metrics run every round).
 pub const MAX_CELLS: usize = 100_000;
 /// The most cells of a CVT: its k-means over 10 samples per cell costs
-/// samples × cells × BD entries per iteration, a few seconds at 2048 cells
-/// in a release build (pyribs and QDax use compiled k-means for more).
+/// samples × cells × BD entries per iteration: measured 10 s (Hopper, 4
+/// entries) and 12 s (Walker2d, 7) at 2048 cells in a release build on 2
+/// busy cores, 0.1 s at 256 (pyribs and QDax use compiled k-means for more).
 pub const MAX_CVT_CELLS: usize = 2048;
 /// Uniform samples per centroid for a CVT's k-means (pyribs' default
 /// samples 100 000 points for 10 000 cells).
