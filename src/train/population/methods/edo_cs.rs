@@ -19,10 +19,11 @@
 //!    survivors and this generation);
 //! 2. w, the quality weight, adapts as NSRA-ES's: up by δ when the best
 //!    quality improved, down by δ after `patience` generations without;
-//! 3. selection: the survivors and this generation's evaluated parents are
-//!    clustered into K clusters (k-means on their BDs) and the best of each
-//!    cluster is kept; each group's next parent is a survivor, moved by its
-//!    ES step when it was just evaluated.
+//! 3. selection: the survivors and this generation's evaluated workers
+//!    (parents and perturbations) are clustered into K clusters (k-means on
+//!    their BDs) and the best of each cluster is kept; each group's next
+//!    parent is a survivor, moved by its ES step when it was this
+//!    generation's parent, as it is otherwise.
 //!
 //! Every evaluated policy also goes into the QD archive (`qd:`), whose
 //! metrics are in `metrics.jsonl`; the loop's `archive.jsonl` records every
@@ -280,15 +281,20 @@ impl EdoCs {
         let k = self.groups();
         let mut candidates = self.survivors.clone();
         let mut stepped: Vec<Option<Params>> = vec![None; candidates.len()];
-        for g in 0..k {
-            let parent = params_of(agents[g * self.per].as_ref())?;
-            let steps = self.es_step(g, &parent, evals)?;
-            stepped.push(Some(moved(&parent, &steps)?));
-            let (quality, bd) = evals[g * self.per].clone();
+        // Every evaluated worker is a candidate; a parent carries its ES step.
+        for (j, (agent, (quality, bd))) in agents.iter().zip(evals).enumerate() {
+            let params = params_of(agent.as_ref())?;
+            stepped.push(match j % self.per {
+                0 => Some(moved(
+                    &params,
+                    &self.es_step(j / self.per, &params, evals)?,
+                )?),
+                _ => None,
+            });
             candidates.push(Survivor {
-                quality,
-                bd,
-                params: parent,
+                quality: *quality,
+                bd: bd.clone(),
+                params,
             });
         }
         let best = evals.iter().map(|e| e.0).fold(f64::NEG_INFINITY, f64::max);

@@ -100,14 +100,14 @@ mod steps {
             es.load_group(&mut agents, g, &p).unwrap();
         }
         let c0 = flat(&params_of(agents[0].as_ref()).unwrap());
-        // Group 0 (BDs near 0): perturbation 1 beats perturbation 2; group 1
-        // (BDs near 1) likewise. Parents at BDs 0 and 1: two clusters.
+        // Group 0 (BDs near 0): its parent is the best of its cluster, and
+        // perturbation 1 beats perturbation 2; group 1 (BDs near 1) likewise.
         let evals: Vec<(f64, Vec<f64>)> = [
-            (1.0, 0.0),
-            (3.0, 0.05),
-            (2.0, 0.1),
-            (5.0, 1.0),
-            (6.0, 0.95),
+            (3.0, 0.0),
+            (2.0, 0.05),
+            (1.0, 0.1),
+            (6.0, 1.0),
+            (5.0, 0.95),
             (4.0, 0.9),
         ]
         .iter()
@@ -126,7 +126,7 @@ mod steps {
             .map(|s| (s.quality, s.bd.clone()))
             .collect();
         assert_eq!(survivors.len(), 2, "one per cluster");
-        assert!(survivors.contains(&(1.0, vec![0.0])) && survivors.contains(&(5.0, vec![1.0])));
+        assert!(survivors.contains(&(3.0, vec![0.0])) && survivors.contains(&(6.0, vec![1.0])));
         // The group whose parent is survivor 0 starts from its ES step.
         let g = (0..2).find(|&g| es.survivors[g].bd == vec![0.0]).unwrap();
         close(&flat(&params_of(agents[3 * g].as_ref()).unwrap()), &want);
@@ -149,6 +149,23 @@ mod steps {
         assert_eq!(es.survivors.len(), 1);
         assert_eq!(es.survivors[0].quality, 10.0);
         close(&flat(&params_of(agents[0].as_ref()).unwrap()), &flat(&old));
+    }
+
+    #[test]
+    fn a_perturbation_that_wins_its_cluster_becomes_the_next_parent_unmoved() {
+        let (mut agents, mut es) = setup(1, 1.0);
+        let p = params_of(agents[0].as_ref()).unwrap();
+        es.load_group(&mut agents, 0, &p).unwrap();
+        let winner = flat(&params_of(agents[2].as_ref()).unwrap());
+        let evals: Vec<(f64, Vec<f64>)> =
+            vec![(1.0, vec![0.5]), (2.0, vec![0.4]), (3.0, vec![0.6])];
+        es.generation_step(&mut agents, &evals).unwrap();
+        assert_eq!(es.survivors.len(), 1);
+        assert_eq!(
+            (es.survivors[0].quality, es.survivors[0].bd.clone()),
+            (3.0, vec![0.6])
+        );
+        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &winner);
     }
 
     #[test]
@@ -192,7 +209,7 @@ mod steps {
         es.load_group(&mut agents, 0, &p).unwrap();
         let c = flat(&p);
         // Perturbation 2 is far from everything (novel) but worse.
-        let evals = vec![(0.0, vec![0.0]), (5.0, vec![0.1]), (1.0, vec![0.9])];
+        let evals = vec![(9.0, vec![0.0]), (5.0, vec![0.1]), (1.0, vec![0.9])];
         es.generation_step(&mut agents, &evals).unwrap();
         let scale = (ALPHA / (2.0 * SIGMA)) as f32;
         let (e1, e2) = (eps(c.len(), 0, 1), eps(c.len(), 0, 2));
