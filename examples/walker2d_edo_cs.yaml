@@ -14,8 +14,8 @@
 # generation is an archive point: N checkpoints of ~1.7 MB (Table 9's TD3
 # nets, critics included, which EDO-CS does not use), so 50 generations
 # write ~1.7 GB. Measured on Hopper (2 busy cores, 20 generations):
-# ~14k evaluation env steps in 58 s, half of it the ES's noise draws over
-# every parameter and half the archive points (docs/training.md).
+# ~54k evaluation env steps in 80 s, ~35 s of it the rounds (the ES step
+# over every parameter) and the rest the archive points.
 env:
   id: mujoco/walker2d
   num_envs: 1
