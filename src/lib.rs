@@ -12,6 +12,7 @@ pub mod lang;
 pub mod lsp;
 #[cfg(feature = "python")]
 pub mod python;
+pub mod render;
 pub mod schema;
 pub mod score;
 pub mod seeded;

@@ -10,6 +10,7 @@ pub mod explain;
 pub mod fmt;
 pub mod lsp;
 pub(crate) mod play;
+pub mod render;
 pub mod rollout;
 pub mod score;
 pub mod train;
@@ -43,6 +44,8 @@ pub enum Command {
     CrossEval(cross_eval::Args),
     /// List environment ids, their stream schemas, and whether this build includes them.
     Envs(envs::Args),
+    /// Play an archived checkpoint and write the episode as an animated GIF, with its BDs.
+    Render(render::Args),
     /// Play fixed or random actions in an environment and write the trajectory (.npz).
     Rollout(rollout::Args),
     /// Train a population with QSD-PBT or a baseline (docs/training.md).
@@ -60,6 +63,7 @@ impl Cli {
             Command::Score(args) => score::run(args),
             Command::CrossEval(a) => cross_eval::run(a),
             Command::Envs(a) => envs::run(a),
+            Command::Render(a) => render::run(a),
             Command::Rollout(a) => rollout::run(a),
             Command::Train(a) => train::run(a),
         }

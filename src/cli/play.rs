@@ -67,7 +67,24 @@ pub(crate) fn play(
     greedy: bool,
 ) -> Result<Played, Fail> {
     let ends = (max_steps, max_episodes, MAX_RECORDED_VALUES);
-    play_within(env, source, seed, ends, greedy)
+    play_within(env, source, seed, ends, greedy, &mut |_| Ok(()))
+}
+
+/// What sees the env after every reset and every step (`qsd render` takes
+/// its pictures there), so a rendered episode is the one [`play`] plays.
+pub(crate) type Observe<'a> = &'a mut dyn FnMut(&mut dyn Env) -> Result<(), Fail>;
+
+/// [`play`], with `observe` called after every reset and every step.
+pub(crate) fn play_observed(
+    env: &mut dyn Env,
+    source: &mut Source,
+    seed: u64,
+    (max_steps, max_episodes): (usize, usize),
+    greedy: bool,
+    observe: Observe<'_>,
+) -> Result<Played, Fail> {
+    let ends = (max_steps, max_episodes, MAX_RECORDED_VALUES);
+    play_within(env, source, seed, ends, greedy, observe)
 }
 
 /// [`play`] with the ends as (steps, episodes, recorded values).
@@ -77,6 +94,7 @@ fn play_within(
     seed: u64,
     (max_steps, max_episodes, max_values): (usize, usize, usize),
     greedy: bool,
+    observe: Observe<'_>,
 ) -> Result<Played, Fail> {
     let invalid = |e: &dyn std::fmt::Display| (1u8, e.to_string());
     let schema = env.schema();
@@ -84,6 +102,7 @@ fn play_within(
     let mut rec = Recorder::new(&schema, env.observation_space().size());
     let limit = max_values / rec.width().max(1);
     let mut obs = env.reset(Some(seed)).map_err(|e| invalid(&e))?;
+    observe(env)?;
     let mut returns = vec![0.0];
     let mut ep_len = 0usize;
     let mut t = 0usize;
@@ -112,6 +131,7 @@ fn play_within(
             .map_err(|e| (1, format!("step {t}: {e}")))?;
         rec.push(&schema, &action, &obs, &step)
             .map_err(|m| (1, m))?;
+        observe(env)?;
         if let Some(r) = returns.last_mut() {
             *r += step.reward;
         }
@@ -124,6 +144,7 @@ fn play_within(
             ep_len = 0;
             if rec.lengths.len() < max_episodes && t < max_steps {
                 obs = env.reset(None).map_err(|e| invalid(&e))?;
+                observe(env)?;
                 returns.push(0.0);
             }
         }
@@ -275,16 +296,30 @@ mod tests {
         let (_, width) = step_limit(tunnel.as_ref());
         // Room for 10 steps: the tunnel's episodes last 128.
         let ends = (usize::MAX, 1, 10 * width);
-        let err = play_within(tunnel.as_mut(), &mut source, 0, ends, false)
-            .err()
-            .expect("past the limit");
+        let err = play_within(
+            tunnel.as_mut(),
+            &mut source,
+            0,
+            ends,
+            false,
+            &mut |_| Ok(()),
+        )
+        .err()
+        .expect("past the limit");
         assert_eq!(err.0, 2);
         let says =
             format!("reached the limit of 10 steps of `testbed/tunnel` ({width} values each");
         assert!(err.1.contains(&says), "{}", err.1);
         assert!(err.1.contains("its episodes had not ended"), "{}", err.1);
         let mut source = Source::File(vec![Action::Discrete(0); 500]);
-        let ten = play_within(tunnel.as_mut(), &mut source, 0, (10, 1, 10 * width), false);
+        let ten = play_within(
+            tunnel.as_mut(),
+            &mut source,
+            0,
+            (10, 1, 10 * width),
+            false,
+            &mut |_| Ok(()),
+        );
         assert_eq!(ten.map(|p| p.steps).ok(), Some(10));
     }
 }

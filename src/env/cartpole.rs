@@ -156,6 +156,11 @@ impl Env for CartPole {
         })
     }
 
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        let [x, _, theta, _] = self.state;
+        Some(Ok(crate::render::testbeds::cartpole(x, theta, X_THRESHOLD)))
+    }
+
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(Self::ID, STATE_VERSION);
         w.settings(self.max_steps, self.noise);

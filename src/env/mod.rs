@@ -207,6 +207,11 @@ pub trait Env: Send {
     fn save_state(&self) -> Option<Vec<u8>> {
         None
     }
+    /// A picture of the current state for `qsd render` (`crate::render`):
+    /// `None` where the env has none (the default: an env made outside qsd).
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        None
+    }
     /// Puts back a state from [`Env::save_state`] of an env of the same id,
     /// options and state version. Anything else is an error that leaves
     /// the env as it was.

@@ -129,6 +129,13 @@ impl Env for Torque {
         })
     }
 
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        // One lap of the track is what speed 1 covers in an episode.
+        let lap = TARGET_SPEED * DT * EPISODE_STEPS as f64;
+        let frame = crate::render::testbeds::torque(self.x, self.v, &self.prev, lap);
+        Some(Ok(frame))
+    }
+
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(Self::ID, STATE_VERSION);
         w.settings(self.max_steps, self.noise);

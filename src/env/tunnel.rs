@@ -183,6 +183,15 @@ impl Env for Tunnel {
         })
     }
 
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        let pellets: Vec<bool> = (0..WIDTH * HEIGHT)
+            .map(|i| self.pellet_at(i % WIDTH, i / WIDTH, self.t))
+            .collect();
+        let at = (self.x, self.y);
+        let frame = crate::render::testbeds::tunnel(WIDTH, HEIGHT, TUNNEL_ROW, &pellets, at);
+        Some(Ok(frame))
+    }
+
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(Self::ID, STATE_VERSION);
         w.usize(self.max_steps)
