@@ -2,12 +2,14 @@
 //! appendix C.3), with the Figure-1-style plot.
 
 mod archive;
+mod map;
 mod plot;
 mod qsd;
 mod runs;
 mod table;
 
 pub use archive::{read, rewrite, write_atomic, Archive, ArchiveError, ArchiveWriter, Record};
+pub use map::{render_map, MapPanel};
 pub use plot::{render_curves, render_svg, Curve};
 pub use qsd::{
     boundaries, interval_of, score, up_the_range, IntervalScore, ParamError, QsdScore, Reduce,

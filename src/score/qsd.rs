@@ -42,6 +42,13 @@ pub struct IntervalScore {
     /// Distinct agents among them.
     pub agents: usize,
     pub div: f64,
+    /// The most diverse population the score drew here: record indices (in
+    /// archive order) of the sample with the highest Div (the whole
+    /// interval when it holds at most N; the one candidate when it holds
+    /// one). What `qsd score --map` marks and `qsd report` plays. Not in
+    /// the JSON output.
+    #[serde(skip)]
+    pub picked: Vec<usize>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -141,13 +148,14 @@ pub fn score(
         }
         let mut rng =
             ChaCha8Rng::seed_from_u64(p.seed ^ (m as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-        let div = interval_div(records, measure, &by_agent, idx.len(), p, &mut rng);
+        let (div, picked) = interval_div(records, measure, &by_agent, idx.len(), p, &mut rng);
         intervals.push(IntervalScore {
             lo: bounds[m],
             hi: bounds[m + 1],
             n: idx.len(),
             agents: by_agent.len(),
             div,
+            picked,
         });
     }
     // fold from +0.0: f64's `sum` of nothing is -0.0.
@@ -167,6 +175,7 @@ pub fn score(
     })
 }
 
+/// The interval's Div, and its most diverse sample ([`IntervalScore::picked`]).
 fn interval_div(
     records: &[Record],
     measure: &Measure,
@@ -174,32 +183,45 @@ fn interval_div(
     count: usize,
     p: &ScoreParams,
     rng: &mut ChaCha8Rng,
-) -> f64 {
+) -> (f64, Vec<usize>) {
+    let whole = || {
+        let mut all: Vec<usize> = by_agent.values().flatten().copied().collect();
+        all.sort_unstable();
+        all
+    };
     if count < 2 {
-        return 0.0;
+        return (0.0, whole());
     }
-    let div_of = |mut chosen: Vec<usize>| {
-        // Canonical row order (archive order) makes Div bit-reproducible
-        // whatever order the sampler picked in; every measure is
-        // permutation-invariant anyway.
-        chosen.sort_unstable();
+    let div_of = |chosen: &[usize]| {
         let rows: Vec<&[f64]> = chosen.iter().map(|&i| records[i].bd.as_slice()).collect();
         // Rows all have measure.dim() entries: checked on entry.
         Matrix::from_rows(&rows).map_or(0.0, |b| measure.value(&b))
     };
     if count <= p.population {
         // Every sample would be the whole interval: one evaluation is exact.
-        return div_of(by_agent.values().flatten().copied().collect());
+        let all = whole();
+        return (div_of(&all), all);
     }
     let agents: Vec<&Vec<usize>> = by_agent.values().collect();
     let mut values = Vec::with_capacity(p.samples);
+    let mut best: (f64, Vec<usize>) = (f64::NEG_INFINITY, Vec::new());
     for _ in 0..p.samples {
-        values.push(div_of(sample_population(&agents, p.population, rng)));
+        let mut chosen = sample_population(&agents, p.population, rng);
+        // Canonical row order (archive order) makes Div bit-reproducible
+        // whatever order the sampler picked in; every measure is
+        // permutation-invariant anyway.
+        chosen.sort_unstable();
+        let v = div_of(&chosen);
+        if v > best.0 || best.1.is_empty() {
+            best = (v, chosen);
+        }
+        values.push(v);
     }
-    match p.reduce {
+    let div = match p.reduce {
         Reduce::Mean => values.iter().fold(0.0, |a, v| a + v) / values.len() as f64,
         Reduce::Max => values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-    }
+    };
+    (div, best.1)
 }
 
 /// C.3's sampler: alternate the training index until N policies are chosen.

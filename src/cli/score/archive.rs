@@ -37,11 +37,8 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
             .collect::<Result<_, _>>()?;
         // One plot per BD table: `out-BD.svg`.
         let suffix = select::plot_suffix(sel, selections.len());
-        let plot = args
-            .plot
-            .as_deref()
-            .map(|p| select::with_suffix(p, &suffix));
-        let out = score_archives(args, &config, &chosen, plot.as_deref())?;
+        let with = |p: &Option<PathBuf>| p.as_deref().map(|p| select::with_suffix(p, &suffix));
+        let out = score_archives(args, &config, &chosen, (with(&args.plot), with(&args.map)))?;
         parts.push((sel, out));
     }
     Ok(combine(args.format, &parts))
@@ -78,7 +75,7 @@ fn score_archives(
     args: &ScoreArgs,
     config: &diversity::LoadedConfig,
     archives: &[Archive],
-    plot: Option<&Path>,
+    (plot, map): (Option<PathBuf>, Option<PathBuf>),
 ) -> Result<String, Error> {
     // One range for all, so the archives share their intervals and can be compared.
     let qualities: Vec<f64> = archives
@@ -115,7 +112,21 @@ fn score_archives(
             .map(|(p, _, s)| (legend_name(p), s.clone()))
             .collect();
         let svg = score::render_svg(&series).map_err(Error::Invalid)?;
-        score::write_atomic(plot, svg.as_bytes())?;
+        score::write_atomic(&plot, svg.as_bytes())?;
+    }
+    if let Some(map) = map {
+        let panels: Vec<score::MapPanel> = results
+            .iter()
+            .zip(archives)
+            .map(|((p, _, s), a)| score::MapPanel {
+                name: legend_name(p),
+                bd_names: &a.bd_names,
+                records: &a.records,
+                score: s,
+            })
+            .collect();
+        let svg = score::render_map(&panels).map_err(Error::Invalid)?;
+        score::write_atomic(&map, svg.as_bytes())?;
     }
     Ok(match args.format {
         Format::Json => json(&results),

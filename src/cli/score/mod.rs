@@ -3,8 +3,11 @@
 //! `select` (one rule for both).
 
 mod archive;
+pub(crate) mod figures;
 mod runs;
 mod select;
+
+pub(crate) use runs::Comparison;
 
 use crate::diversity::ConfigError;
 use crate::score::{Archive, ArchiveError, Reduce, RunError};
@@ -78,6 +81,10 @@ pub struct ScoreArgs {
     /// Also write an SVG plot (diversity per quality interval) here.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Also write BD maps here (SVG): the archived checkpoints in BD space
+    /// per quality interval, the score's most diverse sample ringed (docs/render.md).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,
 }
@@ -178,6 +185,19 @@ pub fn execute(args: &ScoreArgs) -> Result<String, Error> {
         ));
     }
     archive::execute(args)
+}
+
+/// Run directories scored as `qsd score RUN_DIR...` scores them, for
+/// `qsd report` (which draws its figures with [`figures`]).
+pub(crate) fn compare(args: &ScoreArgs) -> Result<Comparison, Error> {
+    check_counts(args)?;
+    if let Some(p) = args.archives.iter().find(|p| !p.is_dir()) {
+        return Err(Error::Usage(format!(
+            "{} is not a run directory",
+            p.display()
+        )));
+    }
+    runs::compare(args)
 }
 
 /// The number of distinct agents in an archive: the default N.

@@ -11,21 +11,56 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 /// One task: runs of one env and one spec, scored with one R_max.
-struct Task {
-    label: String,
+pub(super) struct Task {
+    pub(super) label: String,
     env_id: String,
-    runs: Vec<usize>,
+    pub(super) runs: Vec<usize>,
     rmin: f64,
     rmax: f64,
 }
 
 /// A table: every task scored on one selection of BDs.
-struct Table {
-    bds: Selection,
-    tasks: Vec<(usize, Vec<RunScore>, Vec<MethodRow>)>,
+pub(super) struct Table {
+    pub(super) bds: Selection,
+    /// (task index, each run's score in the task's run order, method rows).
+    pub(super) tasks: Vec<(usize, Vec<RunScore>, Vec<MethodRow>)>,
+}
+
+/// Run directories scored as `qsd score RUN_DIR...` scores them: what its
+/// tables, plots and maps (and `qsd report`) are made from.
+pub(crate) struct Comparison {
+    pub(super) runs: Vec<Run>,
+    pub(super) tasks: Vec<Task>,
+    pub(super) tables: Vec<Table>,
 }
 
 pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
+    let c = compare(args)?;
+    if let Some(plot) = &args.plot {
+        for (suffix, svg) in super::figures::plots(&c)? {
+            score::write_atomic(&select::with_suffix(plot, &suffix), svg.as_bytes())?;
+        }
+    }
+    if let Some(map) = &args.map {
+        for (suffix, svg) in super::figures::maps(&c)? {
+            score::write_atomic(&select::with_suffix(map, &suffix), svg.as_bytes())?;
+        }
+    }
+    Ok(match args.format {
+        Format::Json => json(&c.tasks, &c.tables),
+        Format::Table => text(args, &c.tasks, &c.tables),
+    })
+}
+
+impl Comparison {
+    /// The tables as `qsd score` prints them (Markdown).
+    pub(crate) fn text(&self, args: &ScoreArgs) -> String {
+        text(args, &self.tasks, &self.tables)
+    }
+}
+
+/// Reads and scores the run directories of `args`.
+pub(super) fn compare(args: &ScoreArgs) -> Result<Comparison, Error> {
     let mut runs: Vec<Run> = args
         .archives
         .iter()
@@ -70,12 +105,10 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         }
         tables.push(Table { bds, tasks: scored });
     }
-    if let Some(plot) = &args.plot {
-        write_plots(plot, &tasks, &tables)?;
-    }
-    Ok(match args.format {
-        Format::Json => json(&tasks, &tables),
-        Format::Table => text(args, &tasks, &tables),
+    Ok(Comparison {
+        runs,
+        tasks,
+        tables,
     })
 }
 
@@ -381,34 +414,4 @@ fn json(tasks: &[Task], tables: &[Table]) -> String {
         .collect();
     // Finite numbers and strings only: serialisation cannot fail.
     serde_json::to_string_pretty(&serde_json::json!({ "tables": v })).unwrap_or_default() + "\n"
-}
-
-/// One SVG per task and BD selection: the path as given for one, with
-/// `-TASK` / `-BD` inserted before the extension for several.
-fn write_plots(plot: &Path, tasks: &[Task], tables: &[Table]) -> Result<(), Error> {
-    let many_tasks = tasks.len() > 1;
-    for table in tables {
-        for (k, _, rows) in &table.tasks {
-            let mut suffix = String::new();
-            if many_tasks {
-                suffix.push('-');
-                suffix.push_str(&select::sanitize(&tasks[*k].label));
-            }
-            suffix.push_str(&select::plot_suffix(&table.bds, tables.len()));
-            let curves: Vec<score::Curve> = rows
-                .iter()
-                .map(|r| score::Curve {
-                    name: format!("{} ({} runs)", r.method, r.runs),
-                    points: r
-                        .intervals
-                        .iter()
-                        .map(|i| ((i.lo + i.hi) / 2.0, i.div.mean, i.div.std))
-                        .collect(),
-                })
-                .collect();
-            let svg = score::render_curves(&curves).map_err(Error::Invalid)?;
-            score::write_atomic(&select::with_suffix(plot, &suffix), svg.as_bytes())?;
-        }
-    }
-    Ok(())
 }
