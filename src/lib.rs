@@ -13,6 +13,7 @@ pub mod lsp;
 #[cfg(feature = "python")]
 pub mod python;
 pub mod render;
+pub mod report;
 pub mod schema;
 pub mod score;
 pub mod seeded;

@@ -11,6 +11,7 @@ pub mod fmt;
 pub mod lsp;
 pub(crate) mod play;
 pub mod render;
+pub mod report;
 pub mod rollout;
 pub mod score;
 pub mod train;
@@ -46,6 +47,8 @@ pub enum Command {
     Envs(envs::Args),
     /// Play an archived checkpoint and write the episode as an animated GIF, with its BDs.
     Render(render::Args),
+    /// One self-contained HTML page of a comparison: tables, curves, BD maps, a gallery of episodes.
+    Report(report::Args),
     /// Play fixed or random actions in an environment and write the trajectory (.npz).
     Rollout(rollout::Args),
     /// Train a population with QSD-PBT or a baseline (docs/training.md).
@@ -64,6 +67,7 @@ impl Cli {
             Command::CrossEval(a) => cross_eval::run(a),
             Command::Envs(a) => envs::run(a),
             Command::Render(a) => render::run(a),
+            Command::Report(a) => report::run(a),
             Command::Rollout(a) => rollout::run(a),
             Command::Train(a) => train::run(a),
         }

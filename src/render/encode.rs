@@ -73,9 +73,15 @@ type Index = HashMap<[u8; 3], u8>;
 fn exact_palette(frames: &[Frame]) -> Option<(Vec<u8>, Index)> {
     let mut index = Index::new();
     let mut palette = Vec::new();
+    // Pictures come in runs of one colour: look each run up once.
+    let mut last = None;
     for f in frames {
         for px in f.rgb.chunks_exact(3) {
             let c = [px[0], px[1], px[2]];
+            if last == Some(c) {
+                continue;
+            }
+            last = Some(c);
             if !index.contains_key(&c) {
                 if index.len() == 255 {
                     return None;
@@ -93,18 +99,21 @@ fn exact_palette(frames: &[Frame]) -> Option<(Vec<u8>, Index)> {
 
 /// `f` as palette indices; a pixel equal to `prev`'s is `transparent`.
 fn indexed(f: &Frame, prev: Option<&Frame>, index: &Index, transparent: u8) -> Vec<u8> {
+    let mut last = ([0u8; 3], index.get(&[0, 0, 0]).copied().unwrap_or(0));
+    let mut lookup = |c: &[u8]| {
+        let c = [c[0], c[1], c[2]];
+        if c != last.0 {
+            // Every colour is in the palette: it was built from these frames.
+            last = (c, index.get(&c).copied().unwrap_or(transparent));
+        }
+        last.1
+    };
     let px = f.rgb.chunks_exact(3);
     match prev {
-        None => px.map(|c| index[&[c[0], c[1], c[2]]]).collect(),
+        None => px.map(lookup).collect(),
         Some(p) => px
             .zip(p.rgb.chunks_exact(3))
-            .map(|(c, q)| {
-                if c == q {
-                    transparent
-                } else {
-                    index[&[c[0], c[1], c[2]]]
-                }
-            })
+            .map(|(c, q)| if c == q { transparent } else { lookup(c) })
             .collect(),
     }
 }
