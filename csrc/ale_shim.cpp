@@ -216,6 +216,21 @@ int qsd_ale_screen_gray(void* h, unsigned char* out, size_t cap) {
   });
 }
 
+// The RGB screen (row-major, height x width x 3 bytes, ALE's NTSC
+// palette) if it fits in `cap`, for `qsd render`; the byte count or -1.
+int qsd_ale_screen_rgb(void* h, unsigned char* out, size_t cap) {
+  if (out == nullptr) return -1;
+  return guarded(h, [&](Handle& s) {
+    const ale::ALEScreen& screen = s.ale.getScreen();
+    size_t n = 3 * screen.width() * screen.height();
+    if (n > cap) return -1;
+    std::vector<unsigned char> rgb(n);
+    s.ale.getScreenRGB(rgb);
+    std::memcpy(out, rgb.data(), n);
+    return static_cast<int>(n);
+  });
+}
+
 // The emulator's whole state with its RNG (ALEState::serialize of
 // cloneState(true)) and the sticky-action memory: `*data` points at
 // `*len` bytes owned by the handle until the next call. 0 on success.

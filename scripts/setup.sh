@@ -12,8 +12,9 @@
 #                           compiled by build.rs with the `atari` feature (no CMake)
 #   .deps/atari/roms/       the five games' ROMs from the ale-py wheel (ale_py/roms/*.bin)
 #   system packages         OpenMPI (mpirun, libmpi, mpicc) and libclang for the `mpi`
-#                           feature (rsmpi's build runs bindgen on mpi.h), from Debian
-#                           through apt-get, only when one is missing
+#                           feature (rsmpi's build runs bindgen on mpi.h), and Chromium
+#                           (tests/report.rs opens `qsd report`'s page headless), from
+#                           Debian through apt-get, only when one is missing
 # Then: cargo test --features mujoco; cargo test --features atari; cargo test --features mpi
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -74,8 +75,10 @@ done
 # OpenMPI and what rsmpi's build needs (feature `mpi`): mpicc for the
 # compile flags, libclang + clang's headers for bindgen. Debian's packages,
 # installed only when missing so that a re-run does not touch apt.
-# (Elsewhere than Debian/Ubuntu: install OpenMPI and libclang by hand.)
-mpi_pkgs=(openmpi-bin libopenmpi-dev libclang-dev clang)
+# Chromium: tests/report.rs opens the HTML report in it headless (~30 s
+# to fetch and install).
+# (Elsewhere than Debian/Ubuntu: install OpenMPI, libclang and Chromium by hand.)
+mpi_pkgs=(openmpi-bin libopenmpi-dev libclang-dev clang chromium)
 missing=()
 if command -v dpkg-query >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
   for p in "${mpi_pkgs[@]}"; do
@@ -88,7 +91,7 @@ if [ ${#missing[@]} -gt 0 ]; then
   elif command -v sudo >/dev/null 2>&1; then
     apt=(sudo apt-get)
   else
-    echo "setup: the \`mpi\` feature needs ${missing[*]}; install them as root (apt-get install ${missing[*]})" >&2
+    echo "setup: the \`mpi\` feature and tests/report.rs need ${missing[*]}; install them as root (apt-get install ${missing[*]})" >&2
     apt=()
   fi
   if [ ${#apt[@]} -gt 0 ]; then

@@ -74,6 +74,7 @@ extern "C" {
     fn qsd_ale_ram(h: *mut c_void, out: *mut u8, cap: c_int) -> c_int;
     fn qsd_ale_screen_dims(h: *mut c_void, width: *mut c_int, height: *mut c_int) -> c_int;
     fn qsd_ale_screen_gray(h: *mut c_void, out: *mut u8, cap: usize) -> c_int;
+    fn qsd_ale_screen_rgb(h: *mut c_void, out: *mut u8, cap: usize) -> c_int;
     fn qsd_ale_clone_state(
         h: *mut c_void,
         data: *mut *const u8,
@@ -274,6 +275,15 @@ impl Ale {
         // SAFETY: valid handle; `data` holds `data.len()` bytes; the shim
         // range-checks the action and catches a malformed state.
         unsafe { qsd_ale_restore_state(self.ptr(), data.as_ptr(), data.len(), last) == 0 }
+    }
+    /// The game picture in colour (ALE's palette), for `qsd render`.
+    fn screen_rgb(&mut self) -> Option<crate::render::Frame> {
+        let (width, height) = self.screen_dims()?;
+        let mut rgb = vec![0u8; 3 * width * height];
+        // SAFETY: valid handle; `rgb` holds `rgb.len()` bytes and the shim checks the size.
+        let n = unsafe { qsd_ale_screen_rgb(self.ptr(), rgb.as_mut_ptr(), rgb.len()) };
+        let whole = usize::try_from(n).is_ok_and(|n| n == rgb.len());
+        whole.then_some(crate::render::Frame { width, height, rgb })
     }
     fn screen_gray(&mut self, out: &mut [u8]) -> bool {
         // SAFETY: valid handle; `out` holds `out.len()` bytes and the shim checks the size.
@@ -646,6 +656,15 @@ impl Env for Atari {
 
     /// ALE's state (see [`Ale::clone_state`]) and this wrapper's: step count,
     /// the two last screens, the frame stack and its head, the RAM copy.
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        let game = self.game;
+        Some(
+            self.ale
+                .screen_rgb()
+                .ok_or_else(|| backend(game, "RGB screen")),
+        )
+    }
+
     fn save_state(&self) -> Option<Vec<u8>> {
         let (ale, last) = self.ale.clone_state()?;
         let mut w = StateWriter::new(self.game.id(), STATE_VERSION);

@@ -119,7 +119,7 @@ fn indexed(f: &Frame, prev: Option<&Frame>, index: &Index, transparent: u8) -> V
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Decodes a GIF back to full RGB frames with the same crate's decoder.
