@@ -159,7 +159,7 @@ fn a_rendered_episode_moves_depends_on_the_policy_and_repeats() {
 
 #[test]
 fn the_testbeds_draw_their_state() {
-    use qsd::env::{self, Action, Env as _, EnvOptions};
+    use qsd::env::{self, Action, EnvOptions};
     let cases = [
         ("cartpole", Action::Discrete(1), (300, 200)),
         (

@@ -20,7 +20,7 @@ diversity: {{ measure: mean_pairwise }}
 method: {method}
 population: 3
 total_steps: 512
-seed: 5
+seed: {seed}
 threads: 2
 out_dir: {out}
 ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
@@ -28,7 +28,9 @@ network: {{ hidden: [8] }}
 lambda: {{ lambda0: 0.5, t0: 1000 }}
 archive: {{ every: 128, eval_episodes: 1 }}
 ",
-        out = dir.join(method).display()
+        out = dir.join(method).display(),
+        // Other seeds, so the two methods' runs differ from the first round.
+        seed = method.len()
     );
     let path = dir.join(format!("{method}.yaml"));
     std::fs::write(&path, src).unwrap();

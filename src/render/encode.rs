@@ -47,8 +47,7 @@ pub fn gif<W: Write>(out: W, frames: &[Frame], delay_cs: u16) -> Result<(), Stri
             let mut enc = gif::Encoder::new(out, w, h, &[]).map_err(err)?;
             enc.set_repeat(gif::Repeat::Infinite).map_err(err)?;
             for f in frames {
-                let mut rgb = f.rgb.clone();
-                let mut g = gif::Frame::from_rgb_speed(w, h, &mut rgb, 10);
+                let mut g = gif::Frame::from_rgb_speed(w, h, &f.rgb, 10);
                 g.delay = delay_cs;
                 enc.write_frame(&g).map_err(err)?;
             }

@@ -88,7 +88,7 @@ pub(crate) fn frames(
             .frame()
             .ok_or_else(|| (1, format!("env `{id}` cannot draw pictures")))?
             .map_err(|x| (1, x.to_string()))?;
-        if seen % every == 0 {
+        if seen.is_multiple_of(every) {
             frames.push(frame);
         }
         seen += 1;

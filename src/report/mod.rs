@@ -56,9 +56,9 @@ figure img{width:100%;image-rendering:pixelated}figcaption{font-size:12px}pre{ba
 /// The page's HTML.
 pub fn html(r: &Report) -> String {
     let mut h = String::new();
-    let _ = write!(
+    let _ = writeln!(
         h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title><style>{STYLE}</style></head><body>\n<h1>{t}</h1>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title><style>{STYLE}</style></head><body>\n<h1>{t}</h1>",
         t = escape(&r.title)
     );
     h += "<section id=\"table\"><h2>QSD scores (Tables 1–2)</h2>\n";
@@ -71,9 +71,9 @@ pub fn html(r: &Report) -> String {
     gallery(&mut h, r);
     h += "</section>\n<section id=\"runs\"><h2>Runs: configs and specs</h2>\n";
     for run in &r.runs {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<details><summary>{}</summary><h4>config.yaml</h4><pre>{}</pre><h4>spec.bd</h4><pre>{}</pre></details>\n",
+            "<details><summary>{}</summary><h4>config.yaml</h4><pre>{}</pre><h4>spec.bd</h4><pre>{}</pre></details>",
             escape(&run.dir),
             escape(&run.config),
             escape(&run.spec)
@@ -84,9 +84,9 @@ pub fn html(r: &Report) -> String {
 
 fn figures(h: &mut String, figs: &[(String, String)]) {
     for (caption, svg) in figs {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<figure class=\"wide\" style=\"width:auto\">{}<figcaption>{}</figcaption></figure>\n",
+            "<figure class=\"wide\" style=\"width:auto\">{}<figcaption>{}</figcaption></figure>",
             strip_prolog(svg),
             escape(caption)
         );
@@ -104,9 +104,9 @@ fn gallery(h: &mut String, r: &Report) {
             if group.is_some() {
                 h.push_str("</div>\n");
             }
-            let _ = write!(
+            let _ = writeln!(
                 h,
-                "<h3>{}: {}, quality {}</h3><div class=\"gallery\">\n",
+                "<h3>{}: {}, quality {}</h3><div class=\"gallery\">",
                 escape(&g.task),
                 escape(&g.method),
                 escape(&g.interval)
@@ -114,9 +114,9 @@ fn gallery(h: &mut String, r: &Report) {
             group = Some(key);
         }
         let data = base64::engine::general_purpose::STANDARD.encode(&g.gif);
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<figure><img alt=\"{a}\" src=\"data:image/gif;base64,{data}\"><figcaption>{a}<br>{p}</figcaption></figure>\n",
+            "<figure><img alt=\"{a}\" src=\"data:image/gif;base64,{data}\"><figcaption>{a}<br>{p}</figcaption></figure>",
             a = escape(&g.archived),
             p = escape(&g.played)
         );
