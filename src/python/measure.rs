@@ -174,6 +174,7 @@ pub fn score<'py>(
         reduce,
         seed,
         plot,
+        map: None,
         format: Format::Json,
     };
     let text =
