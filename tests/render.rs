@@ -6,37 +6,20 @@
 //! names another): every section there, every image decoded, no console
 //! error, and a screenshot.
 
-use qsd::train::{self, Options};
+#[path = "common/runs.rs"]
+mod runs;
+
+use qsd::train::Options;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const SPEC: &str =
-    "env testbed/tunnel\nbd direction = count(action has RIGHT) / len\nbd row = mean(y) / 4\n";
-
-/// A 512-step run of `population` agents with `method` (about 0.2 s).
+/// A short PPO run on testbed/tunnel (archived at steps 256, 512, 768).
 fn train_run(dir: &Path, name: &str, method: &str, seed: u64) -> PathBuf {
-    std::fs::write(dir.join("t.bd"), SPEC).unwrap();
-    let src = format!(
-        "env: {{ id: testbed/tunnel, num_envs: 2 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-method: {method}
-population: 3
-total_steps: 512
-seed: {seed}
-threads: 2
-out_dir: {out}
-ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
-network: {{ hidden: [8] }}
-lambda: {{ lambda0: 0.5, t0: 1000 }}
-archive: {{ every: 256, eval_episodes: 1 }}
-",
-        out = dir.join(name).display()
-    );
-    let path = dir.join(format!("{name}.yaml"));
-    std::fs::write(&path, src).unwrap();
-    let loaded = train::load(&path).unwrap();
-    train::train(&loaded, &Options::default()).unwrap().run_dir
+    let src = runs::ppo_config(dir, method, runs::TUNNEL_SPEC, "")
+        .replace("seed: 3", &format!("seed: {seed}"));
+    runs::run(dir, name, &src, &Options::default())
+        .unwrap()
+        .run_dir
 }
 
 fn qsd(args: &[&str]) -> Output {
@@ -193,7 +176,7 @@ fn bad_render_input_is_refused_with_what_to_do() {
         &[
             "render", &run_s, "--agent", "0", "--step", "7", "--out", &out_s,
         ],
-        "step 7 of agent 0 is not archived; it has agent 0 at steps 256, 512",
+        "step 7 of agent 0 is not archived; it has agent 0 at steps 256, 512, 768",
     );
     refused(
         &[
@@ -288,30 +271,13 @@ fn bad_render_input_is_refused_with_what_to_do() {
     }
 }
 
-/// A checkpoint of a short testbed/torque run.
+/// A checkpoint of a short TD3 run on testbed/torque, in its own folder.
 fn torque_checkpoint(dir: &Path) -> PathBuf {
-    let spec = dir.join("torque.bd");
-    std::fs::write(&spec, "env testbed/torque\nbd m = mean(action[0])\n").unwrap();
-    let src = format!(
-        "env: {{ id: testbed/torque, num_envs: 2 }}
-bd: torque.bd
-diversity: {{ measure: mean_pairwise }}
-method: independent
-population: 2
-total_steps: 256
-seed: 1
-threads: 2
-out_dir: {}
-ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 1 }}
-network: {{ hidden: [8] }}
-archive: {{ every: 128, eval_episodes: 1 }}
-",
-        dir.join("torque").display()
-    );
-    let path = dir.join("torque.yaml");
-    std::fs::write(&path, src).unwrap();
-    let run = train::train(&train::load(&path).unwrap(), &Options::default())
+    let dir = dir.join("torque");
+    std::fs::create_dir_all(&dir).unwrap();
+    let src = runs::td3_config(&dir, "independent", "");
+    let run = runs::run(&dir, "torque", &src, &Options::default())
         .unwrap()
         .run_dir;
-    run.join("ckpt/a0_s128.safetensors")
+    run.join("ckpt/a0_s200.safetensors")
 }

@@ -4,37 +4,19 @@
 //! decoded by the browser, no console message, nothing fetched from the
 //! network; a screenshot (kept where QSD_REPORT_SCREENSHOT says).
 
-use qsd::train::{self, Options};
+#[path = "common/runs.rs"]
+mod runs;
+
+use qsd::train::Options;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const SPEC: &str =
-    "env testbed/tunnel\nbd direction = count(action has RIGHT) / len\nbd row = mean(y) / 4\n";
-
+/// A short PPO run of `method` on testbed/tunnel, on a seed of its own so
+/// that two methods' runs differ from the first round.
 fn train_run(dir: &Path, method: &str) -> PathBuf {
-    std::fs::write(dir.join("t.bd"), SPEC).unwrap();
-    let src = format!(
-        "env: {{ id: testbed/tunnel, num_envs: 2 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-method: {method}
-population: 3
-total_steps: 512
-seed: {seed}
-threads: 2
-out_dir: {out}
-ppo: {{ rollout_steps: 64, minibatch_size: 64, update_epochs: 2, learning_rate: 0.001 }}
-network: {{ hidden: [8] }}
-lambda: {{ lambda0: 0.5, t0: 1000 }}
-archive: {{ every: 128, eval_episodes: 1 }}
-",
-        out = dir.join(method).display(),
-        // Other seeds, so the two methods' runs differ from the first round.
-        seed = method.len()
-    );
-    let path = dir.join(format!("{method}.yaml"));
-    std::fs::write(&path, src).unwrap();
-    train::train(&train::load(&path).unwrap(), &Options::default())
+    let seed = format!("seed: {}", method.len());
+    let src = runs::ppo_config(dir, method, runs::TUNNEL_SPEC, "").replace("seed: 3", &seed);
+    runs::run(dir, method, &src, &Options::default())
         .unwrap()
         .run_dir
 }

@@ -177,46 +177,36 @@ fn facet(
     let pts = members(p, iv);
     let q = quality_range(p.score);
     let (r, alpha) = point_style(pts.len());
-    match ranges {
-        [x] => {
-            let mut c = chart(area, label, (x.0..x.1, q.0..q.1))?;
-            c.configure_mesh()
-                .x_desc(p.bd_names[0].as_str())
-                .y_desc("quality")
-                .max_light_lines(0)
-                .draw()?;
-            let xy = |rec: &Record| (rec.bd[0], rec.quality);
-            c.draw_series(pts.iter().map(|(rec, _)| {
-                Circle::new(xy(rec), r, colour(rec.quality, q).mix(alpha).filled())
-            }))?;
-            c.draw_series(
-                pts.iter()
-                    .filter(|t| t.1)
-                    .map(|(rec, _)| Circle::new(xy(rec), r + 3, BLACK.stroke_width(2))),
-            )?;
-        }
-        [x, y] => {
-            let mut c = chart(area, label, (x.0..x.1, y.0..y.1))?;
-            let (xn, yn) = (p.bd_names[0].as_str(), p.bd_names[1].as_str());
-            c.configure_mesh()
-                .x_desc(xn)
-                .y_desc(yn)
-                .max_light_lines(0)
-                .x_labels(4)
-                .y_labels(4)
-                .draw()?;
-            let xy = |rec: &Record| (rec.bd[0], rec.bd[1]);
-            c.draw_series(pts.iter().map(|(rec, _)| {
-                Circle::new(xy(rec), r, colour(rec.quality, q).mix(alpha).filled())
-            }))?;
-            c.draw_series(
-                pts.iter()
-                    .filter(|t| t.1)
-                    .map(|(rec, _)| Circle::new(xy(rec), r + 3, BLACK.stroke_width(2))),
-            )?;
-        }
-        _ => parallel(area, p, ranges, &pts, label)?,
-    }
+    // One BD: against quality; two: against each other.
+    let axes = match ranges {
+        [x] => Some(((*x, q), (p.bd_names[0].as_str(), "quality"))),
+        [x, y] => Some(((*x, *y), (p.bd_names[0].as_str(), p.bd_names[1].as_str()))),
+        _ => None,
+    };
+    let Some(((x, y), (xn, yn))) = axes else {
+        return parallel(area, p, ranges, &pts, label);
+    };
+    let xy = |rec: &Record| match ranges.len() {
+        1 => (rec.bd[0], rec.quality),
+        _ => (rec.bd[0], rec.bd[1]),
+    };
+    let mut c = chart(area, label, (x.0..x.1, y.0..y.1))?;
+    c.configure_mesh()
+        .x_desc(xn)
+        .y_desc(yn)
+        .max_light_lines(0)
+        .x_labels(4)
+        .y_labels(4)
+        .draw()?;
+    c.draw_series(
+        pts.iter()
+            .map(|(rec, _)| Circle::new(xy(rec), r, colour(rec.quality, q).mix(alpha).filled())),
+    )?;
+    c.draw_series(
+        pts.iter()
+            .filter(|t| t.1)
+            .map(|(rec, _)| Circle::new(xy(rec), r + 3, BLACK.stroke_width(2))),
+    )?;
     Ok(())
 }
 
