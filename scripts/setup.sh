@@ -13,8 +13,9 @@
 #   .deps/atari/roms/       the five games' ROMs from the ale-py wheel (ale_py/roms/*.bin)
 #   system packages         OpenMPI (mpirun, libmpi, mpicc) and libclang for the `mpi`
 #                           feature (rsmpi's build runs bindgen on mpi.h), and Chromium
-#                           (tests/report.rs opens `qsd report`'s page headless), from
-#                           Debian through apt-get, only when one is missing
+#                           (tests/report.rs opens `qsd report`'s page headless), EGL +
+#                           Mesa (MuJoCo frames offscreen), from Debian through apt-get,
+#                           only when one is missing
 # Then: cargo test --features mujoco; cargo test --features atari; cargo test --features mpi
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -76,9 +77,10 @@ done
 # compile flags, libclang + clang's headers for bindgen. Debian's packages,
 # installed only when missing so that a re-run does not touch apt.
 # Chromium: tests/report.rs opens the HTML report in it headless (~30 s
-# to fetch and install).
-# (Elsewhere than Debian/Ubuntu: install OpenMPI, libclang and Chromium by hand.)
-mpi_pkgs=(openmpi-bin libopenmpi-dev libclang-dev clang chromium)
+# to fetch and install). EGL and Mesa's software GL: `qsd render` draws
+# MuJoCo offscreen through them (feature `mujoco`, no display or GPU needed).
+# (Elsewhere than Debian/Ubuntu: install OpenMPI, libclang, Chromium and EGL by hand.)
+mpi_pkgs=(openmpi-bin libopenmpi-dev libclang-dev clang chromium libegl1 libegl-mesa0 libgl1-mesa-dri)
 missing=()
 if command -v dpkg-query >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then
   for p in "${mpi_pkgs[@]}"; do

@@ -17,6 +17,8 @@ use mujoco_rs::wrappers::mj_data::MjtState;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+mod picture;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Robot {
     Hopper,
@@ -329,6 +331,10 @@ impl Env for Mujoco {
     /// them (its `x_before`) before it steps, and `mj_forward` at the
     /// restored state would compute them at the state after the last
     /// substep, not before it, as the step did.
+    fn frame(&mut self) -> Option<Result<crate::render::Frame, EnvError>> {
+        Some(picture::frame(self.robot.id(), &mut self.data))
+    }
+
     fn save_state(&self) -> Option<Vec<u8>> {
         let mut w = StateWriter::new(self.robot.id(), STATE_VERSION);
         w.settings(self.max_steps, self.noise).usize(self.steps);
