@@ -9,8 +9,7 @@
 //! allocation, and candle sums the bias gradient over the batch dimension
 //! with a strided index loop (a division per element): `perf` put 38 % of a
 //! TD3 update on Hopper in the gemm kernels and most of the rest in those
-//! passes. The TD3 networks use this op; PPO keeps candle's graph, whose
-//! floats its reference archives pin (`tests/train_reference.rs`).
+//! passes. TD3's networks and PPO's heads use this op.
 //!
 //! The matrix products are the `gemm` crate's, the one candle's own CPU
 //! matmul calls, with the same thread rule (`RAYON_NUM_THREADS`).
@@ -89,7 +88,7 @@ impl CustomOp3 for Dense {
 
 /// `dst` (row-major `lhs.rows × rhs.cols`) = `lhs · rhs`, or `dst + lhs · rhs`
 /// when `accumulate`.
-fn gemm_into<T: WithDType>(
+pub(super) fn gemm_into<T: WithDType>(
     dst: &mut [T],
     lhs: View<T>,
     rhs: View<T>,
@@ -178,9 +177,14 @@ fn forward<T: WithDType>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(V
 
 /// ∂L/∂z from ∂L/∂y and the output y (each activation's derivative is a
 /// function of its output: relu' = [y > 0], tanh' = 1 − y²).
-fn pre_activation_grad<T: WithDType>(act: Act, y: &Tensor, dy: &Tensor) -> Result<Vec<T>> {
+pub(super) fn pre_activation_grad<T: WithDType>(
+    act: Act,
+    y: &Tensor,
+    dy: &Tensor,
+) -> Result<Vec<T>> {
     if act == Act::Linear {
-        return with_view::<T, _>(dy, |v| Ok(v.to_vec()));
+        // Any shape: the convolution's gradients are 4-D.
+        return with_slice::<T, _>(dy, |v| Ok(v.to_vec()));
     }
     // One pass reading dy and y in place (both are contiguous in practice),
     // selects and products only, so it vectorizes.

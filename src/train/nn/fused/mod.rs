@@ -10,9 +10,11 @@
 //! elementwise passes, their allocations, and the bias gradient's strided
 //! reduction over the batch.
 
+pub mod conv;
 pub mod dense;
 pub mod step;
 
+pub use conv::conv2d;
 pub use dense::{dense, Act};
 
 use candle_core::{Layout, Storage, Tensor, WithDType};

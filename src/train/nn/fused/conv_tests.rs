@@ -1,0 +1,206 @@
+//! The fused convolution against candle's own conv2d graph (values and
+//! gradients, f64, strided input), and its gradients against central
+//! finite differences. Small shapes with the Nature CNN's kernel/stride
+//! pairs (8/4, 4/2, 3/1), so the suite takes well under a second in debug.
+
+use super::*;
+use candle_core::{Device, Var};
+
+/// A deterministic, non-trivial tensor (no RNG needed).
+fn filled(shape: &[usize], phase: f64) -> Tensor {
+    let n: usize = shape.iter().product();
+    let data: Vec<f64> = (0..n)
+        .map(|i| ((i as f64 + phase) * 0.7).sin() * 0.9)
+        .collect();
+    Tensor::from_vec(data, shape, &Device::Cpu).unwrap()
+}
+
+/// The same layer through candle's generic ops.
+fn graph(x: &Tensor, k: &Tensor, b: &Tensor, stride: usize, act: Act) -> Tensor {
+    let z = x
+        .conv2d(k, 0, stride, 1, 1)
+        .unwrap()
+        .broadcast_add(&b.reshape((1, (), 1, 1)).unwrap())
+        .unwrap();
+    match act {
+        Act::Relu => z.relu().unwrap(),
+        _ => z,
+    }
+}
+
+fn max_abs_diff(a: &Tensor, b: &Tensor) -> f64 {
+    (a - b)
+        .unwrap()
+        .abs()
+        .unwrap()
+        .flatten_all()
+        .unwrap()
+        .max(0)
+        .unwrap()
+        .to_scalar::<f64>()
+        .unwrap()
+}
+
+/// (x, K, b) as variables for a `[batch, c, hw, hw]` input and `o` kernels
+/// of `k × k`, and a loss weighting each output differently.
+fn setup(batch: usize, c: usize, hw: usize, o: usize, k: usize, s: usize) -> [Tensor; 4] {
+    let x = Var::from_tensor(&filled(&[batch, c, hw, hw], 0.3)).unwrap();
+    let kern = Var::from_tensor(&filled(&[o, c, k, k], 1.1)).unwrap();
+    let b = Var::from_tensor(&filled(&[o], 2.0)).unwrap();
+    let out = (hw - k) / s + 1;
+    let weights = filled(&[batch, o, out, out], 5.0);
+    [
+        x.as_tensor().clone(),
+        kern.as_tensor().clone(),
+        b.as_tensor().clone(),
+        weights,
+    ]
+}
+
+/// The Nature CNN's (kernel, stride) pairs on inputs a little larger than
+/// the kernel, so the outputs are 2×2 to 4×4 pixels.
+const CASES: [(usize, usize, usize); 3] = [(8, 4, 16), (4, 2, 9), (3, 1, 5)];
+
+#[test]
+fn values_and_gradients_equal_candles_graph() {
+    for (k, s, hw) in CASES {
+        for act in [Act::Linear, Act::Relu] {
+            let [x, kern, b, weights] = setup(3, 2, hw, 4, k, s);
+            let fused = conv2d(&x, &kern, &b, s, act).unwrap();
+            let reference = graph(&x, &kern, &b, s, act);
+            assert_eq!(fused.dims(), reference.dims());
+            assert!(max_abs_diff(&fused, &reference) < 1e-12, "{k}/{s} {act:?}");
+            let loss = |y: &Tensor| (y * &weights).unwrap().sum_all().unwrap();
+            let g_fused = loss(&fused).backward().unwrap();
+            let g_ref = loss(&reference).backward().unwrap();
+            for (name, v) in [("x", &x), ("K", &kern), ("b", &b)] {
+                let (f, r) = (g_fused.get(v).unwrap(), g_ref.get(v).unwrap());
+                assert_eq!(f.dims(), r.dims(), "{k}/{s} {act:?} ∂{name}");
+                assert!(max_abs_diff(f, r) < 1e-12, "{k}/{s} {act:?} ∂{name}");
+            }
+        }
+    }
+}
+
+#[test]
+fn gradients_agree_with_finite_differences() {
+    for (k, s, hw) in CASES {
+        let [x, kern, b, weights] = setup(2, 2, hw, 3, k, s);
+        let loss = |args: &[Tensor]| -> Tensor {
+            let y = conv2d(&args[0], &args[1], &args[2], s, Act::Relu).unwrap();
+            (y * &weights).unwrap().sum_all().unwrap()
+        };
+        let vars = [x.clone(), kern.clone(), b.clone()];
+        let grads = loss(&vars).backward().unwrap();
+        let h = 1e-6;
+        for which in 0..3 {
+            let base: Vec<f64> = vars[which].flatten_all().unwrap().to_vec1().unwrap();
+            let analytic: Vec<f64> = grads
+                .get(&vars[which])
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            // Every 7th entry keeps it quick; the strides cover each kernel
+            // position and channel.
+            for i in (0..base.len()).step_by(7) {
+                let at = |d: f64| {
+                    let mut v = base.clone();
+                    v[i] += d;
+                    let mut args = vars.clone();
+                    args[which] = Tensor::from_vec(v, vars[which].shape(), &Device::Cpu).unwrap();
+                    loss(&args).to_scalar::<f64>().unwrap()
+                };
+                let numeric = (at(h) - at(-h)) / (2.0 * h);
+                assert!(
+                    (numeric - analytic[i]).abs() < 1e-6,
+                    "{k}/{s} arg {which} entry {i}: {numeric} vs {}",
+                    analytic[i]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn a_strided_input_gives_candles_values_and_gradients() {
+    // A permuted (non-contiguous) view of [B, H, W, C] data as [B, C, H, W].
+    let nhwc = Var::from_tensor(&filled(&[2, 9, 9, 3], 0.4)).unwrap();
+    let x = nhwc.as_tensor().permute((0, 3, 1, 2)).unwrap();
+    assert!(!x.is_contiguous());
+    let (kern, b) = (filled(&[2, 3, 4, 4], 0.9), filled(&[2], 0.2));
+    let fused = conv2d(&x, &kern, &b, 2, Act::Relu).unwrap();
+    let reference = graph(&x, &kern, &b, 2, Act::Relu);
+    assert!(max_abs_diff(&fused, &reference) < 1e-12);
+    let gf = fused.sqr().unwrap().sum_all().unwrap().backward().unwrap();
+    let gr = reference
+        .sqr()
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let (gf, gr) = (gf.get(&nhwc).unwrap(), gr.get(&nhwc).unwrap());
+    assert_eq!(gf.dims(), &[2, 9, 9, 3]);
+    assert!(max_abs_diff(gf, gr) < 1e-12);
+}
+
+#[test]
+fn only_the_arguments_that_need_a_gradient_get_one_and_f32_works() {
+    let x = Var::from_tensor(&filled(&[2, 2, 9, 9], 0.0)).unwrap();
+    let kern = Var::from_tensor(&filled(&[3, 2, 4, 4], 1.0)).unwrap();
+    let b = Var::from_tensor(&filled(&[3], 2.0)).unwrap();
+    // The first layer: its input is the observation, no gradient.
+    let y = conv2d(&x.as_detached_tensor(), &kern, &b, 2, Act::Relu).unwrap();
+    let g = y.sum_all().unwrap().backward().unwrap();
+    assert!(g.get(&x).is_none());
+    assert!(g.get(&kern).is_some() && g.get(&b).is_some());
+    let y = conv2d(
+        &x,
+        &kern.as_detached_tensor(),
+        &b.as_detached_tensor(),
+        2,
+        Act::Relu,
+    )
+    .unwrap();
+    let g = y.sum_all().unwrap().backward().unwrap();
+    assert!(g.get(&x).is_some() && g.get(&kern).is_none() && g.get(&b).is_none());
+    let as32 = |t: &Tensor| t.to_dtype(DType::F32).unwrap();
+    let y64 = conv2d(&x, &kern, &b, 2, Act::Relu).unwrap();
+    let y32 = conv2d(&as32(&x), &as32(&kern), &as32(&b), 2, Act::Relu).unwrap();
+    assert!(max_abs_diff(&y32.to_dtype(DType::F64).unwrap(), &y64) < 1e-5);
+}
+
+#[test]
+fn mismatched_arguments_are_errors_not_panics() {
+    let (x, kern, b) = (
+        filled(&[1, 2, 9, 9], 0.0),
+        filled(&[3, 2, 4, 4], 0.0),
+        filled(&[3], 0.0),
+    );
+    assert!(conv2d(&x, &kern, &b, 2, Act::Relu).is_ok());
+    let bad_channels = filled(&[3, 1, 4, 4], 0.0);
+    assert!(
+        conv2d(&x, &bad_channels, &b, 2, Act::Relu).is_err(),
+        "C 2 vs 1"
+    );
+    assert!(
+        conv2d(&x, &kern, &filled(&[2], 0.0), 2, Act::Relu).is_err(),
+        "bias of 2 for 3 kernels"
+    );
+    assert!(
+        conv2d(&filled(&[1, 2, 3, 3], 0.0), &kern, &b, 2, Act::Relu).is_err(),
+        "input under the kernel"
+    );
+    assert!(
+        conv2d(&x.flatten_from(1).unwrap(), &kern, &b, 2, Act::Relu).is_err(),
+        "a matrix input"
+    );
+    assert!(conv2d(&x, &kern, &b, 0, Act::Relu).is_err(), "stride 0");
+    assert!(conv2d(&x, &kern, &b, 2, Act::Tanh).is_err(), "tanh");
+    assert!(
+        conv2d(&x, &kern.to_dtype(DType::F32).unwrap(), &b, 2, Act::Relu).is_err(),
+        "mixed dtypes"
+    );
+}
