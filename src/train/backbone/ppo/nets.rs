@@ -3,6 +3,7 @@
 
 use crate::train::backbone::{ActSpace, Dims};
 use crate::train::config::TrainConfig;
+use crate::train::nn::fused::{conv2d, dense, Act};
 use crate::train::nn::{uniform_var, Activation, Mlp, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
@@ -50,7 +51,8 @@ impl AgentShape {
 
 /// The Nature-DQN trunk (Mnih et al. 2015): `[C, H, W]` frames in 0–255
 /// (scaled by 1/255 here) → conv 32 8×8 /4 → ReLU → conv 64 4×4 /2 → ReLU →
-/// conv 64 3×3 /1 → ReLU → flatten → linear 512 → ReLU.
+/// conv 64 3×3 /1 → ReLU → flatten → linear 512 → ReLU, each layer one
+/// fused op (`nn::fused::conv2d`, `nn::fused::dense`).
 #[derive(Debug)]
 pub struct NatureCnn {
     pub frame: [usize; 3],
@@ -101,6 +103,23 @@ impl NatureCnn {
 
     /// `x`: `[B, C·H·W]` (frame-major, then rows) → `[B, 512]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        let [c, h, w] = self.frame;
+        let mut h = (x.reshape((x.dim(0)?, c, h, w))? * (1.0 / 255.0))?;
+        for (k, b, s) in &self.convs {
+            h = conv2d(&h, k.as_tensor(), b.as_tensor(), *s, Act::Relu)?;
+        }
+        dense(
+            &h.flatten_from(1)?,
+            self.fc.0.as_tensor(),
+            self.fc.1.as_tensor(),
+            Act::Relu,
+        )
+    }
+
+    /// [`NatureCnn::forward`] through candle's generic ops (its conv2d,
+    /// matmul and broadcasts): the fused layers' reference in tests.
+    #[cfg(test)]
+    pub fn forward_graph(&self, x: &Tensor) -> Result<Tensor> {
         let [c, h, w] = self.frame;
         let mut h = (x.reshape((x.dim(0)?, c, h, w))? * (1.0 / 255.0))?;
         for (k, b, s) in &self.convs {
@@ -191,14 +210,16 @@ impl Net {
     }
 
     /// `obs`: `[B, obs]`, `extra`: `[B, extra]` or `None` when there are none.
+    /// The head runs on the fused dense layer (`nn::fused`): a few `gemm`
+    /// calls and single passes per layer instead of candle's generic graph.
     pub fn forward(&self, obs: &Tensor, extra: Option<&Tensor>) -> Result<Tensor> {
         let h = match &self.trunk {
             Trunk::Flat => obs.clone(),
             Trunk::NatureCnn(cnn) => cnn.forward(obs)?,
         };
         match extra {
-            Some(x) => self.head.forward(&Tensor::cat(&[&h, x], 1)?),
-            None => self.head.forward(&h),
+            Some(x) => self.head.forward_fused(&Tensor::cat(&[&h, x], 1)?, false),
+            None => self.head.forward_fused(&h, false),
         }
     }
 
@@ -276,6 +297,45 @@ mod tests {
         assert_eq!(named[6].1.dims(), &[3136, 512]);
         assert_eq!(named[8].1.dims(), &[517, 3]);
         assert_eq!(net.vars().len(), named.len());
+    }
+
+    #[test]
+    fn the_fused_trunk_equals_candles_graph_in_values_and_gradients() {
+        let mut rng = rng_for(8, &[]);
+        let Trunk::NatureCnn(cnn) = cnn_net(0, &mut rng).trunk else {
+            unreachable!()
+        };
+        let x = frames(2, &mut rng);
+        let (fused, graph) = (cnn.forward(&x).unwrap(), cnn.forward_graph(&x).unwrap());
+        let rel = |a: &Tensor, b: &Tensor| -> f32 {
+            let scale = b
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f32>()
+                .unwrap();
+            let d = (a - b).unwrap().abs().unwrap().max_all().unwrap();
+            d.to_scalar::<f32>().unwrap() / scale.max(1e-12)
+        };
+        assert!(rel(&fused, &graph) < 1e-5, "forward");
+        let weights = Tensor::from_vec(
+            (0..2 * NATURE_FEATURES)
+                .map(|i| (i as f32 * 0.37).sin())
+                .collect(),
+            (2, NATURE_FEATURES),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let loss = |y: Tensor| (y * &weights).unwrap().sum_all().unwrap();
+        let (gf, gg) = (
+            loss(fused).backward().unwrap(),
+            loss(graph).backward().unwrap(),
+        );
+        for v in cnn.vars() {
+            let (a, b) = (gf.get(&v).unwrap(), gg.get(&v).unwrap());
+            assert!(rel(a, b) < 1e-4, "gradient of {:?}", v.dims());
+        }
     }
 
     #[test]

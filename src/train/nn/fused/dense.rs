@@ -144,7 +144,54 @@ pub(super) fn gemm_into<T: WithDType>(
 
 type Arg<'a, T> = (&'a [T], &'a Layout);
 
-fn forward<T: WithDType>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(Vec<T>, Shape)> {
+/// The layer's float types, each with its tanh over a slice.
+pub trait Tanh: WithDType {
+    fn tanh_in_place(y: &mut [Self]);
+}
+
+/// f32: the ratio of an odd degree-13 and an even degree-6 polynomial on
+/// x clamped to ±7.9053 (where it is an ulp from ±1), Eigen's and ONNX
+/// Runtime's float tanh: within 5e-7 of the true value (checked over a
+/// dense grid in the tests), and plain arithmetic and selects, so it
+/// vectorizes. Why: libm's scalar tanh (through expm1) was half of a
+/// CartPole PPO update's time (`perf`, 64-64 tanh heads).
+impl Tanh for f32 {
+    fn tanh_in_place(y: &mut [f32]) {
+        const CLAMP: f32 = 7.905_311;
+        const P: [f32; 7] = [
+            -2.760_768_5e-16,
+            2.000_188e-13,
+            -8.604_672e-11,
+            5.122_297e-8,
+            1.485_722_4e-5,
+            6.372_619e-4,
+            4.893_524_6e-3,
+        ];
+        const Q: [f32; 4] = [1.198_258_4e-6, 1.185_347_1e-4, 2.268_434_6e-3, 4.893_525e-3];
+        for v in y.iter_mut() {
+            let x = if *v > CLAMP {
+                CLAMP
+            } else if *v < -CLAMP {
+                -CLAMP
+            } else {
+                *v
+            };
+            let x2 = x * x;
+            let p = P[1..].iter().fold(P[0], |acc, &c| acc * x2 + c) * x;
+            let q = Q[1..].iter().fold(Q[0], |acc, &c| acc * x2 + c);
+            *v = p / q;
+        }
+    }
+}
+
+/// f64 (the tests' reference precision): libm's.
+impl Tanh for f64 {
+    fn tanh_in_place(y: &mut [f64]) {
+        y.iter_mut().for_each(|v| *v = v.tanh());
+    }
+}
+
+fn forward<T: Tanh>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(Vec<T>, Shape)> {
     let (x, w, b) = (
         View::of(x.0, x.1)?,
         View::of(w.0, w.1)?,
@@ -168,9 +215,7 @@ fn forward<T: WithDType>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(V
         Act::Relu => y
             .iter_mut()
             .for_each(|v| *v = if *v < zero { zero } else { *v }),
-        Act::Tanh => y
-            .iter_mut()
-            .for_each(|v| *v = T::from_f64(v.to_f64().tanh())),
+        Act::Tanh => T::tanh_in_place(&mut y),
     }
     Ok((y, Shape::from((x.rows, w.cols))))
 }

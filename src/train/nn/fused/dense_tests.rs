@@ -176,3 +176,24 @@ fn mismatched_arguments_are_errors_not_panics() {
         "mixed dtypes"
     );
 }
+
+#[test]
+fn f32_tanh_is_within_5e_7_of_libms_and_keeps_nan() {
+    let grid: Vec<f32> = (-200_000..=200_000).map(|i| i as f32 * 5e-5).collect();
+    let mut y = grid.clone();
+    <f32 as super::Tanh>::tanh_in_place(&mut y);
+    for (&x, &t) in grid.iter().zip(&y) {
+        let exact = (x as f64).tanh();
+        assert!(
+            (t as f64 - exact).abs() < 5e-7,
+            "tanh({x}) = {t}, libm {exact}"
+        );
+        assert!(t.abs() <= 1.0);
+    }
+    let mut far = [-1e30f32, -20.0, 20.0, 1e30, f32::NAN];
+    <f32 as super::Tanh>::tanh_in_place(&mut far);
+    for (t, sign) in far[..4].iter().zip([-1.0, -1.0, 1.0, 1.0]) {
+        assert!((t - sign).abs() < 1e-7, "{t} at the clamp");
+    }
+    assert!(far[4].is_nan(), "a diverged network shows as one");
+}

@@ -1,6 +1,8 @@
-//! Fused CPU kernels for training: a dense layer (TD3's networks) whose
-//! forward and backward are a few `gemm` calls and single passes
-//! ([`mod@dense`]), and the optimizer's per-parameter updates (Adam for every
+//! Fused CPU kernels for training: a dense layer (TD3's networks, PPO's
+//! heads and the Nature CNN's 512-unit layer) whose forward and backward are
+//! a few `gemm` calls and single passes ([`mod@dense`]), the Nature CNN's
+//! convolutions on im2col and the same `gemm` ([`mod@conv`]), and the
+//! optimizer's per-parameter updates (Adam for every
 //! backbone, TD3's Polyak averaging) as one pass each over the raw data
 //! ([`step`]) instead of a chain of candle ops that each allocate and sweep
 //! the tensor.
