@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Opt-in: installs PyTorch into the project venv (.venv, made by
 # scripts/setup.sh) for scripts/td3_torch.py and scripts/bench-td3, the
-# side-by-side TD3 peer. Not run by setup.sh or CI (it downloads ~3 GB).
+# side-by-side TD3 peer, and scripts/ppo_torch.py / scripts/bench-ppo (PPO).
+# Not run by setup.sh or CI (it downloads ~3 GB).
 #   scripts/setup-bench.sh
 # PyPI's torch wheel (the CPU-only index is not reachable from every machine)
 # lists the CUDA runtime as dependencies and will not import without it
@@ -14,6 +15,8 @@ cd "$(dirname "$0")/.."
 py=.venv/bin/python
 [ -x "$py" ] || { echo "no .venv: run scripts/setup.sh first" >&2; exit 1; }
 "$py" -m pip install -q "torch==2.15.0"
+# scripts/ppo_torch.py's Atari peer: Gymnasium's AtariPreprocessing resizes with OpenCV.
+"$py" -m pip install -q "opencv-python-headless==5.1.0.95"
 "$py" - <<'EOF'
 import torch
 torch.set_num_threads(1)

@@ -173,11 +173,11 @@ impl CustomOp3 for Conv {
         match (x, k, b) {
             (CpuStorage::F32(x), CpuStorage::F32(k), CpuStorage::F32(b)) => {
                 let (x, k, b) = (ordered(x, lx)?, ordered(k, lk)?, ordered(b, lb)?);
-                Ok((CpuStorage::F32(forward(g, self.act, &x, &k, &b)?), shape))
+                Ok((CpuStorage::F32(forward(g, self.act, x, k, b)?), shape))
             }
             (CpuStorage::F64(x), CpuStorage::F64(k), CpuStorage::F64(b)) => {
                 let (x, k, b) = (ordered(x, lx)?, ordered(k, lk)?, ordered(b, lb)?);
-                Ok((CpuStorage::F64(forward(g, self.act, &x, &k, &b)?), shape))
+                Ok((CpuStorage::F64(forward(g, self.act, x, k, b)?), shape))
             }
             _ => candle_core::bail!("conv2d: x, kernel and bias must all be f32 or all f64"),
         }

@@ -169,13 +169,8 @@ impl Tanh for f32 {
         ];
         const Q: [f32; 4] = [1.198_258_4e-6, 1.185_347_1e-4, 2.268_434_6e-3, 4.893_525e-3];
         for v in y.iter_mut() {
-            let x = if *v > CLAMP {
-                CLAMP
-            } else if *v < -CLAMP {
-                -CLAMP
-            } else {
-                *v
-            };
+            // clamp keeps NaN, so a diverged network shows as one.
+            let x = v.clamp(-CLAMP, CLAMP);
             let x2 = x * x;
             let p = P[1..].iter().fold(P[0], |acc, &c| acc * x2 + c) * x;
             let q = Q[1..].iter().fold(Q[0], |acc, &c| acc * x2 + c);

@@ -1,0 +1,155 @@
+//! The Nature CNN's convolutions, each beside its baseline from the same run
+//! (one thread, f32, a PPO mini-batch of 256 and an inference batch of 4):
+//!
+//! - the fused layer (`nn::fused::conv2d`, im2col + `gemm`) against candle's
+//!   own graph (`conv2d` + broadcast bias + ReLU), forward and
+//!   forward + backward, in ms and GFLOP/s;
+//! - the `gemm` crate's own rate on one large square product and on each
+//!   layer's per-sample product shape, the ceiling the fused layer runs on.
+//!
+//! `cargo bench --bench nature_cnn` (repetitions: `QSD_BENCH_REPS`, default 5).
+
+use candle_core::{DType, Device, Tensor, Var};
+use qsd::train::nn::fused::{conv2d, Act};
+use std::time::Instant;
+
+/// (in channels, input side, out channels, kernel, stride, needs ∂x).
+const LAYERS: [(usize, usize, usize, usize, usize, bool); 3] = [
+    (4, 84, 32, 8, 4, false),
+    (32, 20, 64, 4, 2, true),
+    (64, 9, 64, 3, 1, true),
+];
+
+fn filled(shape: &[usize], phase: f32) -> Tensor {
+    let n: usize = shape.iter().product();
+    let data: Vec<f32> = (0..n).map(|i| ((i as f32 + phase) * 0.37).sin()).collect();
+    Tensor::from_vec(data, shape, &Device::Cpu).unwrap()
+}
+
+/// The fastest of `reps` timings of `f`, in seconds.
+fn best(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    (0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn graph(x: &Tensor, k: &Tensor, b: &Tensor, s: usize) -> Tensor {
+    x.conv2d(k, 0, s, 1, 1)
+        .unwrap()
+        .broadcast_add(&b.reshape((1, (), 1, 1)).unwrap())
+        .unwrap()
+        .relu()
+        .unwrap()
+}
+
+/// GFLOP/s of `gemm` on an `m × k` by `k × n` product, one thread.
+fn gemm_rate(m: usize, n: usize, k: usize, reps: usize) -> f64 {
+    let (a, b) = (vec![0.5f32; m * k], vec![0.25f32; k * n]);
+    let mut c = vec![0f32; m * n];
+    let secs = best(reps, || unsafe {
+        // SAFETY: row-major buffers of exactly m×k, k×n and m×n elements.
+        gemm::gemm(
+            m,
+            n,
+            k,
+            c.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        )
+    });
+    2.0 * (m * n * k) as f64 / secs / 1e9
+}
+
+fn main() {
+    let reps: usize = std::env::var("QSD_BENCH_REPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(5);
+    let peak = gemm_rate(1024, 1024, 1024, reps);
+    println!("gemm crate, 1024³ f32, 1 thread: {peak:.1} GFLOP/s (the peak below)");
+    for batch in [256usize, 4] {
+        println!("\nbatch {batch}:");
+        println!("| layer | gemm on its shape | fused fwd | fused fwd+bwd | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
+        println!("|---|---|---|---|---|---|---|");
+        let (mut fused_total, mut graph_total, mut flops_total) = (0.0, 0.0, 0.0);
+        for (i, &(c, side, o, k, s, dx)) in LAYERS.iter().enumerate() {
+            let out = (side - k) / s + 1;
+            let (p, patch) = (out * out, c * k * k);
+            let x = Var::from_tensor(&filled(&[batch, c, side, side], 0.1)).unwrap();
+            let x = match dx {
+                true => x.as_tensor().clone(),
+                false => x.as_detached_tensor(),
+            };
+            let kern = Var::from_tensor(&(filled(&[o, c, k, k], 0.2) * 0.05).unwrap()).unwrap();
+            let b = Var::from_tensor(&Tensor::zeros(o, DType::F32, &Device::Cpu).unwrap()).unwrap();
+            let weights = filled(&[batch, o, out, out], 0.3);
+            let fwd_flops = 2.0 * (batch * o * p * patch) as f64;
+            let bwd_flops = fwd_flops * if dx { 2.0 } else { 1.0 };
+            let run = |fused: bool, backward: bool| {
+                best(reps, || {
+                    let y = match fused {
+                        true => conv2d(&x, kern.as_tensor(), b.as_tensor(), s, Act::Relu).unwrap(),
+                        false => graph(&x, kern.as_tensor(), b.as_tensor(), s),
+                    };
+                    if backward {
+                        let g = (y * &weights)
+                            .unwrap()
+                            .sum_all()
+                            .unwrap()
+                            .backward()
+                            .unwrap();
+                        assert!(g.get(kern.as_tensor()).is_some());
+                    }
+                })
+            };
+            let (ff, fb, gf, gb) = (
+                run(true, false),
+                run(true, true),
+                run(false, false),
+                run(false, true),
+            );
+            let rate = |flops: f64, secs: f64| flops / secs / 1e9;
+            let shape_rate = gemm_rate(o, p, patch, reps);
+            println!(
+                "| conv{i} {o}×{c}×{k}×{k} /{s} | {shape_rate:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s ({:.0} % of peak) | {:.2} ms | {:.2} ms | {:.1}× |",
+                ff * 1e3,
+                rate(fwd_flops, ff),
+                fb * 1e3,
+                rate(fwd_flops + bwd_flops, fb),
+                100.0 * rate(fwd_flops + bwd_flops, fb) / peak,
+                gf * 1e3,
+                gb * 1e3,
+                gb / fb
+            );
+            fused_total += fb;
+            graph_total += gb;
+            flops_total += fwd_flops + bwd_flops;
+        }
+        println!(
+            "| all three | | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of peak) | | {:.2} ms | {:.1}× |",
+            fused_total * 1e3,
+            flops_total / fused_total / 1e9,
+            100.0 * flops_total / fused_total / 1e9 / peak,
+            graph_total * 1e3,
+            graph_total / fused_total
+        );
+    }
+}
