@@ -326,7 +326,7 @@ pub fn nearest(centers: &[Vec<f64>], x: &[f64]) -> usize {
 
 /// k-means of `points` into `min(k, points)` clusters: a k-means++ start
 /// drawn from `rng`, then Lloyd's iterations until no label changes (at
-/// most [`KMEANS_ITERATIONS`]). A cluster left empty keeps its centroid.
+/// most `KMEANS_ITERATIONS`). A cluster left empty keeps its centroid.
 pub fn kmeans(points: &[Vec<f64>], k: usize, rng: &mut ChaCha8Rng) -> Clusters {
     let k = k.min(points.len());
     let mut centroids: Vec<Vec<f64>> = Vec::with_capacity(k);
