@@ -13,15 +13,6 @@ use qsd::train::Options;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// A short PPO run on testbed/tunnel (archived at steps 256, 512, 768).
-fn train_run(dir: &Path, name: &str, method: &str, seed: u64) -> PathBuf {
-    let src = runs::ppo_config(dir, method, runs::TUNNEL_SPEC, "")
-        .replace("seed: 3", &format!("seed: {seed}"));
-    runs::run(dir, name, &src, &Options::default())
-        .unwrap()
-        .run_dir
-}
-
 fn qsd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_qsd"))
         .args(args)
@@ -78,7 +69,7 @@ fn s(p: &Path) -> String {
 #[test]
 fn a_rendered_episode_moves_depends_on_the_policy_and_repeats() {
     let d = tempfile::tempdir().unwrap();
-    let run = train_run(d.path(), "runs", "qsd-pbt", 3);
+    let run = runs::tunnel_run(d.path(), "runs", "qsd-pbt", 3);
     let gif = |name: &str| d.path().join(name);
     let render = |agent: &str, out: &Path| {
         ok(&[
@@ -169,7 +160,7 @@ fn the_testbeds_draw_their_state() {
 #[test]
 fn bad_render_input_is_refused_with_what_to_do() {
     let d = tempfile::tempdir().unwrap();
-    let run = train_run(d.path(), "runs", "qsd-pbt", 3);
+    let run = runs::tunnel_run(d.path(), "runs", "qsd-pbt", 3);
     let out = d.path().join("ep.gif");
     let (run_s, out_s) = (s(&run), s(&out));
     refused(
@@ -221,7 +212,7 @@ fn bad_render_input_is_refused_with_what_to_do() {
     ]);
     assert_ne!(std::fs::read(&out).unwrap(), b"mine");
     // A checkpoint of another run, named with RUN.
-    let other = train_run(d.path(), "other", "independent", 4);
+    let other = runs::tunnel_run(d.path(), "other", "independent", 4);
     let foreign = other.join("ckpt/a0_s256.safetensors");
     refused(
         &[

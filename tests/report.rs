@@ -7,18 +7,13 @@
 #[path = "common/runs.rs"]
 mod runs;
 
-use qsd::train::Options;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// A short PPO run of `method` on testbed/tunnel, on a seed of its own so
 /// that two methods' runs differ from the first round.
 fn train_run(dir: &Path, method: &str) -> PathBuf {
-    let seed = format!("seed: {}", method.len());
-    let src = runs::ppo_config(dir, method, runs::TUNNEL_SPEC, "").replace("seed: 3", &seed);
-    runs::run(dir, method, &src, &Options::default())
-        .unwrap()
-        .run_dir
+    runs::tunnel_run(dir, method, method, method.len() as u64)
 }
 
 fn qsd(args: &[&str]) -> Output {

@@ -60,6 +60,13 @@ archive: {{ every: 200, eval_episodes: 1 }}
     )
 }
 
+/// A short PPO run of `method` on testbed/tunnel with `seed` (archived at
+/// steps 256, 512, 768), written as `dir/NAME.yaml`; its run directory.
+pub fn tunnel_run(dir: &Path, name: &str, method: &str, seed: u64) -> std::path::PathBuf {
+    let src = ppo_config(dir, method, TUNNEL_SPEC, "").replace("seed: 3", &format!("seed: {seed}"));
+    run(dir, name, &src, &Options::default()).unwrap().run_dir
+}
+
 /// Writes `src` to `dir/NAME.yaml` and trains it.
 pub fn run(
     dir: &Path,
