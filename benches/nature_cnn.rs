@@ -7,7 +7,8 @@
 //! - the `gemm` crate's own rate on one large square product and on each
 //!   layer's per-sample product shape, the ceiling the fused layer runs on.
 //!
-//! `cargo bench --bench nature_cnn` (repetitions: `QSD_BENCH_REPS`, default 5).
+//! `cargo bench --bench nature_cnn` (repetitions: `QSD_BENCH_REPS`, default 5;
+//! `QSD_BENCH_GRAPH=0` skips candle's graph, e.g. under `perf`).
 
 use candle_core::{DType, Device, Tensor, Var};
 use qsd::train::nn::fused::{conv2d, Act};
@@ -47,11 +48,12 @@ fn graph(x: &Tensor, k: &Tensor, b: &Tensor, s: usize) -> Tensor {
         .unwrap()
 }
 
-/// GFLOP/s of `gemm` on an `m × k` by `k × n` product, one thread.
-fn gemm_rate(m: usize, n: usize, k: usize, reps: usize) -> f64 {
+/// Seconds `gemm` takes for an `m × k` by `k × n` product, one thread,
+/// row-major operands (the best of `reps`).
+fn gemm_secs(m: usize, n: usize, k: usize, reps: usize) -> f64 {
     let (a, b) = (vec![0.5f32; m * k], vec![0.25f32; k * n]);
     let mut c = vec![0f32; m * n];
-    let secs = best(reps, || unsafe {
+    best(reps, || unsafe {
         // SAFETY: row-major buffers of exactly m×k, k×n and m×n elements.
         gemm::gemm(
             m,
@@ -74,22 +76,33 @@ fn gemm_rate(m: usize, n: usize, k: usize, reps: usize) -> f64 {
             false,
             gemm::Parallelism::None,
         )
-    });
-    2.0 * (m * n * k) as f64 / secs / 1e9
+    })
 }
 
 fn main() {
+    // The fused ops follow candle's thread rule; one thread unless told.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
     let reps: usize = std::env::var("QSD_BENCH_REPS")
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(5);
-    let peak = gemm_rate(1024, 1024, 1024, reps);
-    println!("gemm crate, 1024³ f32, 1 thread: {peak:.1} GFLOP/s (the peak below)");
+    let with_graph = std::env::var("QSD_BENCH_GRAPH").map_or(true, |v| v != "0");
+    let peak = 2.0 * 1024f64.powi(3) / gemm_secs(1024, 1024, 1024, reps) / 1e9;
+    println!("gemm crate, 1024³ f32, 1 thread: {peak:.1} GFLOP/s");
+    println!(
+        "(gemm: the gemm crate alone on each layer's per-sample products — forward, ∂K and, \
+         where the trunk needs it, ∂x — times the batch, hot cache; loss: the backward's start, \
+         ∂y = 1 of y's shape, timed alone and taken off the fused fwd+bwd for the % column)"
+    );
     for batch in [256usize, 4] {
         println!("\nbatch {batch}:");
-        println!("| layer | gemm on its shape | fused fwd | fused fwd+bwd | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
-        println!("|---|---|---|---|---|---|---|");
-        let (mut fused_total, mut graph_total, mut flops_total) = (0.0, 0.0, 0.0);
+        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
+        println!("|---|---|---|---|---|---|---|---|---|");
+        let (mut fused_total, mut graph_total, mut gemm_total, mut loss_total) =
+            (0.0, 0.0, 0.0, 0.0);
+        let mut flops_total = 0.0;
         for (i, &(c, side, o, k, s, dx)) in LAYERS.iter().enumerate() {
             let out = (side - k) / s + 1;
             let (p, patch) = (out * out, c * k * k);
@@ -100,9 +113,11 @@ fn main() {
             };
             let kern = Var::from_tensor(&(filled(&[o, c, k, k], 0.2) * 0.05).unwrap()).unwrap();
             let b = Var::from_tensor(&Tensor::zeros(o, DType::F32, &Device::Cpu).unwrap()).unwrap();
-            let weights = filled(&[batch, o, out, out], 0.3);
             let fwd_flops = 2.0 * (batch * o * p * patch) as f64;
             let bwd_flops = fwd_flops * if dx { 2.0 } else { 1.0 };
+            // ∂y = 1 (candle's backward from a non-scalar): the cheapest
+            // loss, so the timings are the layer's.
+            let loss = |y: Tensor| y.backward().unwrap();
             let run = |fused: bool, backward: bool| {
                 best(reps, || {
                     let y = match fused {
@@ -110,44 +125,57 @@ fn main() {
                         false => graph(&x, kern.as_tensor(), b.as_tensor(), s),
                     };
                     if backward {
-                        let g = (y * &weights)
-                            .unwrap()
-                            .sum_all()
-                            .unwrap()
-                            .backward()
-                            .unwrap();
-                        assert!(g.get(kern.as_tensor()).is_some());
+                        assert!(loss(y).get(kern.as_tensor()).is_some());
                     }
                 })
             };
-            let (ff, fb, gf, gb) = (
-                run(true, false),
-                run(true, true),
-                run(false, false),
-                run(false, true),
-            );
+            let (ff, fb) = (run(true, false), run(true, true));
+            let (gf, gb) = match with_graph {
+                true => (run(false, false), run(false, true)),
+                false => (f64::NAN, f64::NAN),
+            };
+            let y = Var::from_tensor(&filled(&[batch, o, out, out], 0.3)).unwrap();
+            let lt = best(reps, || {
+                loss(y.as_tensor().clone());
+            });
+            let gemm_t = batch as f64
+                * (gemm_secs(p, o, patch, reps)
+                    + gemm_secs(o, patch, p, reps)
+                    + if dx {
+                        gemm_secs(p, patch, o, reps)
+                    } else {
+                        0.0
+                    });
             let rate = |flops: f64, secs: f64| flops / secs / 1e9;
-            let shape_rate = gemm_rate(o, p, patch, reps);
             println!(
-                "| conv{i} {o}×{c}×{k}×{k} /{s} | {shape_rate:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s ({:.0} % of peak) | {:.2} ms | {:.2} ms | {:.1}× |",
+                "| conv{i} {o}×{c}×{k}×{k} /{s} | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.0} % | {:.2} ms | {:.2} ms | {:.1}× |",
+                gemm_t * 1e3,
+                rate(fwd_flops + bwd_flops, gemm_t),
+                lt * 1e3,
                 ff * 1e3,
                 rate(fwd_flops, ff),
                 fb * 1e3,
-                rate(fwd_flops + bwd_flops, fb),
-                100.0 * rate(fwd_flops + bwd_flops, fb) / peak,
+                rate(fwd_flops + bwd_flops, fb - lt),
+                100.0 * gemm_t / (fb - lt),
                 gf * 1e3,
                 gb * 1e3,
                 gb / fb
             );
             fused_total += fb;
             graph_total += gb;
+            gemm_total += gemm_t;
+            loss_total += lt;
             flops_total += fwd_flops + bwd_flops;
         }
         println!(
-            "| all three | | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of peak) | | {:.2} ms | {:.1}× |",
+            "| all three | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of 1024³) | {:.0} % | | {:.2} ms | {:.1}× |",
+            gemm_total * 1e3,
+            flops_total / gemm_total / 1e9,
+            loss_total * 1e3,
             fused_total * 1e3,
-            flops_total / fused_total / 1e9,
-            100.0 * flops_total / fused_total / 1e9 / peak,
+            flops_total / (fused_total - loss_total) / 1e9,
+            100.0 * flops_total / (fused_total - loss_total) / 1e9 / peak,
+            100.0 * gemm_total / (fused_total - loss_total),
             graph_total * 1e3,
             graph_total / fused_total
         );

@@ -104,9 +104,16 @@ impl NatureCnn {
     /// `x`: `[B, C·H·W]` (frame-major, then rows) → `[B, 512]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let [c, h, w] = self.frame;
-        let mut h = (x.reshape((x.dim(0)?, c, h, w))? * (1.0 / 255.0))?;
-        for (k, b, s) in &self.convs {
-            h = conv2d(&h, k.as_tensor(), b.as_tensor(), *s, Act::Relu)?;
+        let mut h = x.reshape((x.dim(0)?, c, h, w))?;
+        for (i, (k, b, s)) in self.convs.iter().enumerate() {
+            // conv(x/255, K) = conv(x, K/255): the frames' scale goes onto
+            // the first kernel (8k numbers, differentiable) instead of a
+            // pass over the batch of frames (7M numbers at mini-batch 256).
+            let k = match i {
+                0 => (k.as_tensor() * (1.0 / 255.0))?,
+                _ => k.as_tensor().clone(),
+            };
+            h = conv2d(&h, &k, b.as_tensor(), *s, Act::Relu)?;
         }
         dense(
             &h.flatten_from(1)?,

@@ -204,3 +204,74 @@ fn mismatched_arguments_are_errors_not_panics() {
         "mixed dtypes"
     );
 }
+
+/// A batch of `2·nb + 1` samples for the block size `nb` the layer picks at
+/// this shape in f64: two full blocks and a remainder of one.
+fn remainder_batch(c: usize, hw: usize, o: usize, k: usize, s: usize) -> usize {
+    let g = Geom::new(&[1, c, hw, hw], &[o, c, k, k], &[o], s).unwrap();
+    let g = Geom {
+        batch: usize::MAX,
+        ..g
+    };
+    2 * g.block(8) + 1
+}
+
+#[test]
+fn blocks_with_a_remainder_and_batch_1_equal_candles_graph() {
+    for (k, s, hw) in CASES {
+        let (c, o) = (4, 5);
+        for batch in [1, remainder_batch(c, hw, o, k, s)] {
+            let [x, kern, b, weights] = setup(batch, c, hw, o, k, s);
+            let fused = conv2d(&x, &kern, &b, s, Act::Relu).unwrap();
+            let reference = graph(&x, &kern, &b, s, Act::Relu);
+            assert!(
+                max_abs_diff(&fused, &reference) < 1e-12,
+                "{k}/{s} batch {batch}"
+            );
+            let loss = |y: &Tensor| (y * &weights).unwrap().sum_all().unwrap();
+            let g_fused = loss(&fused).backward().unwrap();
+            let g_ref = loss(&reference).backward().unwrap();
+            for (name, v) in [("x", &x), ("K", &kern), ("b", &b)] {
+                let (f, r) = (g_fused.get(v).unwrap(), g_ref.get(v).unwrap());
+                assert!(max_abs_diff(f, r) < 1e-10, "{k}/{s} batch {batch} ∂{name}");
+            }
+        }
+    }
+}
+
+/// The layer's output and gradients as plain numbers, for exact comparison.
+fn run_exactly(batch: usize, k: usize, s: usize, hw: usize) -> Vec<Vec<f64>> {
+    let [x, kern, b, weights] = setup(batch, 4, hw, 5, k, s);
+    let y = conv2d(&x, &kern, &b, s, Act::Relu).unwrap();
+    let grads = (&y * &weights)
+        .unwrap()
+        .sum_all()
+        .unwrap()
+        .backward()
+        .unwrap();
+    let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+    let mut out = vec![flat(&y)];
+    out.extend([&x, &kern, &b].map(|v| flat(grads.get(v).unwrap())));
+    out
+}
+
+#[test]
+fn a_reused_scratch_gives_a_fresh_threads_values() {
+    for (k, s, hw) in CASES {
+        let big = remainder_batch(4, hw, 5, k, s);
+        // This thread's scratch first holds a larger call's numbers.
+        let after_big = {
+            run_exactly(big, k, s, hw);
+            run_exactly(3, k, s, hw)
+        };
+        let fresh = std::thread::spawn(move || run_exactly(3, k, s, hw))
+            .join()
+            .unwrap();
+        assert_eq!(after_big, fresh, "{k}/{s}");
+        let big_again = run_exactly(big, k, s, hw);
+        let big_fresh = std::thread::spawn(move || run_exactly(big, k, s, hw))
+            .join()
+            .unwrap();
+        assert_eq!(big_again, big_fresh, "{k}/{s} batch {big}");
+    }
+}

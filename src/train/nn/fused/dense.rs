@@ -217,13 +217,8 @@ fn forward<T: Tanh>(act: Act, x: Arg<T>, w: Arg<T>, b: Arg<T>) -> Result<(Vec<T>
 
 /// ∂L/∂z from ∂L/∂y and the output y (each activation's derivative is a
 /// function of its output: relu' = [y > 0], tanh' = 1 − y²).
-pub(super) fn pre_activation_grad<T: WithDType>(
-    act: Act,
-    y: &Tensor,
-    dy: &Tensor,
-) -> Result<Vec<T>> {
+fn pre_activation_grad<T: WithDType>(act: Act, y: &Tensor, dy: &Tensor) -> Result<Vec<T>> {
     if act == Act::Linear {
-        // Any shape: the convolution's gradients are 4-D.
         return with_slice::<T, _>(dy, |v| Ok(v.to_vec()));
     }
     // One pass reading dy and y in place (both are contiguous in practice),
