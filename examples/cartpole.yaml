@@ -18,6 +18,11 @@ ppo:
   gae_lambda: 0.95
   minibatch_size: 256
   update_epochs: 4
+  # Per BD, the spec's exact action effect where there is one, V_B elsewhere
+  # (docs/training.md, "The same push on PPO"). Neither of this spec's BDs
+  # has one (a mean position; a switch rate, which no single choice
+  # shows), so here it trains as the paper's V_B push.
+  action_gradient: split
 # QSD-PBT as docs/protocol.md's tuning chose it (docs/training.md, "Choosing
 # λ and the diversity target").
 lambda:

@@ -2,7 +2,7 @@
 # (the paper uses TD3 for MuJoCo; this trainer has PPO only). Needs the
 # `mujoco` cargo feature: `cargo run --release --features mujoco -- train examples/hopper.yaml`.
 # Table 9 values: N = 8, Adam 3e-4, γ = 0.99, 256-256 MLPs, λ0 = 0.1,
-# t0 = 2e4, PBT every 10k steps with truncation 0.25.
+# PBT every 10k steps with truncation 0.25 (Table 9's t0 = 2e4: below).
 env:
   id: mujoco/hopper
   num_envs: 8
@@ -23,13 +23,25 @@ ppo:
   update_epochs: 10
   entropy_coef: 0.0
   init_log_std: -0.5
+  # Per BD, the spec's exact action effect where there is one (the mean
+  # torques: 1/T per unit of their motor), V_B elsewhere (docs/training.md,
+  # "The same push on PPO").
+  action_gradient: split
 network:
   hidden: [256, 256]
   activation: relu
+# docs/protocol.md's rules (docs/training.md, "Choosing λ and the diversity
+# target"): t0 relative to the budget (Table 9's fixed t0 = 2e4 leaves λ
+# under 1 % of λ0 for most of a 1e6-step run), the push aimed at the
+# archive at the agent's quality, the BD credited as it accrues.
 lambda:
   lambda0: 0.1
-  t0: 20000
+  t0_budget: 1.0
   adaptive: true
+  target: archive
+bd_estimator:
+  credit: dense
+  gae_lambda: 0.8
 pbt:
   interval: 10000
   truncation: 0.25

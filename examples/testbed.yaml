@@ -23,6 +23,10 @@ ppo:
   minibatch_size: 256
   update_epochs: 4
   entropy_coef: 0.01
+  # The push on the policy (docs/training.md, "The same push on PPO"): for
+  # the BDs the action moves directly (direction, fire_rate) the spec's
+  # exact effect of every action, for the others (row) V_B.
+  action_gradient: split
 # QSD-PBT as docs/protocol.md's tuning chose it (docs/training.md, "Choosing
 # λ and the diversity target"): eq. 9's adaptive λ with t0 = the budget, the
 # push measured against the archive at each agent's quality level, and the

@@ -49,6 +49,16 @@ pub mod stream {
     pub const EDO_CS_NOISE: u64 = 0xed0_0001;
     /// EDO-CS's k-means start in generation `g` (`[EDO_CS_SELECT, g]`).
     pub const EDO_CS_SELECT: u64 = 0xed0_0002;
+    /// QD-PG's shared critics and greedy actors (`[QD_PG_INIT]`).
+    pub const QD_PG_INIT: u64 = 0x9d_9001;
+    /// QD-PG's critic step `t`: the mini-batch and smoothing noise
+    /// (`[QD_PG_CRITIC, t]`).
+    pub const QD_PG_CRITIC: u64 = 0x9d_9002;
+    /// QD-PG's parents of generation `g` (`[QD_PG_SELECT, g]`).
+    pub const QD_PG_SELECT: u64 = 0x9d_9003;
+    /// QD-PG's policy-gradient batches for offspring `j` of generation `g`
+    /// (`[QD_PG_VARY, g, j]`).
+    pub const QD_PG_VARY: u64 = 0x9d_9004;
     /// TD3's networks of the agent whose own seed it is (`[TD3_INIT, index]`).
     pub const TD3_INIT: u64 = 0x7d3_0000;
     /// TD3's exploration noise at its step `t` (`[TD3_ACT, index, t]`).
@@ -62,7 +72,7 @@ pub mod stream {
     pub const RANDOM_ACTIONS: u64 = 0x5EED_AC71_0000_0000;
 
     /// Every label, for the distinctness test and for readers.
-    pub const ALL: [(&str, u64); 14] = [
+    pub const ALL: [(&str, u64); 18] = [
         ("AGENT_INIT", AGENT_INIT),
         ("AGENT_ROUND", AGENT_ROUND),
         ("EVALUATION", EVALUATION),
@@ -72,6 +82,10 @@ pub mod stream {
         ("QD_CVT", QD_CVT),
         ("EDO_CS_NOISE", EDO_CS_NOISE),
         ("EDO_CS_SELECT", EDO_CS_SELECT),
+        ("QD_PG_INIT", QD_PG_INIT),
+        ("QD_PG_CRITIC", QD_PG_CRITIC),
+        ("QD_PG_SELECT", QD_PG_SELECT),
+        ("QD_PG_VARY", QD_PG_VARY),
         ("TD3_INIT", TD3_INIT),
         ("TD3_ACT", TD3_ACT),
         ("TD3_UPDATE", TD3_UPDATE),

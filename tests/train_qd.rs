@@ -37,14 +37,17 @@ fn lines(path: &Path) -> Vec<serde_json::Value> {
         .collect()
 }
 
-#[test]
-fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
-    let d = tempfile::tempdir().unwrap();
-    let src = edo_cs(d.path(), "qd: { grid: [4, 4, 4] }\n");
-    let a = run(d.path(), "a", &src, &Options::default()).unwrap();
-    let b = run(d.path(), "b", &src, &Options::default()).unwrap();
+/// Two runs of `src` give the same archive, of `records` records; the
+/// first run and its metrics lines.
+fn deterministic(
+    dir: &Path,
+    src: &str,
+    records: usize,
+) -> (qsd::train::Summary, Vec<serde_json::Value>) {
+    let a = run(dir, "a", src, &Options::default()).unwrap();
+    let b = run(dir, "b", src, &Options::default()).unwrap();
     assert!(
-        a.finished && a.archive_records == 60,
+        a.finished && a.archive_records == records,
         "{}",
         a.archive_records
     );
@@ -54,6 +57,13 @@ fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
         "same seed, same archive"
     );
     let m = lines(&a.run_dir.join("metrics.jsonl"));
+    (a, m)
+}
+
+#[test]
+fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, m) = deterministic(d.path(), &edo_cs(d.path(), "qd: { grid: [4, 4, 4] }\n"), 60);
     assert_eq!(m.len(), 10);
     let last = &m[9];
     let (qd, es) = (&last["qd"], &last["edo_cs"]);
@@ -78,17 +88,17 @@ fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
     assert_ne!(ck(20), ck(40));
 }
 
-#[test]
-fn edo_cs_resumes_exactly() {
-    let d = tempfile::tempdir().unwrap();
-    let src = edo_cs(d.path(), "qd: { cvt: 8 }\n");
-    let a = run(d.path(), "a", &src, &Options::default()).unwrap();
+/// The run of `src` stopped after `stops[0]` updates, resumed and stopped
+/// after `stops[1]` more, then resumed to the end equals the uninterrupted
+/// run: archive, metrics, checkpoints.
+fn resumes_exactly(dir: &Path, src: &str, stops: [u64; 2], method: &str) {
+    let a = run(dir, "a", src, &Options::default()).unwrap();
     let mut opts = Options::default();
-    for k in [3, 4] {
+    for k in stops {
         let s = run(
-            d.path(),
+            dir,
             "b",
-            &src,
+            src,
             &Options {
                 stop_after: Some(k),
                 ..opts.clone()
@@ -98,9 +108,16 @@ fn edo_cs_resumes_exactly() {
         assert!(!s.finished);
         opts = resuming(&s.run_dir);
     }
-    let b = run(d.path(), "b", &src, &opts).unwrap();
+    let b = run(dir, "b", src, &opts).unwrap();
     assert!(b.finished && b.updates < a.updates);
-    reference::compare_runs(&a.run_dir, &b.run_dir, "edo-cs");
+    reference::compare_runs(&a.run_dir, &b.run_dir, method);
+}
+
+#[test]
+fn edo_cs_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let src = edo_cs(d.path(), "qd: { cvt: 8 }\n");
+    resumes_exactly(d.path(), &src, [3, 4], "edo-cs");
 }
 
 /// `qsd train --check`'s located error for `src` (empty when it checks),
@@ -261,4 +278,161 @@ fn the_mujoco_edo_cs_examples_check_and_hopper_trains() {
     );
     let m = lines(&a.run_dir.join("metrics.jsonl"));
     assert!(m[2]["qd"]["elites"].as_u64().unwrap() >= 1, "{}", m[2]);
+}
+
+/// QD-PG, 4 offspring (2 along each shared critic), rounds of 10 vector
+/// steps on 2 envs, each round an archive point: 4 generations.
+fn qd_pg(dir: &Path, extra: &str) -> String {
+    runs::td3_config(
+        dir,
+        "qd-pg",
+        &format!("qd_pg: {{ critic_steps: 4, pg_steps: 3, descriptor_capacity: 200 }}\n{extra}"),
+    )
+    .replace("population: 2", "population: 4")
+    .replace("total_steps: 600", "total_steps: 80")
+    .replace("round_steps: 50", "round_steps: 10")
+    // Read only by the per-agent TD3 learner, which qd-pg does not run.
+    .replace("learning_starts: 200", "learning_starts: 10")
+    .replace("every: 200", "every: 20")
+}
+
+#[test]
+fn qd_pg_is_deterministic_and_its_critics_learn_from_every_offspring() {
+    let d = tempfile::tempdir().unwrap();
+    let (a, m) = deterministic(d.path(), &qd_pg(d.path(), "qd: { grid: [4, 4, 4] }\n"), 16);
+    assert_eq!(m.len(), 4);
+    let (first, last) = (&m[0]["qd_pg"], &m[3]["qd_pg"]);
+    // ONE buffer: every offspring's 2 envs × 10 steps each generation.
+    assert_eq!(first["replay"], 4 * 2 * 10, "{first}");
+    assert_eq!(last["replay"], 4 * 2 * 10 * 4, "{last}");
+    assert_eq!(last["generation"], 4, "{last}");
+    assert_eq!(last["critic_steps"], 4 * 4, "{last}");
+    for loss in ["quality_critic", "diversity_critic"] {
+        assert!(last["losses"][loss].as_f64().unwrap().is_finite(), "{last}");
+    }
+    assert!(last["descriptors"].as_u64().unwrap() >= 1, "{last}");
+    let qd = &m[3]["qd"];
+    let elites = qd["elites"].as_u64().unwrap();
+    assert!((1..=16).contains(&elites), "{qd}");
+    assert_eq!(qd["coverage"].as_f64().unwrap(), elites as f64 / 64.0);
+    // The agents do not learn themselves: the offspring change.
+    assert_eq!(m[3]["losses"], serde_json::json!([{}, {}, {}, {}]));
+    // The evaluations' env steps are counted: 1 episode of the torque
+    // testbed's 50 steps per offspring per generation (each line: the
+    // archive points before it).
+    assert_eq!(a.eval_env_steps, 4 * 4 * 50);
+    for (k, line) in m.iter().enumerate() {
+        assert_eq!(line["eval_env_steps"], k * 4 * 50, "{line}");
+    }
+    let train_steps = 4 * 4 * 2 * 10;
+    let rate = (train_steps + a.eval_env_steps) as f64 / a.seconds;
+    assert!(
+        (a.env_steps_per_s - rate).abs() < 1e-6 * rate,
+        "{}",
+        a.env_steps_per_s
+    );
+    let ck = |s: u64| std::fs::read(a.run_dir.join(format!("ckpt/a3_s{s}.safetensors"))).unwrap();
+    assert_ne!(ck(20), ck(40));
+    // `qsd score --format json` reports the last line's QD metrics per run.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_qsd"))
+        .arg("score")
+        .arg(&a.run_dir)
+        .args(["--format", "json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["tables"][0]["tasks"][0]["runs"][0]["qd"], *qd, "{v}");
+}
+
+#[test]
+fn qd_pg_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let src = qd_pg(d.path(), "qd: { cvt: 8 }\n");
+    resumes_exactly(d.path(), &src, [1, 2], "qd-pg");
+}
+
+/// The Hopper QD-PG example checks, and trains a few short generations
+/// with smaller nets and steps.
+#[cfg(feature = "mujoco")]
+#[test]
+fn the_mujoco_qd_pg_example_checks_and_hopper_trains() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let d = tempfile::tempdir().unwrap();
+    let src = std::fs::read_to_string(root.join("hopper_qd_pg.yaml"))
+        .unwrap()
+        .replace("bd: ../", &format!("bd: {}/../", root.display()));
+    assert_eq!(check(d.path(), &src.replace("cvt: 256", "cvt: 32")), "");
+    let src = src
+        .replace("population: 8", "population: 4")
+        .replace("hidden: [256, 256]", "hidden: [16]")
+        .replace("batch_size: 256", "batch_size: 32")
+        .replace("cvt: 256", "cvt: 32")
+        .replace("critic_steps: 300", "critic_steps: 4")
+        .replace("pg_steps: 100", "pg_steps: 2")
+        .replace("round_steps: 1000", "round_steps: 40")
+        .replace("every: 1000", "every: 40")
+        .replace("total_steps: 50000", "total_steps: 120")
+        + &format!("out_dir: {}\n", d.path().join("runs").display());
+    let a = run(d.path(), "h", &src, &Options::default()).unwrap();
+    assert!(
+        a.finished && a.archive_records == 12,
+        "{}",
+        a.archive_records
+    );
+    let m = lines(&a.run_dir.join("metrics.jsonl"));
+    assert_eq!(m[2]["qd_pg"]["replay"], 4 * 40 * 3);
+    assert!(m[2]["qd"]["elites"].as_u64().unwrap() >= 1);
+}
+
+#[test]
+fn bad_qd_pg_settings_are_located_errors() {
+    let d = tempfile::tempdir().unwrap();
+    let base = qd_pg(d.path(), "");
+    assert_eq!(check(d.path(), &base), "", "the base config checks");
+    // (the config, the error's place, what it says)
+    let cases = [
+        (
+            base.replace("critic_steps: 4", "critic_steps: 0"),
+            "c.yaml:13:",
+            "expected an integer >= 1",
+        ),
+        (
+            base.replace("pg_steps: 3", "pg_steps: 3, policy_learning_rate: -1"),
+            "c.yaml:13:40:",
+            "expected a finite number > 0, got -1",
+        ),
+        (
+            base.replace("population: 4", "population: 1"),
+            "c.yaml:6:",
+            "needs a population of at least 2",
+        ),
+        (
+            base.replace("every: 20", "every: 40"),
+            "c.yaml:12:",
+            "`archive.every` to at most 20",
+        ),
+        (
+            runs::td3_config(d.path(), "pbt", "qd_pg: { pg_steps: 1 }\n"),
+            "c.yaml:13:",
+            "`qd_pg:` configures `method: qd-pg`",
+        ),
+        (
+            runs::ppo_config(d.path(), "qd-pg", runs::TUNNEL_SPEC, "")
+                .replace("every: 256", "every: 64"),
+            "c.yaml:",
+            "needs `backbone: td3`",
+        ),
+    ];
+    let wrong: Vec<String> = cases
+        .iter()
+        .map(|(src, at, what)| (at, what, check(d.path(), src)))
+        .filter(|(at, what, e)| !(e.contains(*at) && e.contains(*what)))
+        .map(|(_, what, e)| format!("{what}: {e}"))
+        .collect();
+    assert!(wrong.is_empty(), "{wrong:#?}");
 }

@@ -67,6 +67,25 @@ fn the_recommended_qsd_pbt_resumes_exactly() {
     resumed_equals_uninterrupted(d.path(), &src, &[3, 3], "the recommended qsd-pbt");
 }
 
+/// The exact action push on PPO (`ppo.action_gradient: both`): the envs'
+/// substituted encoders and each agent's running sensitivity cross the
+/// resume.
+#[test]
+fn ppo_with_the_exact_action_push_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let src = ppo((d.path(), "qsd-pbt")).replace(
+        "learning_rate: 0.001 }",
+        "learning_rate: 0.001, action_gradient: both }",
+    );
+    assert!(src.contains("action_gradient: both"), "{src}");
+    resumed_equals_uninterrupted(d.path(), &src, &[3, 3], "PPO both");
+    let metrics = std::fs::read_to_string(d.path().join("runs").join("a").join("metrics.jsonl"));
+    assert!(
+        metrics.is_ok_and(|m| m.contains("exact_sd")),
+        "the exact push took part"
+    );
+}
+
 #[test]
 fn ppo_on_the_tunnel_resumes_exactly() {
     for method in ["pbt", "qsd-pbt"] {

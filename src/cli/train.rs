@@ -90,9 +90,14 @@ pub fn run(args: Args) -> ExitCode {
                 true => format!(" ({} past total_steps {total})", s.steps - total),
                 false => String::new(),
             };
+            // An archive method's evaluations are its generations' scoring.
+            let eval = match s.eval_env_steps {
+                0 => String::new(),
+                k => format!(" (with {k} evaluation env steps)"),
+            };
             let _ = writeln!(
                 out,
-                "{}: {} ({} agents), {} steps/agent{past} in {} updates, {:.1}s, {:.0} env steps/s",
+                "{}: {} ({} agents), {} steps/agent{past} in {} updates, {:.1}s, {:.0} env steps/s{eval}",
                 s.run_dir.display(),
                 s.method.name(),
                 s.returns.len(),

@@ -28,6 +28,10 @@ pub struct Run {
     pub archive: Archive,
     /// The population's mean running quality per update, or why there is none.
     pub quality: Result<Vec<QualityPoint>, String>,
+    /// An archive method's QD metrics (QD score, coverage, max fitness,
+    /// elites) from the last `metrics.jsonl` line that has them; `None`
+    /// for a run without a QD archive.
+    pub qd: Option<serde_json::Value>,
 }
 
 /// One `metrics.jsonl` line, reduced to what "#step" needs.
@@ -93,6 +97,7 @@ pub fn read_run(dir: &Path) -> Result<Run, RunError> {
     let seed = yaml.get("seed").and_then(serde_yaml::Value::as_u64);
     let spec = std::fs::read_to_string(dir.join("spec.bd")).ok();
     let quality = read_quality(&dir.join("metrics.jsonl"));
+    let qd = last_qd(&dir.join("metrics.jsonl"));
     Ok(Run {
         dir: dir.to_path_buf(),
         method,
@@ -101,6 +106,18 @@ pub fn read_run(dir: &Path) -> Result<Run, RunError> {
         seed,
         archive,
         quality,
+        qd,
+    })
+}
+
+/// The `qd` object of the last `metrics.jsonl` line with one (an archive
+/// method writes its QD metrics into every line); `None` when there is
+/// none or the file does not read (a torn last line is skipped).
+pub fn last_qd(path: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(path).ok()?;
+    text.lines().rev().find_map(|line| {
+        let v: serde_json::Value = serde_json::from_str(line).ok()?;
+        v.get("qd").filter(|q| q.is_object()).cloned()
     })
 }
 

@@ -6,6 +6,7 @@
 mod backbone;
 mod dvd;
 mod qd;
+mod qd_pg;
 mod required;
 
 pub use super::backbone::ppo::config::{NetworkConfig, NetworkKind, PpoConfig, RewardShaping};
@@ -16,7 +17,8 @@ use crate::yaml::{self, ConfigError, Location, Problem};
 use backbone::check_moved_keys;
 pub use backbone::{Backbone, BdCredit, BdEstimatorConfig};
 pub use dvd::{Dvd, DvdConfig};
-pub use qd::{EdoCsConfig, QdConfig, DEFAULT_GRID_CELLS};
+pub use qd::{has_archive, EdoCsConfig, QdConfig, DEFAULT_GRID_CELLS};
+pub use qd_pg::QdPgConfig;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -65,12 +67,15 @@ pub struct TrainConfig {
     /// `method: dvd`'s section (the paper's defaults per backbone when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dvd: Option<DvdConfig>,
-    /// The QD archive of an archive method (`edo-cs`; docs/training.md).
+    /// The QD archive of an archive method (`edo-cs`, `qd-pg`; docs/training.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub qd: Option<QdConfig>,
     /// `method: edo-cs`'s section (its papers' defaults when absent).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub edo_cs: Option<EdoCsConfig>,
+    /// `method: qd-pg`'s section (QDax's QD-PG defaults when absent).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub qd_pg: Option<QdPgConfig>,
     #[serde(default)]
     pub monitor: MonitorConfig,
     #[serde(default)]
@@ -131,6 +136,11 @@ pub enum Method {
     /// parameters, clustering in BD space, the best of each cluster kept
     /// (`edo_cs:`, `qd:`).
     EdoCs,
+    /// QD-PG (Pierrot et al. 2022): a MAP-Elites archive whose offspring
+    /// are moved by TD3 policy gradients, half along a quality critic and
+    /// half along a diversity critic, both shared by the archive with one
+    /// replay buffer (`qd_pg:`, `qd:`).
+    QdPg,
 }
 
 impl TrainConfig {
@@ -155,6 +165,7 @@ impl Method {
             Method::Pbt => "pbt",
             Method::Dvd => "dvd",
             Method::EdoCs => "edo-cs",
+            Method::QdPg => "qd-pg",
         }
     }
 }

@@ -82,6 +82,15 @@ pub struct State {
     /// written.
     #[serde(default, rename = "next_exploit", skip_serializing)]
     pub legacy_next_exploit: Option<u64>,
+    /// Env steps the archive evaluations played, counted for the archive
+    /// methods (`edo-cs`, `qd-pg`), whose evaluations are their
+    /// generations' scoring; absent (0) for the others.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub eval_steps: u64,
+}
+
+fn is_zero(n: &u64) -> bool {
+    *n == 0
 }
 
 impl State {
@@ -503,6 +512,7 @@ mod experience_tests {
             experience: vec![],
             method: Default::default(),
             legacy_next_exploit: None,
+            eval_steps: 0,
         }
     }
 

@@ -47,7 +47,7 @@ pub(super) fn execute(args: &ScoreArgs) -> Result<String, Error> {
         }
     }
     Ok(match args.format {
-        Format::Json => json(&c.tasks, &c.tables),
+        Format::Json => json(&c.runs, &c.tasks, &c.tables),
         Format::Table => text(args, &c.tasks, &c.tables),
     })
 }
@@ -379,9 +379,17 @@ struct JsonRun<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     steps_error: Option<&'a str>,
     intervals: &'a [score::IntervalScore],
+    /// An archive method's QD metrics at the run's last metrics line.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    qd: Option<&'a serde_json::Value>,
 }
 
-fn json(tasks: &[Task], tables: &[Table]) -> String {
+fn json(runs: &[Run], tasks: &[Task], tables: &[Table]) -> String {
+    let qd_of = |dir: &Path| {
+        runs.iter()
+            .find(|r| r.dir == dir)
+            .and_then(|r| r.qd.as_ref())
+    };
     let v: Vec<serde_json::Value> = tables
         .iter()
         .map(|table| {
@@ -401,6 +409,7 @@ fn json(tasks: &[Task], tables: &[Table]) -> String {
                             steps_to_threshold: r.steps.as_ref().ok().copied().flatten(),
                             steps_error: r.steps.as_ref().err().map(String::as_str),
                             intervals: &r.score.intervals,
+                            qd: qd_of(&r.dir),
                         })
                         .collect();
                     serde_json::json!({

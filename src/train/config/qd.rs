@@ -68,7 +68,7 @@ impl Default for EdoCsConfig {
 
 /// Whether `method` keeps a QD archive (reads `qd:`).
 pub fn has_archive(method: Method) -> bool {
-    method == Method::EdoCs
+    matches!(method, Method::EdoCs | Method::QdPg)
 }
 
 /// The sections belong to their methods, and their numbers fit.
@@ -78,7 +78,7 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
         l,
         "qd",
         has_archive(c.method),
-        "an archive method (`edo-cs`)",
+        "an archive method (`edo-cs`, `qd-pg`)",
     );
     out.extend(misplaced(
         l,
@@ -86,13 +86,45 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
         c.method == Method::EdoCs,
         "`method: edo-cs`",
     ));
+    out.extend(misplaced(
+        l,
+        "qd_pg",
+        c.method == Method::QdPg,
+        "`method: qd-pg`",
+    ));
     if let Some(q) = &c.qd {
         out.extend(archive_problems(q));
     }
     if c.method == Method::EdoCs {
         out.extend(edo_cs_problems(l));
     }
+    if c.method == Method::QdPg {
+        out.extend(super::qd_pg::problems(l));
+    }
+    if has_archive(c.method) {
+        out.extend(every_round_is_scored(l));
+    }
     out
+}
+
+/// An archive method scores each generation at an archive point (its
+/// exact evaluation decides what enters the archive), so every round must
+/// be one.
+fn every_round_is_scored(l: &Loaded) -> Vec<KeyProblem> {
+    let c = &l.config;
+    let round = crate::train::budget::steps_per_round(c);
+    match c.archive.every.0 as u64 > round {
+        true => vec![(
+            vec!["archive", "every"],
+            format!(
+                "`method: {}` scores each generation at an archive point, so every round \
+                 must be one: set `archive.every` to at most {round} (env.num_envs × the \
+                 backbone's round steps)",
+                c.method.name()
+            ),
+        )],
+        false => Vec::new(),
+    }
 }
 
 fn misplaced(l: &Loaded, key: &'static str, used: bool, by: &str) -> Vec<KeyProblem> {
@@ -201,17 +233,6 @@ fn edo_cs_problems(l: &Loaded) -> Vec<KeyProblem> {
             "`method: edo-cs` trains no policy by gradient, so guidance's imitation term would \
              never apply; remove `guidance.weight`"
                 .into(),
-        ));
-    }
-    let round = crate::train::budget::steps_per_round(c);
-    if c.archive.every.0 as u64 > round {
-        out.push((
-            vec!["archive", "every"],
-            format!(
-                "`method: edo-cs` scores each generation at an archive point, so every round \
-                 must be one: set `archive.every` to at most {round} (env.num_envs × the \
-                 backbone's round steps)"
-            ),
         ));
     }
     out

@@ -17,8 +17,11 @@ pub struct EvalPlan {
     pub greedy: bool,
 }
 
-/// Plays `episodes` evaluation episodes and returns (mean return, mean BD by
-/// the exact evaluator).
+/// An archive evaluation: (mean return, mean BD by the exact evaluator,
+/// env steps played).
+pub type Evaluation = (f64, Vec<f64>, u64);
+
+/// Plays `episodes` evaluation episodes and returns their [`Evaluation`].
 pub fn evaluate_agent(
     actor: &dyn Actor,
     env: &mut dyn Env,
@@ -26,7 +29,7 @@ pub fn evaluate_agent(
     ev: &Evaluator,
     plan: &EvalPlan,
     rng: &mut ChaCha8Rng,
-) -> Result<(f64, Vec<f64>), ActorError> {
+) -> Result<Evaluation, ActorError> {
     let EvalPlan {
         episodes,
         seed,
@@ -72,5 +75,9 @@ pub fn evaluate_agent(
             *m += x / bds.len() as f64;
         }
     }
-    Ok((total / episodes as f64, mean))
+    Ok((
+        total / episodes as f64,
+        mean,
+        lengths.iter().sum::<usize>() as u64,
+    ))
 }

@@ -12,14 +12,15 @@ mod carried;
 mod evaluate;
 pub mod methods;
 mod monitor;
+mod play;
 mod ranks;
 
-pub use evaluate::{evaluate_agent, EvalPlan};
+pub use evaluate::{evaluate_agent, EvalPlan, Evaluation};
 pub use monitor::Monitor;
 
 use super::backbone::{self, Actor, Backbone, Guide, Losses, PolicyTerm, Round};
 use super::config::{BdCredit, Loaded, Method, TrainConfig};
-use super::experience::{ActorError, Envs, Episode, Timing};
+use super::experience::{ActorError, Envs, Episode, Step, Timing};
 use super::rundir::{self, AgentState, State};
 use super::setup::{open_run_dir, Setup};
 use super::TrainError;
@@ -78,6 +79,9 @@ pub struct Summary {
     pub returns: Vec<f64>,
     pub div: Option<f64>,
     pub archive_records: usize,
+    /// An archive method's evaluation env steps in this process's run (all
+    /// agents); they are in `env_steps_per_s`. 0 for the other methods.
+    pub eval_env_steps: u64,
     pub finished: bool,
     /// Stopped by [`Options::interrupt`].
     pub interrupted: bool,
@@ -99,6 +103,7 @@ impl Summary {
             returns: vec![0.0; agents],
             div: None,
             archive_records: 0,
+            eval_env_steps: 0,
             finished: false,
             interrupted: false,
             resume_point: None,
@@ -151,7 +156,7 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
 /// spec is a config error at its key.
 fn build_method(loaded: &Loaded, setup: &Setup) -> Result<Box<dyn PopulationMethod>, TrainError> {
     let bounds = methods::qd_archive::spec_bounds(&setup.spec.program);
-    methods::build(&loaded.config, setup.dims.obs, &bounds)
+    methods::build(&loaded.config, &setup.dims, &bounds)
         .map_err(|(key, message)| TrainError::Config(loaded.error_at(&key, message)))
 }
 
@@ -189,9 +194,16 @@ struct RoundPlan {
     guide: Option<(usize, Box<dyn Actor>)>,
 }
 
-/// What one agent's round gave: its losses, episodes, time split and the
-/// observations at the method's picks.
-type Played = (Losses, Vec<Episode>, Timing, Vec<f32>);
+/// What one agent's round gave: its losses, episodes, time split, the
+/// observations at the method's picks, and its vector steps when the
+/// method takes them ([`PopulationMethod::takes_steps`]).
+pub(crate) struct Played {
+    losses: Losses,
+    episodes: Vec<Episode>,
+    timing: Timing,
+    picked: Vec<f32>,
+    steps: Vec<Step>,
+}
 
 impl<'a> Population<'a> {
     fn new(
@@ -229,6 +241,7 @@ impl<'a> Population<'a> {
             experience: vec![],
             method: Default::default(),
             legacy_next_exploit: None,
+            eval_steps: 0,
         };
         let mut agents = agents;
         let mut monitor = Monitor::new(n, cfg.monitor.window.0);
@@ -360,6 +373,7 @@ impl<'a> Population<'a> {
         let n = self.ranks.n() as u64;
         let stop = opts.interrupt.as_deref();
         let mut resume_point = (self.state.steps > 0).then_some(self.state.steps);
+        let eval_at_start = self.state.eval_steps;
         while self.state.steps < total {
             if opts.stop_after.is_some_and(|k| updates >= k) || interrupted(stop) {
                 break;
@@ -372,7 +386,7 @@ impl<'a> Population<'a> {
                 // The round is cut short: dropped, as a kill would.
                 break;
             }
-            let (losses, timing, picked) = self.take_results(played)?;
+            let (losses, timing, picked, played) = self.take_results(played)?;
             self.state.steps += self.per_round;
             self.state.iteration += 1;
             updates += 1;
@@ -387,6 +401,7 @@ impl<'a> Population<'a> {
                 ranks: self.ranks,
                 monitor: &mut self.monitor,
                 picked,
+                played,
                 fresh: &fresh,
             })?;
             let secs = round.elapsed().as_secs_f64();
@@ -408,10 +423,13 @@ impl<'a> Population<'a> {
             steps: self.state.steps,
             updates,
             seconds,
-            env_steps_per_s: (updates * self.per_round * n) as f64 / seconds.max(1e-9),
+            env_steps_per_s: (updates * self.per_round * n + self.state.eval_steps - eval_at_start)
+                as f64
+                / seconds.max(1e-9),
             returns: self.monitor.returns(),
             div: last_div,
             archive_records: records,
+            eval_env_steps: self.state.eval_steps - eval_at_start,
             finished: self.state.steps >= total,
             interrupted: interrupted(stop),
             resume_point,
@@ -512,8 +530,14 @@ impl<'a> Population<'a> {
                     let round = Round::new(terms).map_err(ActorError::Env)?;
                     let picks = method.picks(j, n, iter, steps, num_envs);
                     let mut rng = rng_for(seed, &[stream::AGENT_ROUND, j as u64, iter]);
-                    let how = (&round, &picks[..], stop, method.learns());
-                    play(agent.as_mut(), envs, layout, how, &mut rng)
+                    let how = play::How {
+                        round: &round,
+                        picks: &picks,
+                        stop,
+                        learns: method.learns(),
+                        keep_steps: method.takes_steps(),
+                    };
+                    play::play(agent.as_mut(), envs, layout, how, &mut rng)
                 })
                 .collect()
         }))
@@ -522,18 +546,27 @@ impl<'a> Population<'a> {
     /// The agents' results in agent order: errors and non-finite losses stop
     /// the run; every agent's episodes (all-gathered) go to the monitor, the
     /// losses to rank 0 (`None` elsewhere), and every agent's picked
-    /// observations are returned (all-gathered, agent order).
+    /// observations are returned (all-gathered, agent order), with this
+    /// rank's agents' steps (empty unless the method takes them).
     #[allow(clippy::type_complexity)]
     fn take_results(
         &mut self,
         played: Vec<Result<Played, ActorError>>,
-    ) -> Result<(Option<Vec<Losses>>, Timing, Vec<Vec<f64>>), TrainError> {
+    ) -> Result<(Option<Vec<Losses>>, Timing, Vec<Vec<f64>>, Vec<Vec<Step>>), TrainError> {
         let mut losses = Vec::with_capacity(played.len());
         let mut rows = Vec::with_capacity(played.len());
+        let mut steps = Vec::with_capacity(played.len());
         let first = self.ranks.mine.start;
         for (i, r) in played.into_iter().enumerate() {
             let j = first + i;
-            let (ls, eps, tm, probes) = r.map_err(|x| self.setup.actor_error(x))?;
+            let Played {
+                losses: ls,
+                episodes: eps,
+                timing: tm,
+                picked: probes,
+                steps: st,
+            } = r.map_err(|x| self.setup.actor_error(x))?;
+            steps.push(st);
             if !ls.all_finite() {
                 let list: Vec<String> = ls.0.iter().map(|(k, v)| format!("{k} {v}")).collect();
                 return Err(TrainError::Diverged(format!(
@@ -557,7 +590,7 @@ impl<'a> Population<'a> {
             timing.add(&row.timing);
         }
         let picked: Vec<Vec<f64>> = all.into_iter().map(|r| r.probes).collect();
-        Ok((self.ranks.gather_losses(&losses)?, timing, picked))
+        Ok((self.ranks.gather_losses(&losses)?, timing, picked, steps))
     }
 
     /// Rank 0's line of `metrics.jsonl` (with several ranks, `comm`: this
@@ -587,6 +620,11 @@ impl<'a> Population<'a> {
                         "encoder": timing.encoder, "learn": timing.learn},
             "env_steps_per_s": (self.per_round * n) as f64 / secs.max(1e-9),
         });
+        if crate::train::config::has_archive(self.cfg.method) {
+            // Its evaluations so far (this round's archive point follows
+            // this line).
+            line["eval_env_steps"] = self.state.eval_steps.into();
+        }
         if let Some(fields) = line.as_object_mut() {
             self.method.report(fields);
         }
@@ -607,8 +645,16 @@ impl<'a> Population<'a> {
         }
         let step = s.steps;
         let mut local = Vec::with_capacity(self.agents.len());
+        let mut played = 0;
         for r in self.evaluate_all(step) {
-            local.push(r.map_err(|x| self.setup.actor_error(x))?);
+            let (quality, bd, steps) = r.map_err(|x| self.setup.actor_error(x))?;
+            local.push((quality, bd));
+            played += steps;
+        }
+        // The archive methods run in one process: this rank's agents are
+        // every agent.
+        if crate::train::config::has_archive(self.cfg.method) {
+            self.state.eval_steps += played;
         }
         let evals = self.ranks.all_gather_evals(&local)?;
         self.method.archived(&evals);
@@ -673,7 +719,7 @@ impl<'a> Population<'a> {
     }
 
     /// Every agent's archive evaluation at `step` (in parallel).
-    fn evaluate_all(&mut self, step: u64) -> Vec<Result<(f64, Vec<f64>), ActorError>> {
+    fn evaluate_all(&mut self, step: u64) -> Vec<Result<Evaluation, ActorError>> {
         let cfg = self.cfg;
         let setup = self.setup;
         let actors: Vec<&dyn Actor> = self.agents.iter().map(|a| a.actor()).collect();
@@ -718,60 +764,6 @@ impl<'a> Population<'a> {
     }
 }
 
-/// One agent's round: `round_steps` vector steps, each acted, stepped and
-/// observed (unless the method moves the parameters itself: `learns`
-/// false), until `stop` is set. Returns the round's (last) losses, the
-/// finished episodes, the time split and the observations at `picks` (sorted
-/// indices `t · envs + k`; DvD's probes).
-fn play(
-    agent: &mut dyn Backbone,
-    envs: &mut Envs,
-    layout: &super::rows::RowLayout,
-    (round, picks, stop, learns): (&Round<'_>, &[usize], Option<&AtomicBool>, bool),
-    rng: &mut rand::rngs::ChaCha8Rng,
-) -> Result<Played, ActorError> {
-    let mut timing = Timing::default();
-    let mut losses = Losses::default();
-    let mut episodes = Vec::new();
-    let mut picked = Vec::new();
-    let mut next = picks.iter().peekable();
-    for t in 0..agent.round_steps() {
-        if interrupted(stop) {
-            break;
-        }
-        let width = envs.obs().len() / envs.len().max(1);
-        while let Some(&&p) = next.peek() {
-            if p / envs.len().max(1) != t {
-                break;
-            }
-            let k = p % envs.len().max(1);
-            picked.extend_from_slice(&envs.obs()[k * width..(k + 1) * width]);
-            next.next();
-        }
-        let c0 = Instant::now();
-        let actions = match learns {
-            true => agent.act(envs.obs(), envs.feats(), envs.len(), rng),
-            false => agent.actor().act(envs.obs(), envs.len(), rng, true),
-        }
-        .map_err(|x| ActorError::Env(format!("policy: {x}")))?;
-        timing.inference += c0.elapsed().as_secs_f64();
-        let (step, eps) = envs.step(actions, layout, &mut timing)?;
-        episodes.extend(eps);
-        if !learns {
-            continue;
-        }
-        let l0 = Instant::now();
-        if let Some(ls) = agent
-            .observe(&step, round, rng)
-            .map_err(|x| ActorError::Env(format!("update: {x}")))?
-        {
-            losses = ls;
-        }
-        timing.learn += l0.elapsed().as_secs_f64();
-    }
-    Ok((losses, episodes, timing, picked))
-}
-
 fn progress_bar(show: bool, total: u64) -> indicatif::ProgressBar {
     let bar = if show {
         indicatif::ProgressBar::new(total)
@@ -790,14 +782,13 @@ fn archive_len(path: &Path) -> usize {
     crate::score::read(path).map_or(0, |a| a.records.len())
 }
 
-/// The run's TD3 agents push with the BDs' exact action sensitivity
-/// (`td3.action_gradient: exact | both` under a method that pushes with the
-/// BD estimator), so their envs measure it.
+/// The run's agents push with the BDs' exact action sensitivity
+/// (`td3.action_gradient` or `ppo.action_gradient` `exact | both` under a
+/// method that pushes with the BD estimator), so their envs measure it.
 fn exact_action_gradient(cfg: &TrainConfig, needs: backbone::Needs) -> bool {
-    cfg.backbone == crate::train::config::Backbone::Td3
-        && cfg
-            .td3
-            .as_ref()
-            .is_some_and(|t| t.action_gradient.uses_exact())
-        && needs.bd_estimator
+    let how = match cfg.backbone {
+        crate::train::config::Backbone::Td3 => cfg.td3.as_ref().map(|t| t.action_gradient),
+        crate::train::config::Backbone::Ppo => Some(cfg.ppo.action_gradient),
+    };
+    how.is_some_and(|h| h.uses_exact()) && needs.bd_estimator
 }

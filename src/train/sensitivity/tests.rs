@@ -14,21 +14,26 @@ const T: usize = 12;
 /// Per finished episode: its step rows and the `S` the envs reported.
 type Played = Vec<(Vec<f64>, Vec<f64>)>;
 
-/// Plays `episodes` episodes of `testbed/torque` under `torque.bd` with
-/// seeded random actions; returns per finished episode (its rows, the S
-/// the envs reported).
-fn play(episodes: usize) -> (Played, RowLayout, crate::ir::Program) {
+/// Plays `episodes` episodes of `env` under the spec file `spec` with
+/// seeded random actions from `draw`; returns per finished episode (its
+/// rows, the S the envs reported).
+fn play(
+    env: &str,
+    spec: &str,
+    episodes: usize,
+    draw: impl Fn(&mut rand::rngs::ChaCha8Rng) -> Action,
+) -> (Played, RowLayout, crate::ir::Program) {
     let opts = EnvOptions {
         max_episode_steps: Some(T),
         ..EnvOptions::default()
     };
-    let src = std::fs::read_to_string("bd_specs/torque.bd").unwrap();
+    let src = std::fs::read_to_string(spec).unwrap();
     let program = crate::lang::check_source(&src).program.expect("valid");
     let encoder = Encoder::new(program.clone(), T);
     let layout = RowLayout::new(&program.schema);
-    let env = make("testbed/torque", &opts).unwrap();
-    let mut twin = make("testbed/torque", &opts).unwrap();
-    let envs = Envs::new(Box::new(crate::env::Each(vec![env])), &encoder, &[5]).unwrap();
+    let mut twin = make(env, &opts).unwrap();
+    let batch = Box::new(crate::env::Each(vec![make(env, &opts).unwrap()]));
+    let envs = Envs::new(batch, &encoder, &[5]).unwrap();
     let mut envs = envs
         .with_action_sensitivity(&program.schema, &encoder)
         .unwrap();
@@ -36,20 +41,12 @@ fn play(episodes: usize) -> (Played, RowLayout, crate::ir::Program) {
     let (mut rows, mut row, mut out) = (Vec::new(), vec![0.0; layout.width], Vec::new());
     let mut rng = rng_for(9, &[]);
     while out.len() < episodes {
-        let a: Vec<f64> = (0..3)
-            .map(|_| 2.0 * unit_f32(&mut rng) as f64 - 1.0)
-            .collect();
+        let a = draw(&mut rng);
         let (step, _) = envs
-            .step(
-                vec![Action::Continuous(a.clone())],
-                &layout,
-                &mut Timing::default(),
-            )
+            .step(vec![a.clone()], &layout, &mut Timing::default())
             .unwrap();
-        let s = twin.step(&Action::Continuous(a.clone())).unwrap();
-        layout
-            .fill(&mut row, &Action::Continuous(a), &obs, &s)
-            .unwrap();
+        let s = twin.step(&a).unwrap();
+        layout.fill(&mut row, &a, &obs, &s).unwrap();
         rows.extend_from_slice(&row);
         obs = s.obs.clone();
         if let Some(sens) = &step.sensitivity[0] {
@@ -60,23 +57,41 @@ fn play(episodes: usize) -> (Played, RowLayout, crate::ir::Program) {
     (out, layout, program)
 }
 
+/// Random torques in [-1, 1]³ for `testbed/torque`.
+fn torques(rng: &mut rand::rngs::ChaCha8Rng) -> Action {
+    Action::Continuous((0..3).map(|_| 2.0 * unit_f32(rng) as f64 - 1.0).collect())
+}
+
+/// The evaluator's BDs of `rows` (one episode) with `change` applied to
+/// the action field of every step.
+fn evaluate_changed(
+    layout: &RowLayout,
+    ev: &Evaluator,
+    rows: &[f64],
+    change: impl Fn(&mut [f64]),
+) -> Vec<f64> {
+    let steps = rows.len() / layout.width;
+    let mut changed = rows.to_vec();
+    for t in 0..steps {
+        change(&mut changed[t * layout.width..(t + 1) * layout.width]);
+    }
+    layout.evaluate(ev, &changed, &[steps]).unwrap().remove(0)
+}
+
 #[test]
 fn the_sensitivity_is_the_evaluators_shifted_difference_and_exact_for_a_mean() {
-    let (episodes, layout, program) = play(3);
-    let (off, width, _) = action_field(&program.schema).unwrap();
+    let (episodes, layout, program) = play("testbed/torque", "bd_specs/torque.bd", 3, torques);
+    let (off, change) = action_field(&program.schema).unwrap();
+    let width = change.width();
     let ev = Evaluator::new(program.clone());
     let names = program.entry_names();
     let eps = 1e-4;
     for (e, (rows, s)) in episodes.iter().enumerate() {
         let steps = rows.len() / layout.width;
-        let base = layout.evaluate(&ev, rows, &[steps]).unwrap().remove(0);
+        let base = evaluate_changed(&layout, &ev, rows, |_| {});
         assert_eq!(s.len(), base.len() * width);
         for c in 0..width {
-            let mut shifted = rows.clone();
-            for t in 0..steps {
-                shifted[t * layout.width + off + c] += eps;
-            }
-            let b1 = layout.evaluate(&ev, &shifted, &[steps]).unwrap().remove(0);
+            let b1 = evaluate_changed(&layout, &ev, rows, |r| r[off + c] += eps);
             for i in 0..base.len() {
                 let want = (b1[i] - base[i]) / (eps * steps as f64);
                 let got = s[i * width + c];
@@ -126,8 +141,103 @@ fn the_running_mean_follows_the_last_window_and_pushes_along_the_weights() {
 }
 
 #[test]
-fn a_discrete_action_has_no_sensitivity() {
-    let schema = crate::schema::builtin("cartpole").unwrap();
+fn a_discrete_sensitivity_is_the_evaluators_substituted_difference() {
+    // The tunnel's ten actions; its BDs: a direction and a FIRE rate
+    // (rates of actions) and a mean row (a state BD).
+    let (episodes, layout, program) =
+        play("testbed/tunnel", "bd_specs/tunnel_style.bd", 3, |rng| {
+            Action::Discrete((unit_f32(rng) * 10.0) as usize % 10)
+        });
+    let (off, change) = action_field(&program.schema).unwrap();
+    let actions = change.width();
+    let crate::schema::StreamType::Discrete(set) = &program.schema.stream("action").unwrap().ty
+    else {
+        panic!("the tunnel's action is discrete")
+    };
+    assert_eq!(actions, set.names.len());
+    let ev = Evaluator::new(program.clone());
+    let names = program.entry_names();
+    let fire = names.iter().position(|n| n == "fire_rate").unwrap();
+    let row = names.iter().position(|n| n == "row").unwrap();
+    for (e, (rows, s)) in episodes.iter().enumerate() {
+        let steps = rows.len() / layout.width;
+        let base = evaluate_changed(&layout, &ev, rows, |_| {});
+        assert_eq!(s.len(), base.len() * actions);
+        for c in 0..actions {
+            let b1 = evaluate_changed(&layout, &ev, rows, |r| r[off] = c as f64);
+            for i in 0..base.len() {
+                let want = (b1[i] - base[i]) / steps as f64;
+                let got = s[i * actions + c];
+                assert!(
+                    (got - want).abs() < 1e-12,
+                    "episode {e}, {} on {c}: {got} vs {want}",
+                    names[i]
+                );
+            }
+            // A rate of actions: what choosing `c` at one step changes, on
+            // average over the episode's steps; a state BD: nothing.
+            let is_fire = f64::from(u8::from(set.names[c].contains("FIRE")));
+            let want = (is_fire - base[fire]) / steps as f64;
+            assert!(
+                (s[fire * actions + c] - want).abs() < 1e-12,
+                "{} vs {want}",
+                s[fire * actions + c]
+            );
+            assert_eq!(s[row * actions + c], 0.0);
+        }
+    }
+}
+
+#[test]
+fn an_action_without_a_derivative_or_a_choice_has_no_sensitivity() {
+    let mut schema = crate::schema::builtin("cartpole").unwrap();
+    for s in &mut schema.streams {
+        if s.name == "action" {
+            s.ty = crate::schema::StreamType::Bool;
+        }
+    }
     let e = action_field(&schema).unwrap_err();
-    assert!(e.contains("not a number or a vector"), "{e}");
+    assert!(
+        e.contains("not a number, a vector or a discrete choice"),
+        "{e}"
+    );
+    schema.streams.retain(|s| s.name != "action");
+    let e = action_field(&schema).unwrap_err();
+    assert!(e.contains("has no `action` stream"), "{e}");
+}
+
+#[test]
+fn the_running_mean_survives_the_optimizer_counters() {
+    let mut r = RunningSensitivity::new(3);
+    let mut counters = BTreeMap::new();
+    r.save_counters(&mut counters);
+    assert!(counters.is_empty(), "nothing before the first episode");
+    r.push(&[1.0, -2.0, 0.5]);
+    r.push(&[0.0, 4.0, 1.5]);
+    r.save_counters(&mut counters);
+    let back = RunningSensitivity::from_counters(3, &counters);
+    assert_eq!(back, r);
+    back.clone().push(&[1.0, 1.0, 1.0]);
+    assert_eq!(
+        RunningSensitivity::from_counters(3, &BTreeMap::new()),
+        RunningSensitivity::new(3)
+    );
+}
+
+#[test]
+fn split_leaves_the_estimator_the_bds_the_action_does_not_move_directly() {
+    let grad = [2.0, -1.0, 0.5];
+    // Discrete, 3 actions: BD 0 a rate of an action (S differs across
+    // actions), BD 1 a state BD (0), BD 2 consecutive actions (the same S
+    // whatever the action).
+    let s = [0.1, -0.05, -0.05, 0.0, 0.0, 0.0, -0.02, -0.02, -0.02];
+    let split = ActionGradient::Split;
+    assert_eq!(split.estimator_weights(&grad, &s, true), [0.0, -1.0, 0.5]);
+    // Continuous: a BD moves with the action where any S is not 0.
+    assert_eq!(split.estimator_weights(&grad, &s, false), [0.0, -1.0, 0.0]);
+    // Before the first episode, and for the other choices: every weight.
+    assert_eq!(split.estimator_weights(&grad, &[], true), grad);
+    for how in [ActionGradient::Learned, ActionGradient::Both] {
+        assert_eq!(how.estimator_weights(&grad, &s, true), grad);
+    }
 }

@@ -7,8 +7,11 @@
 //! divided by its standard deviation over the rollout
 //! (`lambda.normalize_diversity`), so that λ_j is the ratio of the diversity
 //! signal to the quality signal whatever the scale of the BDs (docs/training.md).
+//! With `ppo.action_gradient: exact | both` the spec's exact direct push
+//! ([`super::exact`]) joins (or replaces) V_B's.
 
 use super::diagnostics::{ends_inside, PushDiagnostics};
+use super::exact::{population_sd, ExactPush};
 use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use super::returns::gae;
 use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
@@ -61,6 +64,9 @@ pub struct Rollout {
     /// The state after the last step, per env, for bootstrapping.
     pub last_obs: Vec<f32>,
     pub last_feats: Vec<f32>,
+    /// The BDs' action sensitivity `S` over the agent's recent episodes
+    /// (`ppo.action_gradient: exact | both`; [`super::exact`]).
+    pub sensitivity: Option<Vec<f64>>,
 }
 
 impl Rollout {
@@ -78,6 +84,7 @@ impl Rollout {
             bd_reward: vec![],
             last_obs: vec![],
             last_feats: vec![],
+            sensitivity: None,
         }
     }
 }
@@ -452,6 +459,7 @@ impl Agent {
         ro: &Rollout,
         params: &PpoParams,
         push: Option<&DiversitySignal>,
+        exact: Option<&mut ExactPush>,
     ) -> Result<Targets> {
         let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
@@ -462,6 +470,15 @@ impl Agent {
         let mut ret = vec![0.0; n];
         let mut div = vec![0.0; n];
         let mut bd_target = vec![0.0f32; n * l];
+        // V_B's advantage carries the push unless the exact one alone does
+        // (under `split`, for the BDs the action does not move directly).
+        let estimator_weights = push
+            .filter(|_| ppo.action_gradient.uses_estimator())
+            .map(|p| {
+                let s = ro.sensitivity.as_deref().unwrap_or(&[]);
+                let discrete = matches!(self.dims.space, ActSpace::Discrete(_));
+                ppo.action_gradient.estimator_weights(&p.grad, s, discrete)
+            });
         let ends: Vec<Vec<bool>> = (0..e)
             .map(|k| (0..t).map(|s| ro.ends[s * e + k]).collect())
             .collect();
@@ -489,16 +506,21 @@ impl Agent {
                 for s in 0..t {
                     let at = s * e + k;
                     bd_target[at * l + i] = target[s] as f32;
-                    if let Some(p) = push {
-                        div[at] += p.grad[i] * ab[s];
+                    if let Some(w) = &estimator_weights {
+                        div[at] += w[i] * ab[s];
                     }
                 }
             }
         }
         if params.normalize_diversity && push.is_some() {
-            let mean = div.iter().sum::<f64>() / n as f64;
-            let var = div.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n as f64;
-            let sd = var.sqrt();
+            // Each part of the push by its own spread: V_B's D is mostly
+            // its estimation noise, which weighing the two together by
+            // their raw spreads would let drown the exact part
+            // (docs/protocol-results.md, the tunnel's tuning).
+            if let Some(x) = exact {
+                x.normalize();
+            }
+            let sd = population_sd(&div);
             for d in &mut div {
                 *d /= sd + 1e-8;
             }
@@ -533,8 +555,18 @@ impl Agent {
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
         let ppo = &params.ppo;
-        let targets = self.advantages(ro, params, push)?;
         let n = ro.envs * ro.steps;
+        let mut exact = match (push, &ro.sensitivity) {
+            (Some(p), Some(s)) if params.ppo.action_gradient.uses_exact() => ExactPush::new(
+                &self.dims.space,
+                s,
+                p,
+                &self.policy_outputs(&ro.obs, n)?,
+                &ro.actions,
+            )?,
+            _ => None,
+        };
+        let targets = self.advantages(ro, params, push, exact.as_mut())?;
         let mb = ppo.minibatch_size.0.min(n);
         let mut idx: Vec<usize> = (0..n).collect();
         let mut sums = Losses::zeros(&LOSS_NAMES);
@@ -552,7 +584,8 @@ impl Agent {
             }
             for chunk in idx.chunks(mb) {
                 let batch = self.minibatch(ro, &targets, chunk, ppo.normalize_advantages, guide)?;
-                let (loss, parts) = self.minibatch_loss(&batch, params, guide, probes.as_ref())?;
+                let (loss, parts) =
+                    self.minibatch_loss(&batch, params, guide, probes.as_ref(), exact.as_ref())?;
                 self.opt.step(&loss, ppo.max_grad_norm.0)?;
                 for (name, v) in parts.values()? {
                     sums.add(name, v);
@@ -562,6 +595,9 @@ impl Agent {
         }
         let mut losses = sums.divided(count);
         targets.diag.add_to(&mut losses);
+        if let Some(x) = &exact {
+            losses.add("exact_sd", x.sd);
+        }
         Ok(losses)
     }
 
@@ -622,14 +658,15 @@ impl Agent {
     }
 
     /// One mini-batch's loss: the clipped policy term, c1 · the value MSE,
-    /// the BD estimator's MSE, −entropy, and the imitation and DvD terms
-    /// when the round has them.
+    /// the BD estimator's MSE, −entropy, and the imitation, DvD and exact
+    /// push ([`ExactPush`]) terms when the round has them.
     fn minibatch_loss(
         &self,
         mb: &MiniBatch,
         params: &PpoParams,
         guide: Option<&GuideTargets>,
         probes: Option<&(Tensor, &EmbeddingPush)>,
+        exact: Option<&ExactPush>,
     ) -> Result<(Tensor, LossParts)> {
         let ppo = &params.ppo;
         let h = self.features(&mb.obs)?;
@@ -655,6 +692,9 @@ impl Agent {
         }
         if let Some((t, d)) = probes {
             loss = (loss + self.dvd_loss(t, d)?)?;
+        }
+        if let Some(x) = exact {
+            loss = (loss + x.loss(&self.dims.space, &out)?)?;
         }
         let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
         Ok((

@@ -4,6 +4,7 @@
 mod unit {
     use super::super::*;
     use crate::train::nn::{rng_for, Activation};
+    use crate::train::sensitivity::ActionGradient;
 
     /// The update's settings: `ppo`, the default BD estimator, D normalized.
     fn params(ppo: &PpoConfig) -> PpoParams {
@@ -74,8 +75,20 @@ mod unit {
         }
     }
 
-    fn push_bd(sign: f64) -> f64 {
-        let ppo = bandit_ppo();
+    /// How far `updates` updates with the push `∂f/∂B = sign` from `how`
+    /// move P(a = 1). The exact push reads the rollouts' `sensitivity` (the
+    /// bandit's is S = [0, 1] up to a constant: choosing action c makes the
+    /// BD c), V_B's push its rollout.
+    fn push_bd_with(
+        sign: f64,
+        how: ActionGradient,
+        sensitivity: Option<&[f64]>,
+        updates: usize,
+    ) -> f64 {
+        let ppo = PpoConfig {
+            action_gradient: how,
+            ..bandit_ppo()
+        };
         let mut rng = rng_for(5, &[]);
         let mut agent = Agent::new(dims(), &ppo, &mut rng).unwrap();
         let before = p_one(&agent);
@@ -83,13 +96,33 @@ mod unit {
             lambda: 1.0,
             grad: vec![sign],
         };
-        for _ in 0..15 {
-            let ro = rollout(&agent, 128, &mut rng);
+        for _ in 0..updates {
+            let mut ro = rollout(&agent, 128, &mut rng);
+            ro.sensitivity = sensitivity.map(|s| s.to_vec());
             agent
                 .update(&ro, &params(&ppo), Some(&push), None, None, &mut rng)
                 .unwrap();
         }
         p_one(&agent) - before
+    }
+
+    fn push_bd(sign: f64) -> f64 {
+        push_bd_with(sign, ActionGradient::Learned, None, 15)
+    }
+
+    const BANDIT_S: [f64; 2] = [0.0, 1.0];
+
+    #[test]
+    fn the_exact_push_alone_moves_the_bd_along_the_gradient() {
+        let exact = ActionGradient::Exact;
+        let up = push_bd_with(1.0, exact, Some(&BANDIT_S), 15);
+        let down = push_bd_with(-1.0, exact, Some(&BANDIT_S), 15);
+        assert!(up > 0.2, "P(a = 1) rose by {up}");
+        assert!(down < -0.2, "P(a = 1) fell by {down}");
+        // Without S the exact push has nothing to push with; V_B does not
+        // push either: the policy stays where reward 0 leaves it.
+        let still = push_bd_with(1.0, exact, None, 5);
+        assert!(still.abs() < 0.05, "P(a = 1) moved by {still}");
     }
 
     #[test]

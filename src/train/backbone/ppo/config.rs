@@ -4,6 +4,7 @@
 
 use crate::train::backbone::ppo::nets::NetKind;
 use crate::train::config::{Activation, Count, NonNeg, PosF, Unit};
+use crate::train::sensitivity::ActionGradient;
 use serde::{Deserialize, Serialize};
 
 /// PPO hyperparameters (Table 10 defaults where the paper gives them).
@@ -35,6 +36,11 @@ pub struct PpoConfig {
     /// Initial log σ of the Gaussian policy (continuous actions).
     pub init_log_std: f64,
     pub adam_eps: PosF,
+    /// Where the diversity push on the policy comes from (docs/training.md,
+    /// "The push on the action"): V_B's diversity advantage (eq. 6, the
+    /// paper), the spec's exact action sensitivity, or both.
+    #[serde(skip_serializing_if = "ActionGradient::is_learned")]
+    pub action_gradient: ActionGradient,
 }
 
 impl Default for PpoConfig {
@@ -55,6 +61,7 @@ impl Default for PpoConfig {
             bootstrap_truncated: true,
             init_log_std: 0.0,
             adam_eps: PosF(1e-5),
+            action_gradient: ActionGradient::Learned,
         }
     }
 }

@@ -4,6 +4,7 @@
 pub mod agent;
 pub mod config;
 pub mod diagnostics;
+pub mod exact;
 pub mod nets;
 pub mod returns;
 
@@ -12,6 +13,7 @@ use crate::env::Action;
 use crate::train::config::{BdCredit, RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nn::Result;
+use crate::train::sensitivity::{self, RunningSensitivity};
 use agent::{Agent, GuideTargets, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
@@ -24,6 +26,9 @@ pub struct Ppo {
     pub params: PpoParams,
     rollout: Rollout,
     envs: usize,
+    /// The running mean of its episodes' action sensitivity `S`
+    /// (`ppo.action_gradient: exact | both`; empty otherwise).
+    sensitivity: RunningSensitivity,
 }
 
 impl Ppo {
@@ -37,6 +42,7 @@ impl Ppo {
             },
             rollout: Rollout::new(envs),
             envs,
+            sensitivity: RunningSensitivity::new(sensitivity::WINDOW),
         })
     }
 
@@ -77,6 +83,9 @@ impl Ppo {
                 };
                 ro.bd_reward.push(reward.clone());
             }
+        }
+        for s in step.sensitivity.iter().flatten() {
+            self.sensitivity.push(s);
         }
         ro.steps += 1;
         Ok(())
@@ -121,6 +130,9 @@ impl Backbone for Ppo {
         // last step (where an episode ended there, its value is not used).
         ro.last_obs.clone_from(&step.next_obs);
         ro.last_feats.clone_from(&step.next_feats);
+        if self.params.ppo.action_gradient.uses_exact() && self.sensitivity.episodes > 0 {
+            ro.sensitivity = Some(self.sensitivity.mean.clone());
+        }
         let guide = match round.imitation() {
             Some(g) => Some(GuideTargets {
                 coef: g.coef,
@@ -156,7 +168,9 @@ impl Backbone for Ppo {
     }
 
     fn optimizer_state(&self) -> OptimizerState {
-        self.agent.opt.state("adam")
+        let mut s = self.agent.opt.state("adam");
+        self.sensitivity.save_counters(&mut s.counters);
+        s
     }
 
     fn load(
@@ -173,6 +187,7 @@ impl Backbone for Ppo {
         }
         if let Some(s) = opt {
             self.agent.opt.load_state("adam", s)?;
+            self.sensitivity = RunningSensitivity::from_counters(sensitivity::WINDOW, &s.counters);
         }
         Ok(())
     }

@@ -49,6 +49,7 @@ fn signal() -> Terms<'static> {
             weights: &WEIGHTS,
             lambda: 0.3,
             exact: None,
+            q_bd_weights: None,
         }),
         ..Terms::default()
     }

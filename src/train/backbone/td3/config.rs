@@ -47,38 +47,7 @@ pub struct Td3Config {
     pub action_gradient: ActionGradient,
 }
 
-/// The source of the diversity term's gradient on the action
-/// (`td3.action_gradient`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ActionGradient {
-    /// `∂/∂a Σ_i w_i Q_{B,i}(s, a)`: the learned estimator (eq. 8).
-    #[default]
-    Learned,
-    /// `Σ_i w_i S_i`: the BDs' exact direct dependence on the action,
-    /// measured from the spec on the agent's recent episodes
-    /// (`train::sensitivity`); Q_B is not trained.
-    Exact,
-    /// The sum of the two: the exact direct part plus Q_B's (which also
-    /// carries the action's effect through the states it leads to).
-    Both,
-}
-
-impl ActionGradient {
-    pub fn is_learned(&self) -> bool {
-        *self == ActionGradient::Learned
-    }
-
-    /// Q_B's gradient enters the push.
-    pub fn uses_q_bd(self) -> bool {
-        self != ActionGradient::Exact
-    }
-
-    /// The exact sensitivity enters the push.
-    pub fn uses_exact(self) -> bool {
-        self != ActionGradient::Learned
-    }
-}
+pub use crate::train::sensitivity::ActionGradient;
 
 impl Default for Td3Config {
     fn default() -> Self {
@@ -116,7 +85,7 @@ impl Td3Config {
             noise_clip: self.noise_clip,
             policy_delay: self.policy_delay,
             normalize: self.normalize_terms,
-            train_q_bd: train_q_bd && self.action_gradient.uses_q_bd(),
+            train_q_bd: train_q_bd && self.action_gradient.uses_estimator(),
             action_gradient: self.action_gradient,
         }
     }

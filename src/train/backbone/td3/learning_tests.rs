@@ -21,6 +21,7 @@ fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
             weights,
             lambda,
             exact: None,
+            q_bd_weights: None,
         }),
         ..Terms::default()
     }

@@ -19,11 +19,11 @@ pub mod update;
 pub use config::Td3Config;
 
 use crate::env::Action;
-use crate::train::backbone::{ActSpace, Actor, Backbone, Dims, Losses, OptimizerState, Round};
+use crate::train::backbone::{Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::train::experience::Step;
 use crate::train::nn::{normal, rng_for, unit_f32, Result};
 use crate::train::replay::{self, ReplayBuffer, Widths};
-use crate::train::sensitivity::RunningSensitivity;
+use crate::train::sensitivity::{self, ActionGradient, RunningSensitivity};
 use candle_core::{DType, Device, Tensor};
 use nets::{Shape, Td3Nets};
 use rand::rngs::ChaCha8Rng;
@@ -74,29 +74,11 @@ pub struct Td3 {
     sensitivity: RunningSensitivity,
 }
 
-/// Episodes in [`Td3::sensitivity`]'s running mean: the monitor's default
-/// window, so `S` follows the policy as B̂ does.
-const SENSITIVITY_WINDOW: usize = 20;
-/// The counters that keep [`Td3::sensitivity`] in [`OptimizerState`]:
-/// its episode count, and `sensitivity.I` per entry.
-const SENSITIVITY_EPISODES: &str = "sensitivity.episodes";
-const SENSITIVITY_ENTRY: &str = "sensitivity.";
-
 impl Td3 {
     /// `train_q_bd`: whether the run's method pushes with Q_B (only then
     /// does Q_B train; [`Hyper::train_q_bd`]).
     pub fn new(cfg: &Td3Config, dims: Dims, train_q_bd: bool, rng: &mut ChaCha8Rng) -> Result<Td3> {
-        let ActSpace::Continuous { low, high } = dims.space else {
-            candle_core::bail!("TD3 needs continuous actions");
-        };
-        let shape = Shape {
-            obs: dims.obs,
-            feats: dims.feats,
-            bd: dims.bds,
-            low,
-            high,
-            hidden: cfg.hidden.clone(),
-        };
+        let shape = Shape::of(&dims, &cfg.hidden)?;
         // The agent's streams are named by a seed drawn from the loop's
         // stream for it (so agents differ and the run stays seeded).
         Td3::seeded(cfg, shape, train_q_bd, rng.next_u64())
@@ -126,7 +108,7 @@ impl Td3 {
             owed_updates: 0.0,
             seed,
             last_actor: f64::NAN,
-            sensitivity: RunningSensitivity::new(SENSITIVITY_WINDOW),
+            sensitivity: RunningSensitivity::new(sensitivity::WINDOW),
         })
     }
 
@@ -139,6 +121,14 @@ impl Td3 {
             exact: match self.cfg.action_gradient.uses_exact() {
                 true => self.sensitivity.push_on_action(&s.grad),
                 false => None,
+            },
+            q_bd_weights: match self.cfg.action_gradient {
+                ActionGradient::Split => Some(ActionGradient::Split.estimator_weights(
+                    &s.grad,
+                    &self.sensitivity.mean,
+                    false,
+                )),
+                _ => None,
             },
         });
         let dvd = match round.embedding() {
@@ -329,14 +319,7 @@ impl Backbone for Td3 {
         s.counters.insert(ENV_STEPS.into(), self.env_steps as f64);
         s.counters.insert(OWED_UPDATES.into(), self.owed_updates);
         s.counters.insert(LAST_ACTOR.into(), self.last_actor);
-        if self.sensitivity.episodes > 0 {
-            let r = &self.sensitivity;
-            s.counters
-                .insert(SENSITIVITY_EPISODES.into(), r.episodes as f64);
-            for (i, &x) in r.mean.iter().enumerate() {
-                s.counters.insert(format!("{SENSITIVITY_ENTRY}{i}"), x);
-            }
-        }
+        self.sensitivity.save_counters(&mut s.counters);
         s
     }
 
@@ -363,13 +346,7 @@ impl Backbone for Td3 {
         if let Some(&last) = s.counters.get(LAST_ACTOR) {
             self.last_actor = last;
         }
-        self.sensitivity = RunningSensitivity::new(SENSITIVITY_WINDOW);
-        if let Some(&n) = s.counters.get(SENSITIVITY_EPISODES) {
-            self.sensitivity.episodes = n as u64;
-            self.sensitivity.mean = (0..)
-                .map_while(|i| s.counters.get(&format!("{SENSITIVITY_ENTRY}{i}")).copied())
-                .collect();
-        }
+        self.sensitivity = RunningSensitivity::from_counters(sensitivity::WINDOW, &s.counters);
         Ok(())
     }
 

@@ -38,6 +38,22 @@ pub struct Shape {
 }
 
 impl Shape {
+    /// The networks' shape for agents of `dims` with `hidden` layers;
+    /// TD3 needs continuous actions.
+    pub fn of(dims: &crate::train::backbone::Dims, hidden: &[usize]) -> Result<Shape> {
+        let crate::train::backbone::ActSpace::Continuous { low, high } = dims.space.clone() else {
+            candle_core::bail!("TD3 needs continuous actions");
+        };
+        Ok(Shape {
+            obs: dims.obs,
+            feats: dims.feats,
+            bd: dims.bds,
+            low,
+            high,
+            hidden: hidden.to_vec(),
+        })
+    }
+
     pub fn act(&self) -> usize {
         self.low.len()
     }
@@ -171,17 +187,7 @@ impl Td3Nets {
     /// different shape is an error that names the parameter.
     pub fn load(&self, tensors: &HashMap<String, Tensor>) -> Result<()> {
         for (name, var) in self.named_vars() {
-            let t = tensors.get(&name).ok_or_else(|| {
-                candle_core::Error::Msg(format!("the parameter `{name}` is missing"))
-            })?;
-            if t.dims() != var.dims() {
-                candle_core::bail!(
-                    "the parameter `{name}` has shape {:?}, expected {:?}",
-                    t.dims(),
-                    var.dims()
-                );
-            }
-            var.set(&t.to_dtype(self.dtype)?)?;
+            set_from(&name, &var, tensors, self.dtype)?;
         }
         Ok(())
     }
@@ -199,6 +205,41 @@ impl Td3Nets {
             crate::train::nn::fused::step::polyak(target, online.as_tensor(), tau)?;
         }
         Ok(())
+    }
+
+    /// These networks with another actor: a fresh copy of the actor set
+    /// from `actor` (its tensors by name, `actor.*` as [`Self::named_tensors`]
+    /// gives them); every other network is shared with `self`, storage and
+    /// all. QD-PG moves an archive policy along a critic shared by the
+    /// archive this way: an optimizer over the view's actor steps it, and
+    /// the actor's loss reads the shared critics.
+    pub fn with_actor(&self, actor: &HashMap<String, Tensor>) -> Result<Td3Nets> {
+        let shared = |m: &Mlp| Mlp {
+            layers: m.layers.clone(),
+            act: m.act,
+        };
+        let view = Td3Nets {
+            vars: VarMap::new(),
+            actor: copy(&self.actor)?,
+            critic1: shared(&self.critic1),
+            critic2: shared(&self.critic2),
+            q_bd: shared(&self.q_bd),
+            target_actor: shared(&self.target_actor),
+            target_critic1: shared(&self.target_critic1),
+            target_critic2: shared(&self.target_critic2),
+            target_q_bd: shared(&self.target_q_bd),
+            scale: self.scale.clone(),
+            offset: self.offset.clone(),
+            low: self.low.clone(),
+            high: self.high.clone(),
+            shape: self.shape.clone(),
+            dtype: self.dtype,
+        };
+        view.register();
+        for (name, var) in view.params_of(&["actor"]) {
+            set_from(&name, &var, actor, self.dtype)?;
+        }
+        Ok(view)
     }
 
     /// π(s) = tanh(MLP(s)) · scale + offset: `[B, obs]` → `[B, A]` in bounds.
@@ -223,6 +264,22 @@ impl Td3Nets {
         a.broadcast_maximum(&self.low)?
             .broadcast_minimum(&self.high)
     }
+}
+
+/// Sets `var` to `tensors[name]` in `dtype`; a missing name or a
+/// different shape is an error that names the parameter.
+fn set_from(name: &str, var: &Var, tensors: &HashMap<String, Tensor>, dtype: DType) -> Result<()> {
+    let t = tensors
+        .get(name)
+        .ok_or_else(|| candle_core::Error::Msg(format!("the parameter `{name}` is missing")))?;
+    if t.dims() != var.dims() {
+        candle_core::bail!(
+            "the parameter `{name}` has shape {:?}, expected {:?}",
+            t.dims(),
+            var.dims()
+        );
+    }
+    var.set(&t.to_dtype(dtype)?)
 }
 
 fn squash(h: &Tensor, scale: &Tensor, offset: &Tensor) -> Result<Tensor> {

@@ -79,6 +79,9 @@ pub struct Diversity<'a> {
     pub weights: &'a [f64],
     pub lambda: f64,
     pub exact: Option<Vec<f64>>,
+    /// Q_B's weights where they differ from `weights` (`split`: 0 for the
+    /// BDs the exact push carries; [`ActionGradient::estimator_weights`]).
+    pub q_bd_weights: Option<Vec<f64>>,
 }
 
 impl Diversity<'_> {
@@ -271,8 +274,9 @@ fn diversity_gradient(
     a: &Var,
 ) -> Result<Option<(Tensor, f64, Option<f64>)>> {
     let mut out: Option<(Tensor, f64)> = None;
-    if h.action_gradient.uses_q_bd() {
-        let w = Tensor::from_vec(d.weights.to_vec(), (d.weights.len(), 1), &Device::Cpu)?
+    if h.action_gradient.uses_estimator() {
+        let weights = d.q_bd_weights.as_deref().unwrap_or(d.weights);
+        let w = Tensor::from_vec(weights.to_vec(), (weights.len(), 1), &Device::Cpu)?
             .to_dtype(nets.dtype)?;
         let qb = forward_frozen(&nets.q_bd, &Tensor::cat(&[obs, feats, a.as_tensor()], 1)?)?;
         let div = qb.matmul(&w)?;

@@ -60,6 +60,7 @@ fn push(weights: &[f64], lambda: f64) -> Terms<'_> {
             weights,
             lambda,
             exact: None,
+            q_bd_weights: None,
         }),
         ..Terms::default()
     }
@@ -289,12 +290,17 @@ fn assert_matches_central_differences(n: &Td3Nets, analytic: &[f64], loss: &dyn 
     assert_eq!(k, analytic.len());
 }
 
-/// `td3.action_gradient: exact | both`: the push on the action is the
-/// exact `p = Σ_i w_i S_i` (alone, or added to Q_B's), so the actor
-/// descends `−c_R·Q_R − λ·c_D·(mean_b p·π(s_b) [+ Σ_i w_i Q_{B,i}])`.
+/// `td3.action_gradient: exact | both | split`: the push on the action is
+/// the exact `p = Σ_i w_i S_i` (alone, or added to Q_B's; under `split`
+/// Q_B's weights leave out the BDs `p` carries), so the actor descends
+/// `−c_R·Q_R − λ·c_D·(mean_b p·π(s_b) [+ Σ_i w'_i Q_{B,i}])`.
 #[test]
 fn the_exact_action_push_is_the_gradient_of_its_surrogate() {
-    for how in [ActionGradient::Exact, ActionGradient::Both] {
+    for how in [
+        ActionGradient::Exact,
+        ActionGradient::Both,
+        ActionGradient::Split,
+    ] {
         for normalize in [true, false] {
             let (n, _, obs, feats) = fd_setup();
             let h = Hyper {
@@ -303,11 +309,14 @@ fn the_exact_action_push_is_the_gradient_of_its_surrogate() {
             };
             let weights = [0.7, -1.3];
             let p = vec![0.25, -0.6];
+            // Split: BD 0 is carried exactly, BD 1 by Q_B.
+            let q_bd_weights = (how == ActionGradient::Split).then(|| vec![0.0, -1.3]);
             let terms = Terms {
                 diversity: Some(Diversity {
                     weights: &weights,
                     lambda: 0.4,
                     exact: Some(p.clone()),
+                    q_bd_weights: q_bd_weights.clone(),
                 }),
                 ..Terms::default()
             };
@@ -316,20 +325,24 @@ fn the_exact_action_push_is_the_gradient_of_its_surrogate() {
             assert!(c_d > 0.0, "{how:?}");
             // Both: how far Q_B's push agrees with the exact one, a cosine.
             match how {
-                ActionGradient::Both => {
+                ActionGradient::Both | ActionGradient::Split => {
                     let cos = al.q_bd_alignment.expect("an alignment");
                     assert!((-1.0..=1.0).contains(&cos) && cos != 0.0, "{cos}");
                 }
                 _ => assert_eq!(al.q_bd_alignment, None),
             }
-            let w = t(&weights, (2, 1), DType::F64);
+            let w = t(
+                q_bd_weights.as_deref().unwrap_or(&weights),
+                (2, 1),
+                DType::F64,
+            );
             let pt = t(&p, (2, 1), DType::F64);
             let loss = || -> f64 {
                 let s = |x: Tensor| x.mean_all().unwrap().to_scalar::<f64>().unwrap();
                 let a = n.act(&obs).unwrap();
                 let qr = s(q(&n.critic1, &obs, &a).unwrap());
                 let mut d = s(a.matmul(&pt).unwrap());
-                if how == ActionGradient::Both {
+                if how != ActionGradient::Exact {
                     d += s(q_bd(&n.q_bd, &obs, &feats, &a).unwrap().matmul(&w).unwrap());
                 }
                 -c_r * qr - 0.4 * c_d * d

@@ -405,10 +405,7 @@ impl PopulationMethod for EdoCs {
                     .map(move |(k, t)| (format!("{TENSOR_PREFIX}{i}.{k}"), t.clone()))
             })
             .collect();
-        match scalars {
-            serde_json::Value::Object(scalars) => Ok(Saved { scalars, tensors }),
-            _ => Err(internal("the resume scalars are not an object")),
-        }
+        Saved::new(scalars, tensors)
     }
 
     fn restore(

@@ -25,14 +25,17 @@ pub mod edo_cs;
 pub mod independent;
 pub mod pbt;
 pub mod qd_archive;
+pub mod qd_pg;
 pub mod qsd_pbt;
 pub mod quality_target;
 
 use super::monitor::Monitor;
 use super::ranks::Ranks;
 use crate::diversity::{Matrix, Measure};
+use crate::train::backbone::Dims;
 use crate::train::backbone::{Backbone, Needs, PolicyTerm};
 use crate::train::config::{Method, TrainConfig};
+use crate::train::experience::Step;
 use crate::train::nn::Result as NetResult;
 use crate::train::TrainError;
 use candle_core::Tensor;
@@ -69,6 +72,10 @@ pub struct After<'r> {
     /// Every agent's observations at its [`PopulationMethod::picks`] (agent
     /// order, all-gathered; f64 as exchanged, exact for f32).
     pub picked: Vec<Vec<f64>>,
+    /// This rank's agents' vector steps of the round, in agent order, when
+    /// the method takes them ([`PopulationMethod::takes_steps`]); empty
+    /// lists otherwise.
+    pub played: Vec<Vec<Step>>,
     /// A new agent of the run's backbone, initialized from `rng`: fresh
     /// weights for a method that restarts or seeds policies (its
     /// `parameters` and `optimizer_state` load into an agent by name).
@@ -87,6 +94,21 @@ pub struct Saved {
     pub tensors: Vec<(String, Tensor)>,
 }
 
+impl Saved {
+    /// A method's resume part from its scalars (a JSON object) and tensors.
+    pub fn new(
+        scalars: serde_json::Value,
+        tensors: Vec<(String, Tensor)>,
+    ) -> Result<Saved, TrainError> {
+        match scalars {
+            serde_json::Value::Object(scalars) => Ok(Saved { scalars, tensors }),
+            _ => Err(TrainError::Internal(
+                "a method's resume scalars are not a JSON object".into(),
+            )),
+        }
+    }
+}
+
 /// One population method. See the module docs for when each hook runs.
 pub trait PopulationMethod: Send + Sync {
     /// What the backbones must learn for this method's terms.
@@ -100,6 +122,14 @@ pub trait PopulationMethod: Send + Sync {
     /// (`Actor::act`, greedy) and observe nothing.
     fn learns(&self) -> bool {
         true
+    }
+
+    /// Whether the method learns from the agents' experience itself
+    /// (QD-PG's replay buffer and critics, shared by the whole archive):
+    /// then every agent's vector steps of the round come in
+    /// [`After::played`].
+    fn takes_steps(&self) -> bool {
+        false
     }
 
     /// Fixes the round's inputs before the agents play.
@@ -164,14 +194,15 @@ pub trait PopulationMethod: Send + Sync {
     }
 }
 
-/// The method `cfg.method` names, for a population whose observations are
-/// `obs_width` wide and whose spec declares the BD entries' ranges
-/// `bd_bounds` (`qd_archive::spec_bounds`).
+/// The method `cfg.method` names, for a population of agents shaped
+/// `dims` whose spec declares the BD entries' ranges `bd_bounds`
+/// (`qd_archive::spec_bounds`).
 pub fn build(
     cfg: &TrainConfig,
-    obs_width: usize,
+    dims: &Dims,
     bd_bounds: &[(f64, f64)],
 ) -> Result<Box<dyn PopulationMethod>, qd_archive::ArchiveProblem> {
+    let obs_width = dims.obs;
     Ok(match cfg.method {
         Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(
             cfg.lambda.clone(),
@@ -186,5 +217,15 @@ pub fn build(
             cfg.population.0,
             qd_archive::from_config(&cfg.qd.clone().unwrap_or_default(), bd_bounds, cfg.seed)?,
         )),
+        Method::QdPg => Box::new(
+            qd_pg::QdPg::new(
+                cfg.qd_pg.clone().unwrap_or_default(),
+                &cfg.td3.clone().unwrap_or_default(),
+                dims,
+                cfg.seed,
+                qd_archive::from_config(&cfg.qd.clone().unwrap_or_default(), bd_bounds, cfg.seed)?,
+            )
+            .map_err(|e| (vec!["method"], e))?,
+        ),
     })
 }

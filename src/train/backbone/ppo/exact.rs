@@ -1,0 +1,144 @@
+//! PPO's exact push on the policy (`ppo.action_gradient: exact | both`;
+//! docs/training.md "The push on the action").
+//!
+//! The spec gives, per BD `i`, the mean per-step effect `S_{i,c}` of the
+//! action (`train::sensitivity`: of choosing action `c`, or per unit of
+//! component `c`). With the round's weights `w_i = ∂Div/∂B_i`, choosing `c`
+//! at a step moves the diversity objective by `G_c = Σ_i w_i S_{i,c}`
+//! directly, whatever the states that follow. The push raises the policy's
+//! expected `G` at every sampled state:
+//!
+//! - discrete: `E_π[G] = Σ_c π_θ(c|s) G_c`;
+//! - continuous (Gaussian): `E_π[G·a] = G·μ_θ(s)`.
+//!
+//! Its gradient is the expectation of the score-function estimator with the
+//! advantage `x = G(a) − E_π[G]`, computed over every action instead of the
+//! one sampled, so it has none of V_B's noise, and like DvD's term it acts
+//! outside PPO's clipped ratio. With `lambda.normalize_diversity` it is
+//! divided by the standard deviation of `x` over the rollout (under the
+//! policy that collected it; [`ExactPush::normalize`]), as V_B's
+//! diversity advantage is by its own, so λ_j weighs each alike against the
+//! quality signal.
+
+use crate::train::backbone::{ActSpace, DiversitySignal};
+use crate::train::nn::Result;
+use candle_core::{Device, Tensor, D};
+
+/// One update's exact push: `G` and the weight of the surrogate.
+#[derive(Debug, Clone)]
+pub struct ExactPush {
+    /// `G` as a `[width, 1]` column, width the number of actions (discrete)
+    /// or the action's dimension (continuous).
+    g: Tensor,
+    lambda: f64,
+    /// λ_j, or λ_j / sd after [`ExactPush::normalize`].
+    scale: f64,
+    /// Per rollout sample, `x = G(a) − E_π[G]`.
+    pub x: Vec<f64>,
+    /// The standard deviation of `x` over the rollout: what normalizes the
+    /// push, and `metrics.jsonl`'s `exact_sd`.
+    pub sd: f64,
+}
+
+impl ExactPush {
+    /// From the rollout's running `S` (`L × width`, BD-major), the round's
+    /// signal and, per rollout sample, the policy's raw outputs (logits or
+    /// means, `width` each) and stored actions (ids, or raw Gaussian
+    /// samples). `None` when the push is empty: λ_j 0, `S` of another
+    /// width, or `G` that no action choice changes.
+    pub fn new(
+        space: &ActSpace,
+        sensitivity: &[f64],
+        signal: &DiversitySignal,
+        outputs: &[f32],
+        actions: &[f32],
+    ) -> Result<Option<ExactPush>> {
+        let l = signal.grad.len();
+        if signal.lambda == 0.0 || l == 0 || !sensitivity.len().is_multiple_of(l) {
+            return Ok(None);
+        }
+        let width = sensitivity.len() / l;
+        let g: Vec<f64> = (0..width)
+            .map(|c| {
+                (0..l)
+                    .map(|i| signal.grad[i] * sensitivity[i * width + c])
+                    .sum()
+            })
+            .collect();
+        let n = actions.len() / action_width(space, width).max(1);
+        if outputs.len() != n * width {
+            return Ok(None);
+        }
+        let x = advantages(space, &g, outputs, actions, n);
+        // The spread that normalizes the push decides whether there is one:
+        // an `x` the same at every sample has none to normalize by.
+        let sd = population_sd(&x);
+        if sd.is_nan() || sd <= 1e-12 {
+            return Ok(None);
+        }
+        let g32: Vec<f32> = g.iter().map(|&v| v as f32).collect();
+        Ok(Some(ExactPush {
+            g: Tensor::from_vec(g32, (width, 1), &Device::Cpu)?,
+            lambda: signal.lambda,
+            scale: signal.lambda,
+            x,
+            sd,
+        }))
+    }
+
+    /// Weighs the surrogate `λ_j / sd(x)` (`lambda.normalize_diversity`).
+    pub fn normalize(&mut self) {
+        self.scale = self.lambda / (self.sd + 1e-8);
+    }
+
+    /// `−scale · mean_b E_π[G]` on a mini-batch's raw policy outputs
+    /// (`[b, width]`, with gradients): the term the policy loss adds.
+    pub fn loss(&self, space: &ActSpace, out: &Tensor) -> Result<Tensor> {
+        let along = match space {
+            ActSpace::Discrete(_) => candle_nn::ops::softmax(out, D::Minus1)?,
+            ActSpace::Continuous { .. } => out.clone(),
+        };
+        along.matmul(&self.g)?.mean_all()? * (-self.scale)
+    }
+}
+
+/// The standard deviation of `values` (over all of them, not a sample's).
+pub fn population_sd(values: &[f64]) -> f64 {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (values.iter().map(|d| (d - mean).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// Stored values per sample: one id (discrete) or the action vector.
+fn action_width(space: &ActSpace, width: usize) -> usize {
+    match space {
+        ActSpace::Discrete(_) => 1,
+        ActSpace::Continuous { .. } => width,
+    }
+}
+
+/// Per sample, `x = G(a) − E_π[G]` for the action it took.
+fn advantages(space: &ActSpace, g: &[f64], outputs: &[f32], actions: &[f32], n: usize) -> Vec<f64> {
+    let w = g.len();
+    (0..n)
+        .map(|t| {
+            let out = &outputs[t * w..(t + 1) * w];
+            match space {
+                ActSpace::Discrete(_) => {
+                    let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    let p: Vec<f64> = out.iter().map(|&o| ((o - max) as f64).exp()).collect();
+                    let z: f64 = p.iter().sum();
+                    let mean: f64 = p.iter().zip(g).map(|(p, g)| p * g).sum::<f64>() / z;
+                    g.get(actions[t] as usize).copied().unwrap_or(0.0) - mean
+                }
+                ActSpace::Continuous { .. } => (0..w)
+                    .map(|k| g[k] * (actions[t * w + k] - out[k]) as f64)
+                    .sum(),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+#[path = "exact_tests.rs"]
+mod tests;
