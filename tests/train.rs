@@ -397,3 +397,39 @@ fn an_interrupt_mid_round_stops_at_the_next_vector_step_and_resumes() {
     let steps: Vec<u64> = archive.records.iter().map(|r| r.step).collect();
     assert_eq!(steps, [256, 256, 256, 512, 512, 512, 768, 768, 768]);
 }
+
+/// `archive.points: N` spreads N archive points over `total_steps`: with 3
+/// over 768 steps it is `every: 256`'s run record for record, and with 2 the
+/// points fall at the first round ends at or past 384 and at the end.
+#[test]
+fn archive_points_spread_the_archive_over_the_budget() {
+    let d = tempfile::tempdir().unwrap();
+    let every = config(d.path(), "independent", SPEC);
+    let points = |n: usize| {
+        every.replace(
+            "archive: { every: 256,",
+            &format!("archive: {{ points: {n},"),
+        )
+    };
+    assert_ne!(points(3), every);
+    let steps = |s: &train::Summary| -> Vec<u64> {
+        let archive = qsd::score::read(&s.run_dir.join("archive.jsonl")).unwrap();
+        archive.records.iter().map(|r| r.step).collect()
+    };
+    let by_every = run(d.path(), "every", &every, &Options::default()).unwrap();
+    let by_points = run(d.path(), "three", &points(3), &Options::default()).unwrap();
+    assert_eq!(steps(&by_points), steps(&by_every));
+    let bds = |s: &train::Summary| {
+        let archive = qsd::score::read(&s.run_dir.join("archive.jsonl")).unwrap();
+        let rows: Vec<_> = archive
+            .records
+            .iter()
+            .map(|r| (r.quality, r.bd.clone()))
+            .collect();
+        format!("{rows:?}")
+    };
+    assert_eq!(bds(&by_points), bds(&by_every));
+    let two = run(d.path(), "two", &points(2), &Options::default()).unwrap();
+    // Rounds end every 128 steps (2 envs × 64); 768 / 2 = 384 is one.
+    assert_eq!(steps(&two), [384, 384, 384, 768, 768, 768]);
+}

@@ -417,6 +417,12 @@ fn bad_qd_pg_settings_are_located_errors() {
             "`archive.every` to at most 20",
         ),
         (
+            // 80 steps over 2 points: every 40, past the round's 20.
+            base.replace("every: 20", "points: 2"),
+            "c.yaml:12:",
+            "leave `archive.points` out and set `archive.every` to at most 20",
+        ),
+        (
             runs::td3_config(d.path(), "pbt", "qd_pg: { pg_steps: 1 }\n"),
             "c.yaml:13:",
             "`qd_pg:` configures `method: qd-pg`",

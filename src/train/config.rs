@@ -3,6 +3,7 @@
 //! a line, a column and a did-you-mean. Reading, limits and messages are the
 //! shared YAML module's (`crate::yaml`).
 
+mod archive;
 mod backbone;
 mod dvd;
 mod qd;
@@ -14,6 +15,7 @@ use super::backbone::ppo::nets::NatureCnn;
 pub use super::nn::Activation;
 use crate::diversity::{self, DiversityConfig, LoadedConfig};
 use crate::yaml::{self, ConfigError, Location, Problem};
+pub use archive::ArchiveConfig;
 use backbone::check_moved_keys;
 pub use backbone::{Backbone, BdCredit, BdEstimatorConfig};
 pub use dvd::{Dvd, DvdConfig};
@@ -315,26 +317,6 @@ impl Default for MonitorConfig {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ArchiveConfig {
-    /// Evaluate and checkpoint every agent every this many agent env steps.
-    pub every: Count,
-    pub eval_episodes: Count,
-    /// Evaluate the greedy policy (argmax / mean) instead of sampling.
-    pub deterministic: bool,
-}
-
-impl Default for ArchiveConfig {
-    fn default() -> Self {
-        ArchiveConfig {
-            every: Count(10_000),
-            eval_episodes: Count(5),
-            deterministic: false,
-        }
-    }
-}
-
 fn d_population() -> Count {
     Count(8)
 }
@@ -502,8 +484,9 @@ type Check<'a> = &'a dyn Fn(&Loaded) -> Vec<KeyProblem>;
 /// The config's checks, in the order their errors take precedence: each
 /// value on its own, its limits, then the checks across sections.
 fn validate(l: &Loaded) -> Result<(), ConfigError> {
-    let checks: [Check; 7] = [
+    let checks: [Check; 8] = [
         &|l| value_problems(&l.config),
+        &archive::problems,
         &super::limits::problems,
         &method_problems,
         &backbone::problems,
@@ -554,6 +537,10 @@ fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
         (vec!["guidance", "below"], c.guidance.below.check()),
         (vec!["monitor", "window"], c.monitor.window.check()),
         (vec!["archive", "every"], c.archive.every.check()),
+        (
+            vec!["archive", "points"],
+            c.archive.points.map_or(Ok(()), |p| p.check()),
+        ),
         (
             vec!["archive", "eval_episodes"],
             c.archive.eval_episodes.check(),

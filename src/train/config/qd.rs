@@ -113,13 +113,19 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
 fn every_round_is_scored(l: &Loaded) -> Vec<KeyProblem> {
     let c = &l.config;
     let round = crate::train::budget::steps_per_round(c);
-    match c.archive.every.0 as u64 > round {
+    let (key, fix) = match c.archive.points {
+        Some(_) => (
+            "points",
+            format!("leave `archive.points` out and set `archive.every` to at most {round}"),
+        ),
+        None => ("every", format!("set `archive.every` to at most {round}")),
+    };
+    match c.archive.every_steps(c.total_steps) > round {
         true => vec![(
-            vec!["archive", "every"],
+            vec!["archive", key],
             format!(
                 "`method: {}` scores each generation at an archive point, so every round \
-                 must be one: set `archive.every` to at most {round} (env.num_envs × the \
-                 backbone's round steps)",
+                 must be one: {fix} (env.num_envs × the backbone's round steps)",
                 c.method.name()
             ),
         )],

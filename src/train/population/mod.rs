@@ -235,7 +235,7 @@ impl<'a> Population<'a> {
         let mut pop_state = State {
             iteration: 0,
             steps: 0,
-            next_archive: cfg.archive.every.0 as u64,
+            next_archive: cfg.archive.every_steps(cfg.total_steps),
             tensors: String::new(),
             agents: vec![],
             experience: vec![],
@@ -638,7 +638,7 @@ impl<'a> Population<'a> {
     /// Evaluates and checkpoints every agent, appends the archive records
     /// and writes the resume point. Returns the records written.
     fn archive_point(&mut self) -> Result<usize, TrainError> {
-        let every = self.cfg.archive.every.0 as u64;
+        let every = self.cfg.archive.every_steps(self.cfg.total_steps);
         let s = &mut self.state;
         while s.next_archive <= s.steps {
             s.next_archive += every;
