@@ -33,5 +33,5 @@ bd_estimator:
   credit: dense
   gae_lambda: 0.8
 archive:
-  every: 10000
+  points: 20               # spread over total_steps (docs/protocol.md version 3)
   eval_episodes: 3

@@ -46,5 +46,5 @@ pbt:
   interval: 10000
   truncation: 0.25
 archive:
-  every: 20000
+  points: 20               # spread over total_steps (docs/protocol.md version 3)
   eval_episodes: 5

@@ -42,7 +42,8 @@ backbone=$(sed -n 's/^backbone: *\([a-z0-9]*\).*/\1/p' "$config")
 backbone="${backbone:-ppo}"
 
 # set_key FILE KEY VALUE: KEY is top-level or SECTION.KEY; an absent key is
-# added (an absent section too), a present one replaced.
+# added (an absent section too), a present one replaced (archive.every and
+# archive.points replace each other).
 set_key() {
   local file="$1" key="$2" value="$3"
   if [ "${key#*.}" = "$key" ]; then
@@ -54,6 +55,11 @@ set_key() {
     return
   fi
   local section="${key%%.*}" sub="${key#*.}"
+  # archive.every and archive.points both set the cadence: one replaces the other.
+  case "$key" in
+    archive.every) sed -i '/^archive:/,/^[^ #]/ {/^  points:/d}' "$file" ;;
+    archive.points) sed -i '/^archive:/,/^[^ #]/ {/^  every:/d}' "$file" ;;
+  esac
   if ! grep -q "^$section:" "$file"; then
     printf '%s:\n  %s: %s\n' "$section" "$sub" "$value" >> "$file"
   elif sed -n "/^$section:/,/^[^ #]/p" "$file" | grep -q "^  $sub:"; then
