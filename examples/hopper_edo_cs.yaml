@@ -31,9 +31,6 @@ threads: 2
 td3:
   hidden: [256, 256]
   round_steps: 1
-  # Read only by the TD3 learner, which EDO-CS does not run; small so
-  # the check that a run learns at all passes.
-  learning_starts: 1
   buffer_size: 1000
   batch_size: 64
 edo_cs:

@@ -43,9 +43,6 @@ td3:
   policy_noise: 0.2
   noise_clip: 0.5
   policy_delay: 2
-  # Read only by the per-agent TD3 learner, which QD-PG does not run (its
-  # learner is shared by the archive).
-  learning_starts: 1
 qd_pg:
   critic_steps: 300
   pg_steps: 100

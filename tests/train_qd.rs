@@ -25,7 +25,8 @@ fn edo_cs(dir: &Path, extra: &str) -> String {
     .replace("population: 2", "population: 6")
     .replace("total_steps: 600", "total_steps: 200")
     .replace("round_steps: 50", "round_steps: 10")
-    .replace("learning_starts: 200", "learning_starts: 100")
+    // learning_starts stays at the whole budget (200): EDO-CS runs no TD3
+    // learner, so `--check` must not ask for a shorter warm-up.
     .replace("every: 200", "every: 20")
 }
 
@@ -291,8 +292,8 @@ fn qd_pg(dir: &Path, extra: &str) -> String {
     .replace("population: 2", "population: 4")
     .replace("total_steps: 600", "total_steps: 80")
     .replace("round_steps: 50", "round_steps: 10")
-    // Read only by the per-agent TD3 learner, which qd-pg does not run.
-    .replace("learning_starts: 200", "learning_starts: 10")
+    // learning_starts stays 200, past the 80-step budget: it is read only
+    // by the per-agent TD3 learner, which qd-pg does not run.
     .replace("every: 200", "every: 20")
 }
 

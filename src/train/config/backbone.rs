@@ -147,7 +147,12 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
             return vec![(vec![key], format!("`{key}:` {why}"))];
         }
         let td3 = c.td3.clone().unwrap_or_default();
-        if let Some((key, msg)) = td3.problems(c.total_steps.0).into_iter().next() {
+        // The archive methods run no per-agent TD3 learner (EDO-CS moves
+        // parameters by ES, QD-PG learns in its shared learner), so its
+        // warm-up cannot be too long for them.
+        let read = |key: &&str| *key != "learning_starts" || !super::has_archive(c.method);
+        let problems = td3.problems(c.total_steps.0).into_iter();
+        if let Some((key, msg)) = problems.filter(|(key, _)| read(key)).next() {
             // An absent section has only defaults: the fix is in the run's size.
             let at = match c.td3.is_some() {
                 true => vec!["td3", key],
