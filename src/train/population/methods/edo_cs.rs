@@ -424,8 +424,7 @@ impl PopulationMethod for EdoCs {
             stale: usize,
             qd: serde_json::Value,
         }
-        let st: State = serde_json::from_value(serde_json::Value::Object(scalars.clone()))
-            .map_err(|e| format!("`method` does not read back as edo-cs's state: {e}"))?;
+        let st: State = super::read_scalars(scalars, "edo-cs")?;
         self.qd.restore(&st.qd)?;
         self.survivors = st
             .survivors
@@ -434,13 +433,7 @@ impl PopulationMethod for EdoCs {
             .map(|(i, scored)| {
                 let (quality, bd) = scored.value();
                 let prefix = format!("{TENSOR_PREFIX}{i}.");
-                let mut params: Params = tensors
-                    .iter()
-                    .filter_map(|(k, t)| {
-                        k.strip_prefix(&prefix).map(|n| (n.to_string(), t.clone()))
-                    })
-                    .collect();
-                params.sort_by(|a, b| a.0.cmp(&b.0));
+                let params: Params = super::tensors_under(tensors, &prefix);
                 match params.is_empty() {
                     true => Err(format!("survivor {i}'s parameters ({prefix}*) are missing")),
                     false => Ok(Survivor {

@@ -109,6 +109,27 @@ impl Saved {
     }
 }
 
+/// A method's resume scalars read back as its typed state `T`; the error
+/// names the method.
+pub fn read_scalars<T: serde::de::DeserializeOwned>(
+    scalars: &serde_json::Map<String, serde_json::Value>,
+    method: &str,
+) -> Result<T, String> {
+    serde_json::from_value(serde_json::Value::Object(scalars.clone()))
+        .map_err(|e| format!("`method` does not read back as {method}'s state: {e}"))
+}
+
+/// The resume tensors named `prefix` + a parameter name, by that name in
+/// name order (a saved policy's parameters).
+pub fn tensors_under(tensors: &HashMap<String, Tensor>, prefix: &str) -> Vec<(String, Tensor)> {
+    let mut out: Vec<(String, Tensor)> = tensors
+        .iter()
+        .filter_map(|(k, t)| k.strip_prefix(prefix).map(|n| (n.to_string(), t.clone())))
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
 /// One population method. See the module docs for when each hook runs.
 pub trait PopulationMethod: Send + Sync {
     /// What the backbones must learn for this method's terms.

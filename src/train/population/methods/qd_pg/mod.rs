@@ -256,17 +256,13 @@ impl PopulationMethod for QdPg {
             policies: Vec<usize>,
             learner: serde_json::Value,
         }
-        let st: State = serde_json::from_value(serde_json::Value::Object(scalars.clone()))
-            .map_err(|e| format!("`method` does not read back as qd-pg's state: {e}"))?;
+        let st: State = super::read_scalars(scalars, "qd-pg")?;
         self.qd.restore(&st.qd)?;
         self.learner.restore(LEARNER_PREFIX, tensors, &st.learner)?;
         self.policies = vec![None; self.qd.elites.len()];
         for c in st.policies {
             let prefix = format!("{ELITE_PREFIX}{c}.");
-            let actor: Params = tensors
-                .iter()
-                .filter_map(|(k, t)| k.strip_prefix(&prefix).map(|n| (n.to_string(), t.clone())))
-                .collect();
+            let actor: Params = super::tensors_under(tensors, &prefix).into_iter().collect();
             match (actor.is_empty(), self.policies.get_mut(c)) {
                 (false, Some(slot)) => *slot = Some(actor),
                 _ => return Err(format!("cell {c}'s actor ({prefix}*) is missing")),
