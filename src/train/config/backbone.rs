@@ -151,8 +151,8 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
         // parameters by ES, QD-PG learns in its shared learner), so its
         // warm-up cannot be too long for them.
         let read = |key: &&str| *key != "learning_starts" || !super::has_archive(c.method);
-        let problems = td3.problems(c.total_steps.0).into_iter();
-        if let Some((key, msg)) = problems.filter(|(key, _)| read(key)).next() {
+        let mut problems = td3.problems(c.total_steps.0).into_iter();
+        if let Some((key, msg)) = problems.find(|(key, _)| read(key)) {
             // An absent section has only defaults: the fix is in the run's size.
             let at = match c.td3.is_some() {
                 true => vec!["td3", key],
