@@ -34,11 +34,11 @@ network:
 # target"): t0 relative to the budget (Table 9's fixed t0 = 2e4 leaves λ
 # under 1 % of λ0 for most of a 1e6-step run), the push aimed at the
 # archive at the agent's quality, the BD credited as it accrues. λ0 is
-# the tunnel's tuned 0.75 (docs/protocol.md version 4): the exact push is
-# scaled by its own spread, so λ is in units of the advantage's spread on
-# every task (Table 9's 0.1 was for V_B's push).
+# Table 9's 0.1: the tunnel's 0.75 (docs/protocol.md version 4) spread the
+# population but cost nearly all of the return (docs/protocol-results.md
+# section 8).
 lambda:
-  lambda0: 0.75
+  lambda0: 0.1
   t0_budget: 1.0
   adaptive: true
   target: archive
