@@ -67,6 +67,35 @@ fn the_recommended_qsd_pbt_resumes_exactly() {
     resumed_equals_uninterrupted(d.path(), &src, &[3, 3], "the recommended qsd-pbt");
 }
 
+/// QSD-PBT with PBT's exploitation (`lambda.exploit`, every 0.3 of the
+/// budget: 231 steps, so at 256, 512 and 768): the next exploitation step
+/// crosses the resume, the exploits show in metrics.jsonl, and without
+/// `exploit` there are none.
+#[test]
+fn qsd_pbt_with_exploitation_resumes_exactly_and_exploits() {
+    let d = tempfile::tempdir().unwrap();
+    let src = ppo((d.path(), "qsd-pbt")).replace(
+        "pbt: { interval: 256 }\n",
+        "lambda: { lambda0: 0.5, exploit: true }\npbt: { interval_budget: 0.3 }\n",
+    );
+    assert!(src.contains("exploit: true"), "{src}");
+    resumed_equals_uninterrupted(d.path(), &src, &[1, 3], "qsd-pbt with exploit");
+    let exploits = |run: &str| -> Vec<u64> {
+        let path = d.path().join("runs").join(run).join("metrics.jsonl");
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+            .filter(|v| !v["exploit"].as_array().unwrap().is_empty())
+            .map(|v| v["step"].as_u64().unwrap())
+            .collect()
+    };
+    assert_eq!(exploits("a"), [256, 512, 768]);
+    let plain = src.replace("exploit: true", "exploit: false");
+    run(d.path(), "plain", &plain, &Options::default()).unwrap();
+    assert_eq!(exploits("plain"), Vec::<u64>::new());
+}
+
 /// The exact action push on PPO (`ppo.action_gradient: both`): the envs'
 /// substituted encoders and each agent's running sensitivity cross the
 /// resume.

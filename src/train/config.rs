@@ -194,6 +194,12 @@ pub struct LambdaConfig {
     /// `target: archive`: the archived BDs whose quality is within ± this
     /// fraction of the quality range of R_j.
     pub quality_window: Unit,
+    /// Beyond the paper (Algorithm 1 has no exploitation): QSD-PBT also
+    /// runs PBT's exploit and explore on `pbt:`'s schedule, so agents that
+    /// fell behind restart from a better one's parameters and the push
+    /// spreads the copies at that quality level.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub exploit: bool,
 }
 
 /// The BDs QSD-PBT's push on agent j is measured against.
@@ -235,26 +241,45 @@ impl Default for LambdaConfig {
             t0_budget: None,
             target: DiversityTarget::Population,
             quality_window: Unit(0.1),
+            exploit: false,
         }
     }
 }
 
-/// PBT's exploit/explore (method `pbt` only).
+/// PBT's exploit/explore (method `pbt`, and `qsd-pbt` with
+/// `lambda.exploit`).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PbtConfig {
     /// Exploitation interval in agent env steps.
     pub interval: Count,
+    /// The interval as a fraction of `total_steps` (replaces `interval`
+    /// when given, as `lambda.t0_budget` replaces `t0`), so the number of
+    /// exploitations stays the same when the budget is scaled.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub interval_budget: Option<PosF>,
     /// Fraction replaced (bottom) and copied from (top).
     pub truncation: Unit,
     /// Perturbation factors: each perturbed hyperparameter is multiplied by one, at random.
     pub perturb: Vec<PosF>,
 }
 
+impl PbtConfig {
+    /// The exploitation interval of a run of `total_steps` in agent env
+    /// steps (`interval_budget` × total_steps rounded up, or `interval`).
+    pub fn interval_for(&self, total_steps: u64) -> u64 {
+        match self.interval_budget {
+            Some(f) => ((f.0 * total_steps as f64).ceil() as u64).max(1),
+            None => self.interval.0 as u64,
+        }
+    }
+}
+
 impl Default for PbtConfig {
     fn default() -> Self {
         PbtConfig {
             interval: Count(20_000),
+            interval_budget: None,
             truncation: Unit(0.2),
             perturb: vec![PosF(0.8), PosF(1.2)],
         }
@@ -548,6 +573,9 @@ fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
     ];
     if let Some(m) = c.env.max_episode_steps {
         checks.push((vec!["env", "max_episode_steps"], m.check()));
+    }
+    if let Some(f) = c.pbt.interval_budget {
+        checks.push((vec!["pbt", "interval_budget"], f.check()));
     }
     if let Some(f) = c.lambda.t0_budget {
         checks.push((vec!["lambda", "t0_budget"], f.check()));

@@ -228,9 +228,16 @@ pub fn build(
         Method::QsdPbt => Box::new(qsd_pbt::QsdPbt::new(
             cfg.lambda.clone(),
             cfg.total_steps.0 as u64,
+            cfg.lambda
+                .exploit
+                .then(|| pbt::Pbt::new(cfg.pbt.clone(), cfg.seed, cfg.total_steps.0 as u64)),
         )),
         Method::Independent => Box::new(independent::Independent),
-        Method::Pbt => Box::new(pbt::Pbt::new(cfg.pbt.clone(), cfg.seed)),
+        Method::Pbt => Box::new(pbt::Pbt::new(
+            cfg.pbt.clone(),
+            cfg.seed,
+            cfg.total_steps.0 as u64,
+        )),
         Method::Dvd => Box::new(dvd::Dvd::new(cfg.dvd_resolved(), cfg.seed, obs_width)),
         Method::EdoCs => Box::new(edo_cs::EdoCs::new(
             cfg.edo_cs.clone().unwrap_or_default(),

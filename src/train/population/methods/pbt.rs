@@ -22,6 +22,8 @@ const NEXT_EXPLOIT: &str = "next_exploit";
 pub struct Pbt {
     settings: PbtConfig,
     seed: u64,
+    /// The interval in agent env steps ([`PbtConfig::interval_for`]).
+    interval: u64,
     /// Agent steps at which the next exploitation is due.
     next_exploit: u64,
     /// This round's (replaced, source) pairs.
@@ -29,9 +31,11 @@ pub struct Pbt {
 }
 
 impl Pbt {
-    pub fn new(settings: PbtConfig, seed: u64) -> Pbt {
+    pub fn new(settings: PbtConfig, seed: u64, total_steps: u64) -> Pbt {
+        let interval = settings.interval_for(total_steps);
         Pbt {
-            next_exploit: settings.interval.0 as u64,
+            next_exploit: interval,
+            interval,
             settings,
             seed,
             exploits: Vec::new(),
@@ -46,7 +50,7 @@ impl PopulationMethod for Pbt {
             return Ok(());
         }
         while self.next_exploit <= round.steps {
-            self.next_exploit += self.settings.interval.0 as u64;
+            self.next_exploit += self.interval;
         }
         self.exploits = exploit(
             round.agents,

@@ -3,10 +3,13 @@
 //! diversity advantage under PPO, Q_B's eq. 8 under TD3), with λ_j from
 //! eq. 9 and ∂f/∂B̂ at the monitor's running BDs — against the population
 //! (the paper) or also against the archive at the agent's quality level
-//! (`lambda.target: archive`, [`super::quality_target`]).
+//! (`lambda.target: archive`, [`super::quality_target`]). With
+//! `lambda.exploit` it also runs PBT's exploit and explore ([`Pbt`]) at
+//! each round's end, beyond the paper.
 
+use super::pbt::Pbt;
 use super::quality_target::ArchivedBds;
-use super::{Begin, PopulationMethod, Saved};
+use super::{After, Begin, PopulationMethod, Saved};
 use crate::train::backbone::{DiversitySignal, Needs, PolicyTerm};
 use crate::train::config::{DiversityTarget, LambdaConfig};
 use crate::train::TrainError;
@@ -26,16 +29,19 @@ pub struct QsdPbt {
     signals: Vec<Option<DiversitySignal>>,
     /// Every archive point's evaluations (`target: archive` only).
     archive: ArchivedBds,
+    /// PBT's exploitation (`lambda.exploit` only).
+    exploit: Option<Pbt>,
 }
 
 impl QsdPbt {
-    pub fn new(settings: LambdaConfig, total_steps: u64) -> QsdPbt {
+    pub fn new(settings: LambdaConfig, total_steps: u64, exploit: Option<Pbt>) -> QsdPbt {
         QsdPbt {
             t0: settings.t0_for(total_steps),
             settings,
             lambdas: Vec::new(),
             signals: Vec::new(),
             archive: ArchivedBds::default(),
+            exploit,
         }
     }
 
@@ -92,8 +98,18 @@ impl PopulationMethod for QsdPbt {
         self.signals[j].iter().map(PolicyTerm::BdGradient).collect()
     }
 
+    fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
+        match &mut self.exploit {
+            Some(pbt) => pbt.end_round(round),
+            None => Ok(()),
+        }
+    }
+
     fn report(&self, line: &mut serde_json::Map<String, serde_json::Value>) {
         line.insert("lambda".into(), serde_json::json!(self.lambdas));
+        if let Some(pbt) = &self.exploit {
+            pbt.report(line);
+        }
     }
 
     fn progress(&self) -> String {
@@ -109,7 +125,10 @@ impl PopulationMethod for QsdPbt {
 
     fn save(&self) -> Result<Saved, TrainError> {
         let rows = self.archive.to_rows();
-        let mut saved = Saved::default();
+        let mut saved = match &self.exploit {
+            Some(pbt) => pbt.save()?,
+            None => Saved::default(),
+        };
         if let Some(width) = rows.first().map(Vec::len) {
             let flat: Vec<f64> = rows.concat();
             let t = Tensor::from_vec(flat, (rows.len(), width), &Device::Cpu)
@@ -121,9 +140,12 @@ impl PopulationMethod for QsdPbt {
 
     fn restore(
         &mut self,
-        _scalars: &serde_json::Map<String, serde_json::Value>,
+        scalars: &serde_json::Map<String, serde_json::Value>,
         tensors: &HashMap<String, Tensor>,
     ) -> Result<(), String> {
+        if let Some(pbt) = &mut self.exploit {
+            pbt.restore(scalars, tensors)?;
+        }
         let Some(t) = tensors.get(ARCHIVE_TENSOR) else {
             return Ok(());
         };
@@ -227,7 +249,7 @@ mod tests {
         assert_eq!(s.t0_for(1000), s.t0.0);
         s.t0_budget = Some(PosF(0.5));
         assert_eq!(s.t0_for(1000), 500.0);
-        assert_eq!(QsdPbt::new(s, 40_000).t0, 20_000.0);
+        assert_eq!(QsdPbt::new(s, 40_000, None).t0, 20_000.0);
     }
 
     #[test]
@@ -236,17 +258,17 @@ mod tests {
             target: DiversityTarget::Archive,
             ..LambdaConfig::default()
         };
-        let mut a = QsdPbt::new(settings.clone(), 1000);
+        let mut a = QsdPbt::new(settings.clone(), 1000, None);
         a.archived(&[(3.0, vec![0.5, 1.0]), (-1.0, vec![0.0, 0.25])]);
         a.archived(&[(4.0, vec![0.75, 1.0]), (0.0, vec![0.5, 0.25])]);
         let saved = a.save().unwrap();
         let tensors: HashMap<String, Tensor> = saved.tensors.into_iter().collect();
-        let mut b = QsdPbt::new(settings, 1000);
+        let mut b = QsdPbt::new(settings, 1000, None);
         b.restore(&saved.scalars, &tensors).unwrap();
         assert_eq!(b.archive, a.archive);
         assert_eq!(b.archive.records.len(), 4);
         // The paper's target keeps nothing.
-        let mut p = QsdPbt::new(LambdaConfig::default(), 1000);
+        let mut p = QsdPbt::new(LambdaConfig::default(), 1000, None);
         p.archived(&[(3.0, vec![0.5, 1.0])]);
         assert!(p.save().unwrap().tensors.is_empty());
     }
