@@ -338,6 +338,53 @@ fn more_ranks_than_agents_is_an_error_before_training() {
     assert!(!run_dir(d.path()).exists());
 }
 
+/// The archive methods run in one process: on 2 ranks EDO-CS stops before
+/// the run directory is made, with one located error at `method`.
+#[test]
+fn an_archive_method_on_several_ranks_is_an_error_before_training() {
+    let d = tempfile::tempdir().unwrap();
+    std::fs::write(
+        d.path().join("t.bd"),
+        "env testbed/torque\nbd torque = mean(action) in [-1, 1]\n",
+    )
+    .unwrap();
+    let cfg = d.path().join("edo.yaml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "env: {{ id: testbed/torque, num_envs: 2, max_episode_steps: 50 }}
+bd: t.bd
+diversity: {{ measure: mean_pairwise }}
+backbone: td3
+method: edo-cs
+population: 6
+total_steps: 200
+seed: 5
+threads: 1
+name: run
+out_dir: {out}
+td3: {{ hidden: [16, 16], batch_size: 32, buffer_size: 1000, round_steps: 10 }}
+edo_cs: {{ clusters: 2, sigma: 0.05 }}
+archive: {{ every: 20, eval_episodes: 1 }}
+",
+            out = d.path().join("runs").display()
+        ),
+    )
+    .unwrap();
+    let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "one process trains: {log}"
+    );
+    std::fs::remove_dir_all(run_dir(d.path())).unwrap();
+    let (status, log) = run(qsd_train(2, &[cfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| !s.success()), "{log}");
+    let said = "`method: edo-cs` runs in one process (2 ranks here)";
+    assert!(log.contains("edo.yaml:5:1:") && log.contains(said), "{log}");
+    assert_eq!(log.matches(said).count(), 1, "said once (rank 0): {log}");
+    assert!(!run_dir(d.path()).exists());
+}
+
 #[test]
 fn ranks_started_with_different_configs_are_named() {
     let d = tempfile::tempdir().unwrap();

@@ -135,6 +135,7 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
         return Ok(Summary::checked(cfg.method, cfg.population.0));
     }
     ranks.check_inputs(loaded.src.as_bytes(), &setup.spec.bytes)?;
+    one_process_only(loaded, comm)?;
     // Rank 0 alone opens the run directory, and holds it (with its lock)
     // until the run ends.
     let dir = match ranks.is_root() {
@@ -150,6 +151,27 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
         ranks.share_run_dir(dir.as_ref().map(|d| (d.dir.as_path(), d.resume_point)))?;
     let mut pop = Population::new(loaded, &setup, &path, resumed, &ranks)?;
     pop.run(opts)
+}
+
+/// The archive methods hold state every agent shares in one process
+/// (EDO-CS moves parameters between groups, QD-PG trains one replay buffer
+/// and critics for the whole archive): under mpirun they stop before any
+/// run directory is touched, with an error at `method` that every rank
+/// shares (rank 0 prints it).
+fn one_process_only(loaded: &Loaded, comm: &Comm) -> Result<(), TrainError> {
+    let method = loaded.config.method;
+    let message = format!(
+        "`method: {}` runs in one process ({} ranks here): its population shares state \
+         that MPI ranks would split; run it without mpirun",
+        method.name(),
+        comm.size()
+    );
+    match crate::train::config::has_archive(method) && comm.size() > 1 {
+        true => Err(TrainError::Ranks(
+            loaded.error_at(&["method"], message).to_string(),
+        )),
+        false => Ok(()),
+    }
 }
 
 /// The run's population method; a problem with its settings against the

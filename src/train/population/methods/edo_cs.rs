@@ -326,13 +326,6 @@ impl PopulationMethod for EdoCs {
     }
 
     fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
-        if round.ranks.split.ranks() > 1 {
-            return Err(TrainError::Internal(
-                "`method: edo-cs` runs in one process: its selection moves parameters between \
-                 groups that another rank may hold; run it without mpirun"
-                    .into(),
-            ));
-        }
         self.step = round.steps;
         match self.pending.take() {
             Some(evals) => self.generation_step(round.agents, &evals),

@@ -176,13 +176,6 @@ impl PopulationMethod for QdPg {
     }
 
     fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
-        if round.ranks.split.ranks() > 1 {
-            return Err(TrainError::Internal(
-                "`method: qd-pg` runs in one process: its replay buffer and critics are shared \
-                 by the whole archive; run it without mpirun"
-                    .into(),
-            ));
-        }
         self.step = round.steps;
         self.generation_step(round)
     }
