@@ -343,34 +343,20 @@ fn more_ranks_than_agents_is_an_error_before_training() {
 #[test]
 fn an_archive_method_on_several_ranks_is_an_error_before_training() {
     let d = tempfile::tempdir().unwrap();
-    std::fs::write(
-        d.path().join("t.bd"),
-        "env testbed/torque\nbd torque = mean(action) in [-1, 1]\n",
-    )
-    .unwrap();
+    let td3 = td3_config(d.path(), 6);
+    let src = std::fs::read_to_string(&td3).unwrap();
+    let edo = src
+        .replace("method: qsd-pbt", "method: edo-cs")
+        .replace("lambda: { lambda0: 0.5, t0: 1000 }\n", "")
+        .replace(
+            "pbt: { interval: 200 }\n",
+            "edo_cs: { clusters: 2, sigma: 0.05 }\n",
+        )
+        .replace("total_steps: 1000", "total_steps: 200")
+        .replace("every: 200", "every: 50");
+    assert!(edo.contains("edo_cs:") && !edo.contains("lambda:"), "{edo}");
     let cfg = d.path().join("edo.yaml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "env: {{ id: testbed/torque, num_envs: 2, max_episode_steps: 50 }}
-bd: t.bd
-diversity: {{ measure: mean_pairwise }}
-backbone: td3
-method: edo-cs
-population: 6
-total_steps: 200
-seed: 5
-threads: 1
-name: run
-out_dir: {out}
-td3: {{ hidden: [16, 16], batch_size: 32, buffer_size: 1000, round_steps: 10 }}
-edo_cs: {{ clusters: 2, sigma: 0.05 }}
-archive: {{ every: 20, eval_episodes: 1 }}
-",
-            out = d.path().join("runs").display()
-        ),
-    )
-    .unwrap();
+    std::fs::write(&cfg, edo).unwrap();
     let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
     assert!(
         status.is_some_and(|s| s.success()),
