@@ -130,6 +130,17 @@ impl Encoder {
         Ok(())
     }
 
+    /// Takes `other`'s episode so far (an encoder of the same spec), in
+    /// place: what [`Encoder::load_state`] of its [`Encoder::save_state`]
+    /// does, without allocating, for measuring a step's alternatives
+    /// (`train::sensitivity::step`).
+    pub fn copy_episode_from(&mut self, other: &Encoder) {
+        debug_assert!(Arc::ptr_eq(&self.plan, &other.plan), "encoders of one spec");
+        self.state.t = other.state.t;
+        self.state.acc.copy_from_slice(&other.state.acc);
+        self.arena.copy_from_slice(&other.arena);
+    }
+
     /// Number of features [`Encoder::features`] writes.
     pub fn num_features(&self) -> usize {
         1 + self.plan.accs.iter().map(|a| a.width).sum::<usize>()

@@ -3,7 +3,7 @@
 //! [`Step`] that any backbone can learn from.
 
 use super::rows::RowLayout;
-use super::sensitivity::ActionSensitivity;
+use super::sensitivity::{ActionSensitivity, StepEffects};
 use crate::compile::{Encoder, EncoderState, EvalError};
 use crate::env::{Action, EnvBatch, EnvError, StateReader, StateWriter};
 use std::time::Instant;
@@ -40,6 +40,10 @@ pub struct Step {
     /// per env the episode's `S` (`L × A`, [`crate::train::sensitivity`])
     /// where it ended at this step; empty otherwise.
     pub sensitivity: Vec<Option<Vec<f64>>>,
+    /// With per-step action effects ([`Envs::with_step_effects`]), per env
+    /// this step's effect `x` (`L × A`, [`crate::train::sensitivity::step`]);
+    /// empty otherwise.
+    pub action_effect: Vec<Vec<f64>>,
 }
 
 impl Step {
@@ -105,6 +109,8 @@ pub struct Envs {
     bd_so_far: Option<Vec<Vec<f64>>>,
     /// The BDs' exact action sensitivity, when asked for.
     sensitivity: Option<ActionSensitivity>,
+    /// Each step's action effect, when asked for.
+    step_effects: Option<StepEffects>,
 }
 
 impl Envs {
@@ -134,6 +140,7 @@ impl Envs {
             feat: vec![0.0; encoder.num_features()],
             bd_so_far: None,
             sensitivity: None,
+            step_effects: None,
         };
         let (mut obs, mut feats) = (Vec::new(), Vec::new());
         for k in 0..n {
@@ -164,6 +171,19 @@ impl Envs {
         encoder: &Encoder,
     ) -> Result<Envs, String> {
         self.sensitivity = Some(ActionSensitivity::new(schema, encoder, self.len())?);
+        Ok(self)
+    }
+
+    /// Reports each step's action effect (`Step::action_effect`;
+    /// `ppo.action_effect: step`), which costs one encoder copy, update and
+    /// BD evaluation per action (component) per env step; an error where
+    /// the env has no action stream the BDs can be sensitive to.
+    pub fn with_step_effects(
+        mut self,
+        schema: &crate::schema::Schema,
+        encoder: &Encoder,
+    ) -> Result<Envs, String> {
+        self.step_effects = Some(StepEffects::new(schema, encoder)?);
         Ok(self)
     }
 
@@ -337,7 +357,12 @@ impl Envs {
             layout
                 .fill(&mut self.row, action, &self.obs[k], &out)
                 .map_err(ActorError::Env)?;
-            self.encoders[k].update(&self.row);
+            match self.step_effects.as_mut() {
+                Some(fx) => step
+                    .action_effect
+                    .push(fx.fold(&mut self.encoders[k], &self.row)),
+                None => self.encoders[k].update(&self.row),
+            }
             if let Some(sens) = self.sensitivity.as_mut() {
                 sens.update(k, &self.row);
             }

@@ -35,6 +35,9 @@ use crate::schema::{Schema, StreamType};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+pub mod step;
+pub use step::{ActionEffect, StepEffects};
+
 /// The source of the diversity term's gradient on the action
 /// (`td3.action_gradient`, `ppo.action_gradient`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]

@@ -59,6 +59,7 @@ fn play_a_round(b: &mut dyn Backbone, dims: &Dims) {
             final_bd: vec![ends.then(|| vec![0.5; dims.bds]); ENVS],
             bd_reward: vec![],
             sensitivity: vec![],
+            action_effect: vec![],
         };
         let losses = b.observe(&step, &Round::default(), &mut rng).unwrap();
         if let Some(l) = losses {

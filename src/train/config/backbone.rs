@@ -139,27 +139,58 @@ pub(super) fn problems(l: &Loaded) -> Vec<KeyProblem> {
             ),
         )];
     }
-    if c.backbone == Backbone::Td3 {
-        if let Some((key, why)) = PPO_ONLY_SECTIONS
-            .into_iter()
-            .find(|(key, _)| yaml::locate_key(&l.src, &[key]).is_some())
-        {
-            return vec![(vec![key], format!("`{key}:` {why}"))];
-        }
-        let td3 = c.td3.clone().unwrap_or_default();
-        // The archive methods run no per-agent TD3 learner (EDO-CS moves
-        // parameters by ES, QD-PG learns in its shared learner), so its
-        // warm-up cannot be too long for them.
-        let read = |key: &&str| *key != "learning_starts" || !super::has_archive(c.method);
-        let mut problems = td3.problems(c.total_steps.0).into_iter();
-        if let Some((key, msg)) = problems.find(|(key, _)| read(key)) {
-            // An absent section has only defaults: the fix is in the run's size.
-            let at = match c.td3.is_some() {
-                true => vec!["td3", key],
-                false => vec!["total_steps"],
-            };
-            return vec![(at, format!("td3.{key}: {msg}"))];
-        }
+    if c.backbone == Backbone::Ppo {
+        return action_effect_problems(c);
+    }
+    if let Some((key, why)) = PPO_ONLY_SECTIONS
+        .into_iter()
+        .find(|(key, _)| yaml::locate_key(&l.src, &[key]).is_some())
+    {
+        return vec![(vec![key], format!("`{key}:` {why}"))];
+    }
+    let td3 = c.td3.clone().unwrap_or_default();
+    // The archive methods run no per-agent TD3 learner (EDO-CS moves
+    // parameters by ES, QD-PG learns in its shared learner), so its
+    // warm-up cannot be too long for them.
+    let read = |key: &&str| *key != "learning_starts" || !super::has_archive(c.method);
+    let mut problems = td3.problems(c.total_steps.0).into_iter();
+    if let Some((key, msg)) = problems.find(|(key, _)| read(key)) {
+        // An absent section has only defaults: the fix is in the run's size.
+        let at = match c.td3.is_some() {
+            true => vec!["td3", key],
+            false => vec!["total_steps"],
+        };
+        return vec![(at, format!("td3.{key}: {msg}"))];
+    }
+    Vec::new()
+}
+
+/// `ppo.action_effect: step` is read by the exact push alone, and its unit
+/// (the BD's sum over steps) is defined only under the push's
+/// normalization (`train::sensitivity::step`).
+fn action_effect_problems(c: &super::TrainConfig) -> Vec<KeyProblem> {
+    let at = vec!["ppo", "action_effect"];
+    if c.ppo.action_effect.is_episode() {
+        return Vec::new();
+    }
+    if !c.ppo.action_gradient.uses_exact() {
+        return vec![(
+            at,
+            "`action_effect: step` is what the exact push reads, and \
+             `action_gradient: learned` (the default) pushes with V_B alone: set \
+             `ppo.action_gradient` to `split`, `exact` or `both`, or remove `action_effect`"
+                .into(),
+        )];
+    }
+    if !c.lambda.normalize_diversity {
+        return vec![(
+            at,
+            "a step's effect is counted in the BD's sum over the episode's steps (its \
+             length is not known mid-episode), so its push is defined only divided by \
+             its spread: keep `lambda.normalize_diversity: true` (the default) or set \
+             `ppo.action_effect: episode`"
+                .into(),
+        )];
     }
     Vec::new()
 }

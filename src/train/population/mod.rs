@@ -22,6 +22,7 @@ use super::backbone::{self, Actor, Backbone, Guide, Losses, PolicyTerm, Round};
 use super::config::{BdCredit, Loaded, Method, TrainConfig};
 use super::experience::{ActorError, Envs, Episode, Step, Timing};
 use super::rundir::{self, AgentState, State};
+use super::sensitivity::ActionEffect;
 use super::setup::{open_run_dir, Setup};
 use super::TrainError;
 use crate::comm::Comm;
@@ -370,11 +371,15 @@ impl<'a> Population<'a> {
                 BdCredit::Dense => batch.with_dense_bd(),
                 BdCredit::Terminal => batch,
             };
-            envs.push(match exact_action_gradient(cfg, method.needs()) {
-                true => batch
-                    .with_action_sensitivity(&setup.encoder.program().schema, &setup.encoder)
+            let schema = &setup.encoder.program().schema;
+            envs.push(match exact_action_effect(cfg, method.needs()) {
+                Some(ActionEffect::Episode) => batch
+                    .with_action_sensitivity(schema, &setup.encoder)
                     .map_err(TrainError::Env)?,
-                false => batch,
+                Some(ActionEffect::Step) => batch
+                    .with_step_effects(schema, &setup.encoder)
+                    .map_err(TrainError::Env)?,
+                None => batch,
             });
             eval_envs.push(setup.make_env()?);
         }
@@ -804,13 +809,19 @@ fn archive_len(path: &Path) -> usize {
     crate::score::read(path).map_or(0, |a| a.records.len())
 }
 
-/// The run's agents push with the BDs' exact action sensitivity
-/// (`td3.action_gradient` or `ppo.action_gradient` `exact | both` under a
-/// method that pushes with the BD estimator), so their envs measure it.
-fn exact_action_gradient(cfg: &TrainConfig, needs: backbone::Needs) -> bool {
-    let how = match cfg.backbone {
-        crate::train::config::Backbone::Td3 => cfg.td3.as_ref().map(|t| t.action_gradient),
-        crate::train::config::Backbone::Ppo => Some(cfg.ppo.action_gradient),
+/// How the run's agents' envs measure the action's exact effect, if the
+/// agents push with it (`td3.action_gradient` or `ppo.action_gradient`
+/// other than `learned`, under a method that pushes with the BD
+/// estimator): per episode, or per step (`ppo.action_effect: step`).
+fn exact_action_effect(cfg: &TrainConfig, needs: backbone::Needs) -> Option<ActionEffect> {
+    let (how, effect) = match cfg.backbone {
+        crate::train::config::Backbone::Td3 => (
+            cfg.td3.as_ref().map(|t| t.action_gradient),
+            ActionEffect::Episode,
+        ),
+        crate::train::config::Backbone::Ppo => {
+            (Some(cfg.ppo.action_gradient), cfg.ppo.action_effect)
+        }
     };
-    how.is_some_and(|h| h.uses_exact()) && needs.bd_estimator
+    (how.is_some_and(|h| h.uses_exact()) && needs.bd_estimator).then_some(effect)
 }

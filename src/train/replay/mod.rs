@@ -521,6 +521,7 @@ mod tests {
             final_bd: vec![None, Some(vec![0.5, -0.5])],
             bd_reward: vec![],
             sensitivity: vec![],
+            action_effect: vec![],
         };
         for cut_is_terminal in [false, true] {
             let mut buf = ReplayBuffer::new(W, 4);

@@ -11,12 +11,13 @@
 //! ([`super::exact`]) joins (or replaces) V_B's.
 
 use super::diagnostics::{ends_inside, PushDiagnostics};
-use super::exact::{population_sd, ExactPush};
+use super::exact::{population_sd, Effect, ExactPush};
 use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use super::returns::gae;
 use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
 use crate::train::config::{BdCredit, BdEstimatorConfig, PpoConfig};
 use crate::train::nn::{normal, Adam, Result};
+use crate::train::sensitivity::step::spread;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
@@ -67,6 +68,9 @@ pub struct Rollout {
     /// The BDs' action sensitivity `S` over the agent's recent episodes
     /// (`ppo.action_gradient: exact | both`; [`super::exact`]).
     pub sensitivity: Option<Vec<f64>>,
+    /// Each sample's action effect (`ppo.action_effect: step`), `L × A`
+    /// per sample, time-major; empty otherwise.
+    pub step_effect: Vec<f64>,
 }
 
 impl Rollout {
@@ -85,6 +89,17 @@ impl Rollout {
             last_obs: vec![],
             last_feats: vec![],
             sensitivity: None,
+            step_effect: vec![],
+        }
+    }
+
+    /// The action's effect the exact push reads: each sample's where the
+    /// envs measured it, else the episodes' running `S` (if any yet).
+    fn effect(&self) -> Option<Effect<'_>> {
+        match (self.step_effect.is_empty(), &self.sensitivity) {
+            (false, _) => Some(Effect::PerSample(&self.step_effect)),
+            (true, Some(s)) => Some(Effect::Episode(s)),
+            (true, None) => None,
         }
     }
 }
@@ -138,6 +153,8 @@ struct MiniBatch {
     advantages: Tensor,
     returns: Tensor,
     feats: Option<Tensor>,
+    /// The rollout samples it holds.
+    rows: Vec<usize>,
     bd_targets: Tensor,
     /// The guide's outputs on these states (when guided).
     guide_targets: Option<Tensor>,
@@ -475,9 +492,13 @@ impl Agent {
         let estimator_weights = push
             .filter(|_| ppo.action_gradient.uses_estimator())
             .map(|p| {
-                let s = ro.sensitivity.as_deref().unwrap_or(&[]);
                 let discrete = matches!(self.dims.space, ActSpace::Discrete(_));
-                ppo.action_gradient.estimator_weights(&p.grad, s, discrete)
+                let s = match ro.effect() {
+                    Some(Effect::PerSample(x)) => spread(x, l, self.policy_width(), discrete),
+                    Some(Effect::Episode(s)) => s.to_vec(),
+                    None => vec![],
+                };
+                ppo.action_gradient.estimator_weights(&p.grad, &s, discrete)
             });
         let ends: Vec<Vec<bool>> = (0..e)
             .map(|k| (0..t).map(|s| ro.ends[s * e + k]).collect())
@@ -556,10 +577,10 @@ impl Agent {
     ) -> Result<Losses> {
         let ppo = &params.ppo;
         let n = ro.envs * ro.steps;
-        let mut exact = match (push, &ro.sensitivity) {
-            (Some(p), Some(s)) if params.ppo.action_gradient.uses_exact() => ExactPush::new(
+        let mut exact = match (push, ro.effect()) {
+            (Some(p), Some(effect)) if params.ppo.action_gradient.uses_exact() => ExactPush::new(
                 &self.dims.space,
-                s,
+                effect,
                 p,
                 &self.policy_outputs(&ro.obs, n)?,
                 &ro.actions,
@@ -650,6 +671,7 @@ impl Agent {
                 _ => Some(tensor(gather(&ro.feats, fd), b, fd)?),
             },
             bd_targets: tensor(gather(&t.bd, l), b, l)?,
+            rows: chunk.to_vec(),
             guide_targets: match guide {
                 Some(g) => Some(tensor(gather(&g.targets, pw), b, pw)?),
                 None => None,
@@ -694,7 +716,7 @@ impl Agent {
             loss = (loss + self.dvd_loss(t, d)?)?;
         }
         if let Some(x) = exact {
-            loss = (loss + x.loss(&self.dims.space, &out)?)?;
+            loss = (loss + x.loss(&self.dims.space, &out, &mb.rows)?)?;
         }
         let kl = ((ratio - 1.0)? - log_ratio)?.mean_all()?;
         Ok((

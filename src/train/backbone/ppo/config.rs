@@ -4,7 +4,7 @@
 
 use crate::train::backbone::ppo::nets::NetKind;
 use crate::train::config::{Activation, Count, NonNeg, PosF, Unit};
-use crate::train::sensitivity::ActionGradient;
+use crate::train::sensitivity::{ActionEffect, ActionGradient};
 use serde::{Deserialize, Serialize};
 
 /// PPO hyperparameters (Table 10 defaults where the paper gives them).
@@ -41,6 +41,11 @@ pub struct PpoConfig {
     /// paper), the spec's exact action sensitivity, or both.
     #[serde(skip_serializing_if = "ActionGradient::is_learned")]
     pub action_gradient: ActionGradient,
+    /// What the exact push reads as the action's effect: the episodes' mean
+    /// `S` (`episode`), or each step's own (`step`;
+    /// `train::sensitivity::step`).
+    #[serde(skip_serializing_if = "ActionEffect::is_episode")]
+    pub action_effect: ActionEffect,
 }
 
 impl Default for PpoConfig {
@@ -62,6 +67,7 @@ impl Default for PpoConfig {
             init_log_std: 0.0,
             adam_eps: PosF(1e-5),
             action_gradient: ActionGradient::Learned,
+            action_effect: ActionEffect::Episode,
         }
     }
 }

@@ -11,6 +11,11 @@
 //! - discrete: `E_π[G] = Σ_c π_θ(c|s) G_c`;
 //! - continuous (Gaussian): `E_π[G·a] = G·μ_θ(s)`.
 //!
+//! With `ppo.action_effect: step` the effect is each sample's own
+//! (`train::sensitivity::step`), so `G` is too: the push sees what the
+//! choice changes at that step (a switch from the previous action, an
+//! action in this state) instead of the episodes' mean.
+//!
 //! Its gradient is the expectation of the score-function estimator with the
 //! advantage `x = G(a) − E_π[G]`, computed over every action instead of the
 //! one sampled, so it has none of V_B's noise, and like DvD's term it acts
@@ -24,12 +29,24 @@ use crate::train::backbone::{ActSpace, DiversitySignal};
 use crate::train::nn::Result;
 use candle_core::{Device, Tensor, D};
 
+/// Where the push reads the action's effect from (`ppo.action_effect`).
+#[derive(Debug, Clone, Copy)]
+pub enum Effect<'a> {
+    /// One `S` for the whole rollout, `L × width` (BD-major): the running
+    /// mean over the agent's recent episodes.
+    Episode(&'a [f64]),
+    /// Each sample's own, `n × L × width` (`train::sensitivity::step`).
+    PerSample(&'a [f64]),
+}
+
 /// One update's exact push: `G` and the weight of the surrogate.
 #[derive(Debug, Clone)]
 pub struct ExactPush {
-    /// `G` as a `[width, 1]` column, width the number of actions (discrete)
-    /// or the action's dimension (continuous).
-    g: Tensor,
+    /// `G`, `width` values a row (the number of actions, discrete, or the
+    /// action's dimension, continuous): one row for the rollout, or one
+    /// per sample.
+    g: Vec<f32>,
+    width: usize,
     lambda: f64,
     /// λ_j, or λ_j / sd after [`ExactPush::normalize`].
     scale: f64,
@@ -41,44 +58,47 @@ pub struct ExactPush {
 }
 
 impl ExactPush {
-    /// From the rollout's running `S` (`L × width`, BD-major), the round's
-    /// signal and, per rollout sample, the policy's raw outputs (logits or
-    /// means, `width` each) and stored actions (ids, or raw Gaussian
-    /// samples). `None` when the push is empty: λ_j 0, `S` of another
-    /// width, or `G` that no action choice changes.
+    /// From the action's `effect`, the round's signal and, per rollout
+    /// sample, the policy's raw outputs (logits or means, `width` each) and
+    /// stored actions (ids, or raw Gaussian samples). `None` when the push
+    /// is empty: λ_j 0, an effect of another width, or `G` that no action
+    /// choice changes.
     pub fn new(
         space: &ActSpace,
-        sensitivity: &[f64],
+        effect: Effect<'_>,
         signal: &DiversitySignal,
         outputs: &[f32],
         actions: &[f32],
     ) -> Result<Option<ExactPush>> {
-        let l = signal.grad.len();
-        if signal.lambda == 0.0 || l == 0 || !sensitivity.len().is_multiple_of(l) {
+        let (l, width) = (signal.grad.len(), space.width());
+        if signal.lambda == 0.0 || l == 0 || width == 0 {
             return Ok(None);
         }
-        let width = sensitivity.len() / l;
-        let g: Vec<f64> = (0..width)
-            .map(|c| {
-                (0..l)
-                    .map(|i| signal.grad[i] * sensitivity[i * width + c])
-                    .sum()
+        let n = actions.len() / action_width(space, width);
+        let (effects, rows) = match effect {
+            Effect::Episode(s) => (s, 1),
+            Effect::PerSample(x) => (x, n),
+        };
+        if effects.len() != rows * l * width || outputs.len() != n * width {
+            return Ok(None);
+        }
+        // G_c = Σ_i w_i S_{i,c}, per row.
+        let g: Vec<f64> = effects
+            .chunks_exact(l * width)
+            .flat_map(|s| {
+                (0..width).map(move |c| (0..l).map(|i| signal.grad[i] * s[i * width + c]).sum())
             })
             .collect();
-        let n = actions.len() / action_width(space, width).max(1);
-        if outputs.len() != n * width {
-            return Ok(None);
-        }
-        let x = advantages(space, &g, outputs, actions, n);
+        let x = advantages(space, &g, width, outputs, actions, n);
         // The spread that normalizes the push decides whether there is one:
         // an `x` the same at every sample has none to normalize by.
         let sd = population_sd(&x);
         if sd.is_nan() || sd <= 1e-12 {
             return Ok(None);
         }
-        let g32: Vec<f32> = g.iter().map(|&v| v as f32).collect();
         Ok(Some(ExactPush {
-            g: Tensor::from_vec(g32, (width, 1), &Device::Cpu)?,
+            g: g.iter().map(|&v| v as f32).collect(),
+            width,
             lambda: signal.lambda,
             scale: signal.lambda,
             x,
@@ -92,13 +112,25 @@ impl ExactPush {
     }
 
     /// `−scale · mean_b E_π[G]` on a mini-batch's raw policy outputs
-    /// (`[b, width]`, with gradients): the term the policy loss adds.
-    pub fn loss(&self, space: &ActSpace, out: &Tensor) -> Result<Tensor> {
+    /// (`[b, width]`, with gradients) of the rollout samples `rows`: the
+    /// term the policy loss adds.
+    pub fn loss(&self, space: &ActSpace, out: &Tensor, rows: &[usize]) -> Result<Tensor> {
         let along = match space {
             ActSpace::Discrete(_) => candle_nn::ops::softmax(out, D::Minus1)?,
             ActSpace::Continuous { .. } => out.clone(),
         };
-        along.matmul(&self.g)?.mean_all()? * (-self.scale)
+        let w = self.width;
+        let expected = match self.g.len() == w {
+            true => along.matmul(&Tensor::from_vec(self.g.clone(), (w, 1), &Device::Cpu)?)?,
+            false => {
+                let g: Vec<f32> = rows
+                    .iter()
+                    .flat_map(|&r| self.g[r * w..(r + 1) * w].iter().copied())
+                    .collect();
+                (along * Tensor::from_vec(g, (rows.len(), w), &Device::Cpu)?)?.sum(1)?
+            }
+        };
+        expected.mean_all()? * (-self.scale)
     }
 }
 
@@ -117,12 +149,24 @@ fn action_width(space: &ActSpace, width: usize) -> usize {
     }
 }
 
-/// Per sample, `x = G(a) − E_π[G]` for the action it took.
-fn advantages(space: &ActSpace, g: &[f64], outputs: &[f32], actions: &[f32], n: usize) -> Vec<f64> {
-    let w = g.len();
+/// Per sample, `x = G(a) − E_π[G]` for the action it took, `G` the
+/// sample's row of `g` (`width` a row; one row for all, or one each).
+fn advantages(
+    space: &ActSpace,
+    g: &[f64],
+    w: usize,
+    outputs: &[f32],
+    actions: &[f32],
+    n: usize,
+) -> Vec<f64> {
+    let per_sample = g.len() > w;
     (0..n)
         .map(|t| {
             let out = &outputs[t * w..(t + 1) * w];
+            let g = match per_sample {
+                true => &g[t * w..(t + 1) * w],
+                false => g,
+            };
             match space {
                 ActSpace::Discrete(_) => {
                     let max = out.iter().copied().fold(f32::NEG_INFINITY, f32::max);

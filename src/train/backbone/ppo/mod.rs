@@ -87,6 +87,9 @@ impl Ppo {
         for s in step.sensitivity.iter().flatten() {
             self.sensitivity.push(s);
         }
+        for x in &step.action_effect {
+            ro.step_effect.extend_from_slice(x);
+        }
         ro.steps += 1;
         Ok(())
     }

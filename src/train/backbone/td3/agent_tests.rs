@@ -79,6 +79,7 @@ fn step(a: &mut Td3, k: usize) -> Step {
         final_bd: vec![ended.then(|| vec![x as f64, 1.0 - x as f64])],
         bd_reward: vec![],
         sensitivity: vec![],
+        action_effect: vec![],
     }
 }
 
@@ -342,6 +343,7 @@ fn a_cut_is_terminal_only_when_bootstrap_truncated_is_off() {
             final_bd: vec![Some(vec![0.5, 0.5])],
             bd_reward: vec![],
             sensitivity: vec![],
+            action_effect: vec![],
         };
         a.learn_from(&cut, &signal()).unwrap();
         let b = a.buffer.gather(&[0]).unwrap();

@@ -67,6 +67,7 @@ fn one_env_step(
         final_bd: vec![final_bd],
         bd_reward: vec![],
         sensitivity: vec![],
+        action_effect: vec![],
     }
 }
 

@@ -62,6 +62,7 @@ fn step(j: usize, t: usize) -> Step {
         final_bd: vec![(t % 10 == 9).then(|| vec![0.0, 0.0])],
         bd_reward: vec![],
         sensitivity: vec![],
+        action_effect: vec![],
     }
 }
 
