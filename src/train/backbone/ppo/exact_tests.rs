@@ -187,10 +187,10 @@ fn a_per_sample_push_is_each_samples_own_score_function_push() {
     let sd = population_sd(&xs);
     let (_, grad) = loss_and_grad(&push, &space, &logits, 3);
     let fd = finite_differences(&push, &space, &logits, 3);
-    for t in 0..3 {
-        let (pt, mean) = (p(t), p(t)[0] * g[t][0] + p(t)[1] * g[t][1]);
+    for (t, gt) in g.iter().enumerate() {
+        let (pt, mean) = (p(t), p(t)[0] * gt[0] + p(t)[1] * gt[1]);
         for c in 0..2 {
-            let want = -0.4 / sd / 3.0 * pt[c] * (g[t][c] - mean);
+            let want = -0.4 / sd / 3.0 * pt[c] * (gt[c] - mean);
             let j = t * 2 + c;
             assert!(
                 (grad[j] as f64 - want).abs() < 1e-5,
