@@ -115,6 +115,32 @@ fn ppo_with_the_exact_action_push_resumes_exactly() {
     );
 }
 
+/// Each step's own action effect (`ppo.action_effect: step`) on CartPole
+/// with its switch-rate spec: the push reaches the BD of consecutive
+/// actions, which the episode's `S` cannot (no `exact_sd` under `split`
+/// there), and the run resumes exactly (the effects keep no state).
+#[test]
+fn ppo_with_each_steps_action_effect_pushes_on_a_switch_rate_and_resumes_exactly() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = std::fs::read_to_string("bd_specs/cartpole_style.bd").unwrap();
+    let episode = runs::ppo_config(d.path(), "qsd-pbt", &spec, "")
+        .replace("testbed/tunnel", "cartpole")
+        .replace(
+            "learning_rate: 0.001 }",
+            "learning_rate: 0.001, action_gradient: split }",
+        );
+    let step = episode.replace("split }", "split, action_effect: step }");
+    assert!(step.contains("action_effect: step"), "{step}");
+    resumed_equals_uninterrupted(d.path(), &step, &[3, 3], "PPO per-step effect");
+    let pushed = |run: &str| {
+        let path = d.path().join("runs").join(run).join("metrics.jsonl");
+        std::fs::read_to_string(path).unwrap().contains("exact_sd")
+    };
+    assert!(pushed("a"), "the per-step exact push took part");
+    run(d.path(), "episode", &episode, &Options::default()).unwrap();
+    assert!(!pushed("episode"), "no single all-c episode shows a switch");
+}
+
 #[test]
 fn ppo_on_the_tunnel_resumes_exactly() {
     for method in ["pbt", "qsd-pbt"] {

@@ -250,6 +250,35 @@ mod tests {
     }
 
     #[test]
+    fn each_steps_action_effect_needs_the_exact_push_and_its_normalization() {
+        let ppo = |body: &str| format!("{OK}ppo:\n  action_effect: step\n{body}");
+        let c = parse(&ppo("  action_gradient: split\n"), "c.yaml", ".".into())
+            .unwrap()
+            .config;
+        assert_eq!(
+            c.ppo.action_effect,
+            crate::train::sensitivity::ActionEffect::Step
+        );
+        let e = err(&ppo(""));
+        assert!(
+            e.starts_with("c.yaml:6:3:")
+                && e.contains("pushes with V_B alone")
+                && e.contains("`split`"),
+            "{e}"
+        );
+        let e = err(&format!(
+            "{}lambda: {{ normalize_diversity: false }}\n",
+            ppo("  action_gradient: exact\n")
+        ));
+        assert!(
+            e.starts_with("c.yaml:6:3:") && e.contains("normalize_diversity: true"),
+            "{e}"
+        );
+        let e = err(&ppo("  action_gradient: split\n").replace(": step\n", ": steps\n"));
+        assert!(e.starts_with("c.yaml:6:") && e.contains("step"), "{e}");
+    }
+
+    #[test]
     fn a_backbone_section_belongs_to_its_backbone() {
         let c = parse(OK, "c.yaml", PathBuf::from(".")).unwrap().config;
         assert_eq!(c.backbone, Backbone::Ppo);
