@@ -89,6 +89,33 @@ fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
     assert_ne!(ck(20), ck(40));
 }
 
+/// `qd.count_evaluation`: the budget counts each agent's share of the
+/// evaluation episodes, so the run stops at the first generation whose
+/// training and evaluation steps per agent reach `total_steps` (200), long
+/// before the 10 generations of training steps alone.
+#[test]
+fn edo_cs_can_count_its_evaluation_episodes_in_the_budget() {
+    let d = tempfile::tempdir().unwrap();
+    let src = edo_cs(
+        d.path(),
+        "qd: { grid: [4, 4, 4], count_evaluation: true }\n",
+    );
+    let a = run(d.path(), "a", &src, &Options::default()).unwrap();
+    assert!(a.finished);
+    let generations = (a.steps / 20) as usize;
+    assert!((1..10).contains(&generations), "{generations}");
+    let spent = a.steps + a.eval_env_steps / 6;
+    assert!(spent >= 200, "{spent}");
+    // Before the last generation: its metrics line holds the evaluation of
+    // the generations before it.
+    let m = lines(&a.run_dir.join("metrics.jsonl"));
+    assert_eq!(m.len(), generations);
+    let before = &m[generations - 1];
+    let spent_before =
+        before["step"].as_u64().unwrap() - 20 + before["eval_env_steps"].as_u64().unwrap() / 6;
+    assert!(spent_before < 200, "{spent_before}");
+}
+
 /// The run of `src` stopped after `stops[0]` updates, resumed and stopped
 /// after `stops[1]` more, then resumed to the end equals the uninterrupted
 /// run: archive, metrics, checkpoints.

@@ -25,6 +25,12 @@ pub struct QdConfig {
     /// Subtracted from every elite's quality in the QD score.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub offset: Option<f64>,
+    /// `total_steps` also counts each agent's share of the archive points'
+    /// evaluation env steps (`eval_env_steps / population`): the episodes an
+    /// archive method learns from, so its budget matches a learner's in env
+    /// steps (the Table-1 comparison, `scripts/compare-table1.sh`).
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub count_evaluation: bool,
 }
 
 /// Cells per BD entry when `qd:` names neither shape.

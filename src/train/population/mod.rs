@@ -389,7 +389,7 @@ impl<'a> Population<'a> {
     fn run(&mut self, opts: &Options) -> Result<Summary, TrainError> {
         let total = self.cfg.total_steps.0 as u64;
         let bar = progress_bar(opts.progress && self.ranks.is_root(), total);
-        bar.set_position(self.state.steps.min(total));
+        bar.set_position(self.budget_spent().min(total));
         let started = Instant::now();
         let mut updates = 0u64;
         let mut last_div = None;
@@ -401,7 +401,7 @@ impl<'a> Population<'a> {
         let stop = opts.interrupt.as_deref();
         let mut resume_point = (self.state.steps > 0).then_some(self.state.steps);
         let eval_at_start = self.state.eval_steps;
-        while self.state.steps < total {
+        while self.budget_spent() < total {
             if opts.stop_after.is_some_and(|k| updates >= k) || interrupted(stop) {
                 break;
             }
@@ -433,13 +433,13 @@ impl<'a> Population<'a> {
             })?;
             let secs = round.elapsed().as_secs_f64();
             self.write_metrics(&plan, losses.as_deref(), &timing, secs)?;
-            if self.state.steps >= self.state.next_archive || self.state.steps >= total {
+            if self.state.steps >= self.state.next_archive || self.budget_spent() >= total {
                 records += self.archive_point()?;
                 resume_point = Some(self.state.steps);
             }
             let rate =
                 (updates * self.per_round * n) as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position(self.state.steps.min(total));
+            bar.set_position(self.budget_spent().min(total));
             bar.set_message(self.progress_message(rate, &plan));
         }
         bar.finish_and_clear();
@@ -457,7 +457,7 @@ impl<'a> Population<'a> {
             div: last_div,
             archive_records: records,
             eval_env_steps: self.state.eval_steps - eval_at_start,
-            finished: self.state.steps >= total,
+            finished: self.budget_spent() >= total,
             interrupted: interrupted(stop),
             resume_point,
         })
@@ -660,6 +660,17 @@ impl<'a> Population<'a> {
         }
         writeln!(out, "{line}")
             .map_err(|x| TrainError::Io(format!("{}: {x}", self.metrics_path.display())))
+    }
+
+    /// The env steps per agent `total_steps` counts: the training play's,
+    /// and with `qd.count_evaluation` each agent's share of the archive
+    /// points' evaluation episodes.
+    fn budget_spent(&self) -> u64 {
+        let count_evaluation = self.cfg.qd.as_ref().is_some_and(|q| q.count_evaluation);
+        match count_evaluation {
+            true => self.state.steps + self.state.eval_steps / self.cfg.population.0 as u64,
+            false => self.state.steps,
+        }
     }
 
     /// Evaluates and checkpoints every agent, appends the archive records
