@@ -67,6 +67,9 @@ fn edo_cs_is_deterministic_and_reports_the_qd_metrics() {
     let (a, m) = deterministic(d.path(), &edo_cs(d.path(), "qd: { grid: [4, 4, 4] }\n"), 60);
     assert_eq!(m.len(), 10);
     let last = &m[9];
+    // Each line follows its generation's archive point: the first already
+    // has elites (the QD metrics do not lag a generation).
+    assert!(m[0]["qd"]["elites"].as_u64().unwrap() >= 1, "{}", m[0]);
     let (qd, es) = (&last["qd"], &last["edo_cs"]);
     let elites = qd["elites"].as_u64().unwrap();
     assert!((1..=60).contains(&elites), "{qd}");
@@ -106,14 +109,20 @@ fn edo_cs_can_count_its_evaluation_episodes_in_the_budget() {
     assert!((1..10).contains(&generations), "{generations}");
     let spent = a.steps + a.eval_env_steps / 6;
     assert!(spent >= 200, "{spent}");
-    // Before the last generation: its metrics line holds the evaluation of
-    // the generations before it.
+    // Each metrics line holds its own generation's evaluation: the last
+    // is the run's, the one before it was still under the budget.
     let m = lines(&a.run_dir.join("metrics.jsonl"));
     assert_eq!(m.len(), generations);
-    let before = &m[generations - 1];
-    let spent_before =
-        before["step"].as_u64().unwrap() - 20 + before["eval_env_steps"].as_u64().unwrap() / 6;
-    assert!(spent_before < 200, "{spent_before}");
+    let spent_at = |line: &serde_json::Value| {
+        line["step"].as_u64().unwrap() + line["eval_env_steps"].as_u64().unwrap() / 6
+    };
+    assert_eq!(spent_at(&m[generations - 1]), spent);
+    assert!(generations >= 2, "{generations}");
+    assert!(
+        spent_at(&m[generations - 2]) < 200,
+        "{}",
+        spent_at(&m[generations - 2])
+    );
 }
 
 /// The run of `src` stopped after `stops[0]` updates, resumed and stopped
@@ -346,11 +355,11 @@ fn qd_pg_is_deterministic_and_its_critics_learn_from_every_offspring() {
     // The agents do not learn themselves: the offspring change.
     assert_eq!(m[3]["losses"], serde_json::json!([{}, {}, {}, {}]));
     // The evaluations' env steps are counted: 1 episode of the torque
-    // testbed's 50 steps per offspring per generation (each line: the
-    // archive points before it).
+    // testbed's 50 steps per offspring per generation (each line: its own
+    // generation's archive point included).
     assert_eq!(a.eval_env_steps, 4 * 4 * 50);
     for (k, line) in m.iter().enumerate() {
-        assert_eq!(line["eval_env_steps"], k * 4 * 50, "{line}");
+        assert_eq!(line["eval_env_steps"], (k + 1) * 4 * 50, "{line}");
     }
     let train_steps = 4 * 4 * 2 * 10;
     let rate = (train_steps + a.eval_env_steps) as f64 / a.seconds;

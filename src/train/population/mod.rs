@@ -432,9 +432,17 @@ impl<'a> Population<'a> {
                 fresh: &fresh,
             })?;
             let secs = round.elapsed().as_secs_f64();
+            // The metrics line follows the archive point's evaluation, so
+            // an archive method's QD metrics and evaluation steps include
+            // this round's generation.
+            let evals =
+                match self.state.steps >= self.state.next_archive || self.budget_spent() >= total {
+                    true => Some(self.evaluate_point()?),
+                    false => None,
+                };
             self.write_metrics(&plan, losses.as_deref(), &timing, secs)?;
-            if self.state.steps >= self.state.next_archive || self.budget_spent() >= total {
-                records += self.archive_point()?;
+            if let Some(evals) = evals {
+                records += self.record_point(evals)?;
                 resume_point = Some(self.state.steps);
             }
             let rate =
@@ -648,8 +656,7 @@ impl<'a> Population<'a> {
             "env_steps_per_s": (self.per_round * n) as f64 / secs.max(1e-9),
         });
         if crate::train::config::has_archive(self.cfg.method) {
-            // Its evaluations so far (this round's archive point follows
-            // this line).
+            // Its evaluations so far, this round's archive point's included.
             line["eval_env_steps"] = self.state.eval_steps.into();
         }
         if let Some(fields) = line.as_object_mut() {
@@ -673,9 +680,10 @@ impl<'a> Population<'a> {
         }
     }
 
-    /// Evaluates and checkpoints every agent, appends the archive records
-    /// and writes the resume point. Returns the records written.
-    fn archive_point(&mut self) -> Result<usize, TrainError> {
+    /// Evaluates every agent for the archive point at this step and hands
+    /// the evaluations to the method (an archive method's archive takes
+    /// them in); [`Population::record_point`] writes them.
+    fn evaluate_point(&mut self) -> Result<Vec<(f64, Vec<f64>)>, TrainError> {
         let every = self.cfg.archive.every_steps(self.cfg.total_steps);
         let s = &mut self.state;
         while s.next_archive <= s.steps {
@@ -696,6 +704,15 @@ impl<'a> Population<'a> {
         }
         let evals = self.ranks.all_gather_evals(&local)?;
         self.method.archived(&evals);
+        Ok(evals)
+    }
+
+    /// Checkpoints every agent, appends the archive records of `evals`
+    /// ([`Population::evaluate_point`]) and writes the resume point, after
+    /// the round's metrics line, so the resume point holds it. Returns the
+    /// records written.
+    fn record_point(&mut self, evals: Vec<(f64, Vec<f64>)>) -> Result<usize, TrainError> {
+        let step = self.state.steps;
         let Some(all) = self.ranks.gather_agents(
             &self.agents,
             self.state.iteration,
