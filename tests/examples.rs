@@ -32,6 +32,10 @@ fn every_example_parses_and_its_spec_passes_deny_warnings() {
         "hopper_td3",
         "walker2d_td3",
         "humanoid_td3",
+        "hopper_qd_pg",
+        "hopper_edo_cs",
+        "walker2d_qd_pg",
+        "walker2d_edo_cs",
     ] {
         assert!(
             all.iter().any(|p| p.file_stem().is_some_and(|s| s == task)),

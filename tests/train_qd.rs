@@ -393,37 +393,43 @@ fn qd_pg_resumes_exactly() {
     resumes_exactly(d.path(), &src, [1, 2], "qd-pg");
 }
 
-/// The Hopper QD-PG example checks, and trains a few short generations
-/// with smaller nets and steps.
+/// The Hopper and Walker2d QD-PG examples check, and train a few short
+/// generations with smaller nets and steps.
 #[cfg(feature = "mujoco")]
 #[test]
-fn the_mujoco_qd_pg_example_checks_and_hopper_trains() {
+fn the_mujoco_qd_pg_examples_check_and_train() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
-    let d = tempfile::tempdir().unwrap();
-    let src = std::fs::read_to_string(root.join("hopper_qd_pg.yaml"))
-        .unwrap()
-        .replace("bd: ../", &format!("bd: {}/../", root.display()));
-    assert_eq!(check(d.path(), &src.replace("cvt: 256", "cvt: 32")), "");
-    let src = src
-        .replace("population: 8", "population: 4")
-        .replace("hidden: [256, 256]", "hidden: [16]")
-        .replace("batch_size: 256", "batch_size: 32")
-        .replace("cvt: 256", "cvt: 32")
-        .replace("critic_steps: 300", "critic_steps: 4")
-        .replace("pg_steps: 100", "pg_steps: 2")
-        .replace("round_steps: 1000", "round_steps: 40")
-        .replace("every: 1000", "every: 40")
-        .replace("total_steps: 50000", "total_steps: 120")
-        + &format!("out_dir: {}\n", d.path().join("runs").display());
-    let a = run(d.path(), "h", &src, &Options::default()).unwrap();
-    assert!(
-        a.finished && a.archive_records == 12,
-        "{}",
-        a.archive_records
-    );
-    let m = lines(&a.run_dir.join("metrics.jsonl"));
-    assert_eq!(m[2]["qd_pg"]["replay"], 4 * 40 * 3);
-    assert!(m[2]["qd"]["elites"].as_u64().unwrap() >= 1);
+    for task in ["hopper", "walker2d"] {
+        let d = tempfile::tempdir().unwrap();
+        let src = std::fs::read_to_string(root.join(format!("{task}_qd_pg.yaml")))
+            .unwrap()
+            .replace("bd: ../", &format!("bd: {}/../", root.display()));
+        assert_eq!(
+            check(d.path(), &src.replace("cvt: 256", "cvt: 32")),
+            "",
+            "{task}"
+        );
+        let src = src
+            .replace("population: 8", "population: 4")
+            .replace("hidden: [256, 256]", "hidden: [16]")
+            .replace("batch_size: 256", "batch_size: 32")
+            .replace("cvt: 256", "cvt: 32")
+            .replace("critic_steps: 300", "critic_steps: 4")
+            .replace("pg_steps: 100", "pg_steps: 2")
+            .replace("round_steps: 1000", "round_steps: 40")
+            .replace("every: 1000", "every: 40")
+            .replace("total_steps: 50000", "total_steps: 120")
+            + &format!("out_dir: {}\n", d.path().join("runs").display());
+        let a = run(d.path(), task, &src, &Options::default()).unwrap();
+        assert!(
+            a.finished && a.archive_records == 12,
+            "{task}: {}",
+            a.archive_records
+        );
+        let m = lines(&a.run_dir.join("metrics.jsonl"));
+        assert_eq!(m[2]["qd_pg"]["replay"], 4 * 40 * 3, "{task}");
+        assert!(m[2]["qd"]["elites"].as_u64().unwrap() >= 1, "{task}");
+    }
 }
 
 #[test]
