@@ -12,8 +12,11 @@ cargo test --doc
 # profile, sharing target/ with the builds above) and run its pytest suite
 # against the CLI those builds made.
 scripts/test-python.sh
-# MuJoCo parity against Gymnasium (feature `mujoco`, linked to the libmujoco setup.sh fetched).
-cargo test --features mujoco --test mujoco --lib "$@"
+# MuJoCo parity against Gymnasium (feature `mujoco`, linked to the libmujoco setup.sh fetched),
+# and the tests that train or resume on MuJoCo tasks (the archive methods' examples,
+# TD3 on Hopper, the envs' saved states and CLI).
+cargo test --features mujoco --test mujoco --test train_qd --test train_resume --test env_state \
+  --test cli_env --lib "$@"
 # Atari parity against ale-py 0.12.1 (feature `atari`: build.rs compiles ALE
 # 0.12.1 from the sources setup.sh extracted; the first build takes minutes).
 # tests/replay.rs holds the Atari replay test (`atari_recordings_replay_as_recorded`).
