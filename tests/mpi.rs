@@ -3,7 +3,8 @@
 //! this very test binary, filtered to one `#[ignore]`d inner test that only
 //! runs with `QSD_MPI_INNER` set, and judges the job by its exit: an assertion
 //! that fails on any rank fails the job. Then `qsd train` itself across ranks:
-//! the same archive on 1, 2 and 4 ranks, the errors, kill -9 and resume.
+//! the same archive on 1, 2 and 4 ranks (EDO-CS's too), the errors (QD-PG's
+//! refusal among them), kill -9 and resume.
 #![cfg(feature = "mpi")]
 
 #[path = "common/reference.rs"]
@@ -338,25 +339,13 @@ fn more_ranks_than_agents_is_an_error_before_training() {
     assert!(!run_dir(d.path()).exists());
 }
 
-/// The archive methods run in one process: on 2 ranks EDO-CS stops before
-/// the run directory is made, with one located error at `method`.
+/// QD-PG runs in one process: on 2 ranks it stops before the run
+/// directory is made, with one located error at `method`.
 #[test]
-fn an_archive_method_on_several_ranks_is_an_error_before_training() {
+fn qd_pg_on_several_ranks_is_an_error_before_training() {
     let d = tempfile::tempdir().unwrap();
-    let td3 = td3_config(d.path(), 6);
-    let src = std::fs::read_to_string(&td3).unwrap();
-    let edo = src
-        .replace("method: qsd-pbt", "method: edo-cs")
-        .replace("lambda: { lambda0: 0.5, t0: 1000 }\n", "")
-        .replace(
-            "pbt: { interval: 200 }\n",
-            "edo_cs: { clusters: 2, sigma: 0.05 }\n",
-        )
-        .replace("total_steps: 1000", "total_steps: 200")
-        .replace("every: 200", "every: 50");
-    assert!(edo.contains("edo_cs:") && !edo.contains("lambda:"), "{edo}");
-    let cfg = d.path().join("edo.yaml");
-    std::fs::write(&cfg, edo).unwrap();
+    let settings = "qd_pg: { critic_steps: 4, pg_steps: 3, descriptor_capacity: 200 }\n";
+    let cfg = archive_config(d.path(), "qd-pg", settings, 100);
     let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
     assert!(
         status.is_some_and(|s| s.success()),
@@ -365,10 +354,89 @@ fn an_archive_method_on_several_ranks_is_an_error_before_training() {
     std::fs::remove_dir_all(run_dir(d.path())).unwrap();
     let (status, log) = run(qsd_train(2, &[cfg.as_os_str()]), LIMIT);
     assert!(status.is_some_and(|s| !s.success()), "{log}");
-    let said = "`method: edo-cs` runs in one process (2 ranks here)";
-    assert!(log.contains("edo.yaml:5:1:") && log.contains(said), "{log}");
+    let said = "`method: qd-pg` runs in one process (2 ranks here)";
+    assert!(
+        log.contains("qd-pg.yaml:5:1:") && log.contains(said),
+        "{log}"
+    );
     assert_eq!(log.matches(said).count(), 1, "said once (rank 0): {log}");
     assert!(!run_dir(d.path()).exists());
+}
+
+/// EDO-CS, 2 clusters of 3 workers on 6 agents: on 2 ranks each rank
+/// plays one group, on 4 ranks (2 + 2 + 1 + 1 agents) both groups cross
+/// ranks.
+const EDO_CS: &str = "edo_cs: { clusters: 2, sigma: 0.05 }\n";
+
+/// EDO-CS across ranks: each rank evaluates its workers and every rank
+/// runs the generation step on everyone's evaluations, so 2 and 4 ranks
+/// write what one process writes — archive, metrics (the evaluation env
+/// steps of every rank included) and checkpoints.
+#[test]
+fn edo_cs_on_2_and_4_ranks_writes_what_one_process_writes() {
+    let one = tempfile::tempdir().unwrap();
+    let cfg = archive_config(one.path(), "edo-cs", EDO_CS, 300);
+    let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| s.success()), "one process:\n{log}");
+    let m = metrics(&run_dir(one.path()));
+    // 6 rounds, each a generation step after the first.
+    assert_eq!(m.len(), 6);
+    assert_eq!(m[5]["edo_cs"]["generation"], 5, "{}", m[5]);
+    assert_eq!(m[5]["eval_env_steps"], 5 * 6 * 50, "{}", m[5]);
+    for k in [2, 4] {
+        let d = tempfile::tempdir().unwrap();
+        let cfg = archive_config(d.path(), "edo-cs", EDO_CS, 300);
+        let (status, log) = run(qsd_train(k, &[cfg.as_os_str()]), LIMIT);
+        assert!(status.is_some_and(|s| s.success()), "{k} ranks:\n{log}");
+        reference::compare_runs(
+            &run_dir(one.path()),
+            &run_dir(d.path()),
+            &format!("edo-cs on {k} ranks against one process"),
+        );
+    }
+}
+
+/// EDO-CS killed on 2 ranks resumes on 4 ranks and on one process, and
+/// both end as the run never killed: the groups' parents, which every rank
+/// holds, are read back from the resumed agents wherever they are played.
+#[test]
+fn edo_cs_killed_on_2_ranks_resumes_on_4_and_on_one_process() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = archive_config(d.path(), "edo-cs", EDO_CS, 2000);
+    let rd = run_dir(d.path());
+    assert!(!kill_at_first_resume_point(&cfg, &rd).success());
+    let copy = d.path().join("copy");
+    assert!(Command::new("cp")
+        .arg("-r")
+        .arg(&rd)
+        .arg(&copy)
+        .status()
+        .unwrap()
+        .success());
+    for (k, dir) in [(4, &rd), (0, &copy)] {
+        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
+        let (status, log) = run(qsd_train(k, &args), LIMIT);
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "resume on {k} ranks:\n{log}"
+        );
+    }
+    let whole = tempfile::tempdir().unwrap();
+    let wcfg = archive_config(whole.path(), "edo-cs", EDO_CS, 2000);
+    let (status, log) = run(qsd_train(0, &[wcfg.as_os_str()]), LIMIT);
+    assert!(status.is_some_and(|s| s.success()), "uninterrupted:\n{log}");
+    let killed = metrics(&rd);
+    assert_eq!(killed.len(), 40, "40 generations");
+    for (dir, what) in [
+        (&rd, "resumed on 4 ranks"),
+        (&copy, "resumed on one process"),
+    ] {
+        reference::compare_runs(
+            &run_dir(whole.path()),
+            dir,
+            &format!("edo-cs killed on 2 ranks, {what}"),
+        );
+    }
 }
 
 #[test]
@@ -535,6 +603,24 @@ archive: {{ every: 200, eval_episodes: 1 }}
     )
     .unwrap();
     path
+}
+
+/// The archive method `method` on `td3_config`'s run with 6 agents: no λ,
+/// `settings` in place of PBT's, `total` steps per agent, each round (50
+/// steps) an archive point and a generation. Returns the config's path
+/// (`METHOD.yaml`).
+fn archive_config(dir: &Path, method: &str, settings: &str, total: usize) -> PathBuf {
+    let src = std::fs::read_to_string(td3_config(dir, 6))
+        .unwrap()
+        .replace("method: qsd-pbt", &format!("method: {method}"))
+        .replace("lambda: { lambda0: 0.5, t0: 1000 }\n", "")
+        .replace("pbt: { interval: 200 }\n", settings)
+        .replace("total_steps: 1000", &format!("total_steps: {total}"))
+        .replace("every: 200", "every: 50");
+    assert!(src.contains(settings) && !src.contains("lambda:"), "{src}");
+    let cfg = dir.join(format!("{method}.yaml"));
+    std::fs::write(&cfg, src).unwrap();
+    cfg
 }
 
 /// Starts `qsd train` on 2 ranks and kill -9s rank 1 once the first resume

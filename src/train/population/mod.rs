@@ -154,20 +154,20 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
     pop.run(opts)
 }
 
-/// The archive methods hold state every agent shares in one process
-/// (EDO-CS moves parameters between groups, QD-PG trains one replay buffer
-/// and critics for the whole archive): under mpirun they stop before any
-/// run directory is touched, with an error at `method` that every rank
-/// shares (rank 0 prints it).
+/// QD-PG trains one replay buffer and two critics on every offspring's
+/// transitions, state that MPI ranks would split: under mpirun it stops
+/// before any run directory is touched, with an error at `method` that
+/// every rank shares (rank 0 prints it). (EDO-CS runs across ranks: every
+/// rank derives every worker from the groups' parents.)
 fn one_process_only(loaded: &Loaded, comm: &Comm) -> Result<(), TrainError> {
     let method = loaded.config.method;
     let message = format!(
-        "`method: {}` runs in one process ({} ranks here): its population shares state \
-         that MPI ranks would split; run it without mpirun",
+        "`method: {}` runs in one process ({} ranks here): its replay buffer and critics \
+         learn from every offspring, which MPI ranks would split; run it without mpirun",
         method.name(),
         comm.size()
     );
-    match crate::train::config::has_archive(method) && comm.size() > 1 {
+    match method == Method::QdPg && comm.size() > 1 {
         true => Err(TrainError::Ranks(
             loaded.error_at(&["method"], message).to_string(),
         )),
@@ -671,19 +671,15 @@ impl<'a> Population<'a> {
             s.next_archive += every;
         }
         let step = s.steps;
-        let mut local = Vec::with_capacity(self.agents.len());
-        let mut played = 0;
-        for r in self.evaluate_all(step) {
-            let (quality, bd, steps) = r.map_err(|x| self.setup.actor_error(x))?;
-            local.push((quality, bd));
-            played += steps;
-        }
-        // The archive methods run in one process: this rank's agents are
-        // every agent.
+        let local = self
+            .evaluate_all(step)
+            .into_iter()
+            .map(|r| r.map_err(|x| self.setup.actor_error(x)))
+            .collect::<Result<Vec<_>, _>>()?;
+        let (evals, played) = self.ranks.all_gather_evals(&local)?;
         if crate::train::config::has_archive(self.cfg.method) {
             self.state.eval_steps += played;
         }
-        let evals = self.ranks.all_gather_evals(&local)?;
         self.method.archived(&evals);
         let Some(all) = self.ranks.gather_agents(
             &self.agents,

@@ -5,7 +5,8 @@
 //! ∂f/∂B̂ and λ_j, draws the same PBT pairs, and the run directory that rank 0
 //! writes does not depend on K. On one process every exchange is the identity.
 
-use super::TrainError;
+use super::methods::tensors_under;
+use super::{Evaluation, TrainError};
 use crate::comm::{tensors, Comm, CommError, Split};
 use crate::train::backbone::{loss_name, Actor, Backbone, Losses, OptimizerState};
 use crate::train::experience::{Episode, Timing};
@@ -283,20 +284,100 @@ impl<'c> Ranks<'c> {
         Ok(Some(all))
     }
 
-    /// Every agent's archive evaluation (quality, BD) on every rank.
+    /// Every agent's archive evaluation (quality, BD) on every rank, and the
+    /// env steps all of them played (an archive method's `eval_env_steps`
+    /// count every agent's, whichever rank played it). Row = [steps,
+    /// quality, BD…]; the steps are exact as f64 below 2⁵³.
     pub fn all_gather_evals(
         &self,
-        local: &[(f64, Vec<f64>)],
-    ) -> Result<Vec<(f64, Vec<f64>)>, TrainError> {
+        local: &[Evaluation],
+    ) -> Result<(Vec<(f64, Vec<f64>)>, u64), TrainError> {
         let rows: Vec<Vec<f64>> = local
             .iter()
-            .map(|(q, bd)| std::iter::once(*q).chain(bd.iter().copied()).collect())
+            .map(|(q, bd, steps)| {
+                [*steps as f64, *q]
+                    .into_iter()
+                    .chain(bd.iter().copied())
+                    .collect()
+            })
             .collect();
         let all = self
             .comm
             .all_gather_rows(&self.split, &rows)
             .map_err(comm_error)?;
-        Ok(all.into_iter().map(|r| (r[0], r[1..].to_vec())).collect())
+        if all.iter().any(|r| r.len() < 2) {
+            return Err(TrainError::Internal(
+                "a gathered evaluation row is torn".into(),
+            ));
+        }
+        let played = all.iter().map(|r| r[0] as u64).sum();
+        Ok((
+            all.into_iter().map(|r| (r[1], r[2..].to_vec())).collect(),
+            played,
+        ))
+    }
+
+    /// Per agent of `js`, in `js` order, named tensors that the agent's
+    /// own rank makes (`mine(j)`, called for this rank's agents only), on
+    /// every rank: EDO-CS's group parents, from which every rank derives
+    /// every worker. With several ranks, each rank that owns some of `js`
+    /// broadcasts theirs in one message; each list comes back sorted by
+    /// name.
+    pub fn share_tensors(
+        &self,
+        js: &[usize],
+        mine: impl Fn(usize) -> Result<Vec<(String, Tensor)>, TrainError>,
+    ) -> Result<Vec<Vec<(String, Tensor)>>, TrainError> {
+        let err = |e: String| TrainError::Internal(format!("sharing tensors: {e}"));
+        let mut got: HashMap<usize, Vec<(String, Tensor)>> = HashMap::new();
+        for &j in js.iter().filter(|&&j| self.owns(j)) {
+            let mut named = mine(j)?;
+            named.sort_by(|a, b| a.0.cmp(&b.0));
+            got.insert(j, named);
+        }
+        // On one process every agent is here.
+        let senders = match self.split.ranks() {
+            1 => 0..0,
+            k => 0..k,
+        };
+        for r in senders {
+            let theirs: Vec<usize> = js
+                .iter()
+                .copied()
+                .filter(|&j| self.split.owner(j) == r)
+                .collect();
+            if theirs.is_empty() {
+                continue;
+            }
+            let bytes = match r == self.comm.rank() {
+                true => {
+                    let named: Vec<(String, Tensor)> = theirs
+                        .iter()
+                        .flat_map(|j| {
+                            got[j]
+                                .iter()
+                                .map(move |(k, t)| (format!("a{j}.{k}"), t.clone()))
+                        })
+                        .collect();
+                    tensors::to_bytes(&named, "").map_err(err)?
+                }
+                false => Vec::new(),
+            };
+            let bytes = self.comm.broadcast_bytes(r, bytes).map_err(comm_error)?;
+            if r != self.comm.rank() {
+                let (map, _) = tensors::from_bytes(&bytes).map_err(err)?;
+                for j in theirs {
+                    got.insert(j, tensors_under(&map, &format!("a{j}.")));
+                }
+            }
+        }
+        js.iter()
+            .map(|j| {
+                got.get(j)
+                    .cloned()
+                    .ok_or_else(|| err(format!("agent {j}'s were not sent")))
+            })
+            .collect()
     }
 
     /// Every agent's tensors and scalars on rank 0 (checkpoints and the
@@ -468,18 +549,37 @@ pub struct Gathered {
 impl Gathered {
     /// Agent `j`'s parameters, named as in its checkpoint.
     pub fn parameters(&self, j: usize) -> Vec<(String, Tensor)> {
-        let prefix = format!("a{j}.");
-        let mut out: Vec<(String, Tensor)> = self
-            .tensors
-            .iter()
-            .filter_map(|(k, t)| {
-                let name = k.strip_prefix(&prefix)?;
-                (!name.starts_with("opt.")).then(|| (name.to_string(), t.clone()))
-            })
-            .collect();
-        out.sort_by(|a, b| a.0.cmp(&b.0));
-        out
+        agent_parameters(&self.tensors, j)
     }
+}
+
+/// Agent `j`'s parameters among tensors named `aJ.NAME` (its optimizer
+/// state, `aJ.opt.NAME`, left out), by name in name order.
+fn agent_parameters(tensors: &HashMap<String, Tensor>, j: usize) -> Vec<(String, Tensor)> {
+    let prefix = format!("a{j}.");
+    let mut out: Vec<(String, Tensor)> = tensors
+        .iter()
+        .filter_map(|(k, t)| {
+            let name = k.strip_prefix(&prefix)?;
+            (!name.starts_with("opt.")).then(|| (name.to_string(), t.clone()))
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+/// A copy of `agent`'s parameters, sorted by name: its own storage, so
+/// loading the agent later does not change it (a parameter tensor shares
+/// its variable's).
+pub fn parameters_copy(agent: &dyn Backbone) -> Result<Vec<(String, Tensor)>, TrainError> {
+    let mut p: Vec<(String, Tensor)> = agent
+        .parameters()
+        .into_iter()
+        .map(|(k, t)| t.copy().map(|t| (k, t)))
+        .collect::<Result<_, _>>()
+        .map_err(|e| TrainError::Internal(format!("copying parameters: {e}")))?;
+    p.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(p)
 }
 
 /// What PBT copies from a top agent.

@@ -28,12 +28,22 @@
 //! Every evaluated policy also goes into the QD archive (`qd:`), whose
 //! metrics are in `metrics.jsonl`; the loop's `archive.jsonl` records every
 //! worker as for the other methods.
+//!
+//! Across MPI ranks each rank plays and evaluates its own block of
+//! workers (the loop's split), and every rank runs the whole generation
+//! step from the all-gathered evaluations: a worker's parameters follow
+//! from its group's parent and its seeded noise, and every rank holds
+//! every parent, so the ES steps, the clustering and the next parents are
+//! the same on every rank, bit for bit, and each rank loads only its own
+//! workers. The parents cross ranks only when none is held: at a new run's
+//! first generation and after a resume.
 
 use super::qd_archive::{kmeans, Archive, Elite, Scored};
 use super::{After, PopulationMethod, Saved};
 use crate::seeded::{normal, rng_for, stream};
 use crate::train::backbone::Backbone;
 use crate::train::config::EdoCsConfig;
+use crate::train::population::ranks::{parameters_copy, Ranks};
 use crate::train::TrainError;
 use candle_core::Tensor;
 use std::collections::HashMap;
@@ -63,6 +73,10 @@ pub struct EdoCs {
     /// The archive point's evaluation of the workers, every agent's.
     pending: Option<Vec<(f64, Vec<f64>)>>,
     survivors: Vec<Survivor>,
+    /// Each group's parent, as its slot-0 worker holds it, on every rank;
+    /// empty until read from those workers (a new run's first generation,
+    /// a resume: the resume point has them in the agents).
+    parents: Vec<Params>,
     weight: f64,
     best: Option<f64>,
     stale: usize,
@@ -71,19 +85,6 @@ pub struct EdoCs {
 
 fn internal(e: impl std::fmt::Display) -> TrainError {
     TrainError::Internal(format!("edo-cs: {e}"))
-}
-
-/// A copy of `agent`'s parameters, sorted by name (the noise draws follow
-/// that order).
-fn params_of(agent: &dyn Backbone) -> Result<Params, TrainError> {
-    let mut p: Params = agent
-        .parameters()
-        .into_iter()
-        .map(|(k, t)| t.copy().map(|t| (k, t)))
-        .collect::<Result<_, _>>()
-        .map_err(internal)?;
-    p.sort_by(|a, b| a.0.cmp(&b.0));
-    Ok(p)
 }
 
 /// ε for agent `j` in `generation`: one standard normal per entry of each
@@ -188,6 +189,7 @@ impl EdoCs {
             step: 0,
             pending: None,
             survivors: Vec::new(),
+            parents: Vec::new(),
             best: None,
             stale: 0,
             qd,
@@ -198,25 +200,46 @@ impl EdoCs {
         self.s.clusters
     }
 
-    /// Loads group `g`'s workers: slot 0 the parent, the others the parent
-    /// plus σ times this generation's noise.
-    fn load_group(
+    /// Worker `j`'s parameters this generation: its group's parent (slot
+    /// 0) or the parent plus σ times its noise.
+    fn worker(&self, j: usize) -> Result<Params, TrainError> {
+        let parent = self
+            .parents
+            .get(j / self.per)
+            .ok_or_else(|| internal(format!("no parent for worker {j}")))?;
+        match j % self.per {
+            0 => Ok(parent.clone()),
+            _ => {
+                let eps = noise(parent, self.seed, self.generation, j)?;
+                moved(parent, &[(self.s.sigma, eps)])
+            }
+        }
+    }
+
+    /// Loads this generation's workers into this rank's agents (`agents`
+    /// are workers `first`, `first + 1`, …).
+    fn load_workers(
         &self,
         agents: &mut [Box<dyn Backbone>],
-        g: usize,
-        parent: &Params,
+        first: usize,
     ) -> Result<(), TrainError> {
-        for slot in 0..self.per {
-            let j = g * self.per + slot;
-            let p = match slot {
-                0 => parent.clone(),
-                _ => {
-                    let eps = noise(parent, self.seed, self.generation, j)?;
-                    moved(parent, &[(self.s.sigma, eps)])?
-                }
-            };
-            load(agents[j].as_mut(), &p)?;
-        }
+        agents
+            .iter_mut()
+            .enumerate()
+            .try_for_each(|(i, agent)| load(agent.as_mut(), &self.worker(first + i)?))
+    }
+
+    /// Reads each group's parent from its slot-0 worker, wherever that
+    /// worker is played.
+    fn read_parents(
+        &mut self,
+        agents: &[Box<dyn Backbone>],
+        ranks: &Ranks,
+    ) -> Result<(), TrainError> {
+        let slots: Vec<usize> = (0..self.groups()).map(|g| g * self.per).collect();
+        let first = ranks.mine.start;
+        self.parents =
+            ranks.share_tensors(&slots, |j| parameters_copy(agents[j - first].as_ref()))?;
         Ok(())
     }
 
@@ -272,51 +295,58 @@ impl EdoCs {
             .collect()
     }
 
-    /// One generation: ES steps, the weight, selection, the next workers.
+    /// One generation: selection, the kept parents' ES steps, the weight,
+    /// the next workers (this rank's `agents`, workers `first`, …).
     fn generation_step(
         &mut self,
         agents: &mut [Box<dyn Backbone>],
+        first: usize,
         evals: &[(f64, Vec<f64>)],
     ) -> Result<(), TrainError> {
-        let k = self.groups();
-        let mut candidates = self.survivors.clone();
-        let mut stepped: Vec<Option<Params>> = vec![None; candidates.len()];
-        // Every evaluated worker is a candidate; a parent carries its ES step.
-        for (j, (agent, (quality, bd))) in agents.iter().zip(evals).enumerate() {
-            let params = params_of(agent.as_ref())?;
-            stepped.push(match j % self.per {
-                0 => Some(moved(
-                    &params,
-                    &self.es_step(j / self.per, &params, evals)?,
-                )?),
-                _ => None,
-            });
-            candidates.push(Survivor {
-                quality: *quality,
-                bd: bd.clone(),
+        let old = self.survivors.len();
+        // The candidates: the survivors and every evaluated worker.
+        let (q, b): (Vec<f64>, Vec<Vec<f64>>) = self
+            .survivors
+            .iter()
+            .map(|c| (c.quality, c.bd.clone()))
+            .chain(evals.iter().cloned())
+            .unzip();
+        let mut rng = rng_for(self.seed, &[stream::EDO_CS_SELECT, self.generation]);
+        let kept = select(&q, &b, self.groups(), &mut rng);
+        // Only the kept workers' parameters are made; a kept parent
+        // carries its ES step into the next generation.
+        let mut next = Vec::with_capacity(kept.len());
+        let mut survivors = Vec::with_capacity(kept.len());
+        for &i in &kept {
+            let (params, moves) = match i.checked_sub(old) {
+                None => (self.survivors[i].params.clone(), None),
+                Some(j) => {
+                    let params = self.worker(j)?;
+                    let step = match j % self.per {
+                        0 => Some(moved(
+                            &params,
+                            &self.es_step(j / self.per, &params, evals)?,
+                        )?),
+                        _ => None,
+                    };
+                    (params, step)
+                }
+            };
+            next.push(moves.unwrap_or_else(|| params.clone()));
+            survivors.push(Survivor {
+                quality: q[i],
+                bd: b[i].clone(),
                 params,
             });
         }
         let best = evals.iter().map(|e| e.0).fold(f64::NEG_INFINITY, f64::max);
         self.adapt_weight(best);
-        let q: Vec<f64> = candidates.iter().map(|c| c.quality).collect();
-        let b: Vec<Vec<f64>> = candidates.iter().map(|c| c.bd.clone()).collect();
-        let mut rng = rng_for(self.seed, &[stream::EDO_CS_SELECT, self.generation]);
-        let kept = select(&q, &b, k, &mut rng);
-        let next: Vec<Params> = kept
-            .iter()
-            .map(|&i| {
-                stepped[i]
-                    .clone()
-                    .unwrap_or_else(|| candidates[i].params.clone())
-            })
+        self.survivors = survivors;
+        self.parents = (0..self.groups())
+            .map(|g| next[g % next.len()].clone())
             .collect();
-        self.survivors = kept.iter().map(|&i| candidates[i].clone()).collect();
         self.generation += 1;
-        for g in 0..k {
-            self.load_group(agents, g, &next[g % next.len()])?;
-        }
-        Ok(())
+        self.load_workers(agents, first)
     }
 }
 
@@ -327,14 +357,15 @@ impl PopulationMethod for EdoCs {
 
     fn end_round(&mut self, round: &mut After) -> Result<(), TrainError> {
         self.step = round.steps;
-        match self.pending.take() {
-            Some(evals) => self.generation_step(round.agents, &evals),
+        if self.parents.is_empty() {
             // Generation 0: each group's parent is its slot-0 agent's own
-            // initial weights.
-            None => (0..self.groups()).try_for_each(|g| {
-                let parent = params_of(round.agents[g * self.per].as_ref())?;
-                self.load_group(round.agents, g, &parent)
-            }),
+            // initial weights; after a resume, the parent it was loaded with.
+            self.read_parents(round.agents, round.ranks)?;
+        }
+        let first = round.ranks.mine.start;
+        match self.pending.take() {
+            Some(evals) => self.generation_step(round.agents, first, &evals),
+            None => self.load_workers(round.agents, first),
         }
     }
 

@@ -55,6 +55,15 @@ mod steps {
         (agents, EdoCs::new(s, 11, 3 * k, qd))
     }
 
+    /// Generation 0 as the loop runs it on one process: each group's
+    /// parent read from its slot-0 agent, the workers loaded.
+    fn start(es: &mut EdoCs, agents: &mut [Box<dyn Backbone>]) {
+        let comm = crate::comm::Comm::single();
+        let ranks = Ranks::new(&comm, agents.len()).unwrap();
+        es.read_parents(agents, &ranks).unwrap();
+        es.load_workers(agents, 0).unwrap();
+    }
+
     fn flat(p: &Params) -> Vec<f32> {
         p.iter()
             .flat_map(|(_, t)| t.flatten_all().unwrap().to_vec1::<f32>().unwrap())
@@ -76,11 +85,11 @@ mod steps {
 
     #[test]
     fn workers_are_the_parent_and_its_gaussian_perturbations() {
-        let (mut agents, es) = setup(1, 1.0);
-        let parent = params_of(agents[0].as_ref()).unwrap();
-        es.load_group(&mut agents, 0, &parent).unwrap();
+        let (mut agents, mut es) = setup(1, 1.0);
+        let parent = parameters_copy(agents[0].as_ref()).unwrap();
+        start(&mut es, &mut agents);
         let c = flat(&parent);
-        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &c);
+        close(&flat(&parameters_copy(agents[0].as_ref()).unwrap()), &c);
         for (j, agent) in agents.iter().enumerate().skip(1) {
             let e = eps(c.len(), 0, j);
             let want: Vec<f32> = c
@@ -88,18 +97,15 @@ mod steps {
                 .zip(&e)
                 .map(|(x, n)| x + SIGMA as f32 * n)
                 .collect();
-            close(&flat(&params_of(agent.as_ref()).unwrap()), &want);
+            close(&flat(&parameters_copy(agent.as_ref()).unwrap()), &want);
         }
     }
 
     #[test]
     fn the_es_step_follows_the_better_perturbation_and_each_cluster_keeps_one() {
         let (mut agents, mut es) = setup(2, 1.0);
-        for g in 0..2 {
-            let p = params_of(agents[3 * g].as_ref()).unwrap();
-            es.load_group(&mut agents, g, &p).unwrap();
-        }
-        let c0 = flat(&params_of(agents[0].as_ref()).unwrap());
+        start(&mut es, &mut agents);
+        let c0 = flat(&parameters_copy(agents[0].as_ref()).unwrap());
         // Group 0 (BDs near 0): its parent is the best of its cluster, and
         // perturbation 1 beats perturbation 2; group 1 (BDs near 1) likewise.
         let evals: Vec<(f64, Vec<f64>)> = [
@@ -113,7 +119,7 @@ mod steps {
         .iter()
         .map(|&(q, b)| (q, vec![b]))
         .collect();
-        es.generation_step(&mut agents, &evals).unwrap();
+        es.generation_step(&mut agents, 0, &evals).unwrap();
         // Centred ranks over two: +0.5 for the better, −0.5 for the worse.
         let scale = (ALPHA / (2.0 * SIGMA)) as f32;
         let (e1, e2) = (eps(c0.len(), 0, 1), eps(c0.len(), 0, 2));
@@ -129,43 +135,100 @@ mod steps {
         assert!(survivors.contains(&(3.0, vec![0.0])) && survivors.contains(&(6.0, vec![1.0])));
         // The group whose parent is survivor 0 starts from its ES step.
         let g = (0..2).find(|&g| es.survivors[g].bd == vec![0.0]).unwrap();
-        close(&flat(&params_of(agents[3 * g].as_ref()).unwrap()), &want);
+        close(
+            &flat(&parameters_copy(agents[3 * g].as_ref()).unwrap()),
+            &want,
+        );
         assert_eq!(es.generation, 1);
     }
 
     #[test]
     fn an_older_survivor_that_beats_the_new_parent_in_its_cluster_is_kept_unmoved() {
         let (mut agents, mut es) = setup(1, 1.0);
-        let old = params_of(agents[1].as_ref()).unwrap();
+        let old = parameters_copy(agents[1].as_ref()).unwrap();
         es.survivors = vec![Survivor {
             quality: 10.0,
             bd: vec![0.5],
             params: old.clone(),
         }];
-        let p = params_of(agents[0].as_ref()).unwrap();
-        es.load_group(&mut agents, 0, &p).unwrap();
+        start(&mut es, &mut agents);
         let evals: Vec<(f64, Vec<f64>)> = (0..3).map(|j| (j as f64, vec![0.5])).collect();
-        es.generation_step(&mut agents, &evals).unwrap();
+        es.generation_step(&mut agents, 0, &evals).unwrap();
         assert_eq!(es.survivors.len(), 1);
         assert_eq!(es.survivors[0].quality, 10.0);
-        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &flat(&old));
+        close(
+            &flat(&parameters_copy(agents[0].as_ref()).unwrap()),
+            &flat(&old),
+        );
     }
 
     #[test]
     fn a_perturbation_that_wins_its_cluster_becomes_the_next_parent_unmoved() {
         let (mut agents, mut es) = setup(1, 1.0);
-        let p = params_of(agents[0].as_ref()).unwrap();
-        es.load_group(&mut agents, 0, &p).unwrap();
-        let winner = flat(&params_of(agents[2].as_ref()).unwrap());
+        start(&mut es, &mut agents);
+        let winner = flat(&parameters_copy(agents[2].as_ref()).unwrap());
         let evals: Vec<(f64, Vec<f64>)> =
             vec![(1.0, vec![0.5]), (2.0, vec![0.4]), (3.0, vec![0.6])];
-        es.generation_step(&mut agents, &evals).unwrap();
+        es.generation_step(&mut agents, 0, &evals).unwrap();
         assert_eq!(es.survivors.len(), 1);
         assert_eq!(
             (es.survivors[0].quality, es.survivors[0].bd.clone()),
             (3.0, vec![0.6])
         );
-        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &winner);
+        close(
+            &flat(&parameters_copy(agents[0].as_ref()).unwrap()),
+            &winner,
+        );
+    }
+
+    fn bits(agent: &dyn Backbone) -> Vec<u32> {
+        let p = parameters_copy(agent).unwrap();
+        flat(&p).iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// What an MPI rank does: the whole generation step from every
+    /// worker's evaluation, loading only its block of workers. Two blocks
+    /// (workers 0–1 and 2–5, splitting group 0) end two generations as the
+    /// whole population does in one process, bit for bit.
+    #[test]
+    fn each_rank_loads_its_own_workers_as_one_process_does() {
+        let (mut whole, mut es) = setup(2, 0.5);
+        start(&mut es, &mut whole);
+        let (mut a, mut ea) = setup(2, 0.5);
+        start(&mut ea, &mut a);
+        let (mut b, mut eb) = setup(2, 0.5);
+        start(&mut eb, &mut b);
+        for gen in 0..2 {
+            let evals: Vec<(f64, Vec<f64>)> = (0..6)
+                .map(|j| {
+                    (
+                        (j * 7 % 5 + gen) as f64,
+                        vec![(j as f64 * 0.17 + 0.1 * gen as f64) % 1.0],
+                    )
+                })
+                .collect();
+            es.generation_step(&mut whole, 0, &evals).unwrap();
+            ea.generation_step(&mut a[..2], 0, &evals).unwrap();
+            eb.generation_step(&mut b[2..], 2, &evals).unwrap();
+            for j in 0..6 {
+                let block = if j < 2 { &a[j] } else { &b[j] };
+                assert_eq!(
+                    bits(block.as_ref()),
+                    bits(whole[j].as_ref()),
+                    "generation {gen}, worker {j}"
+                );
+            }
+            for other in [&ea, &eb] {
+                let scored = |e: &EdoCs| -> Vec<(f64, Vec<f64>)> {
+                    e.survivors
+                        .iter()
+                        .map(|s| (s.quality, s.bd.clone()))
+                        .collect()
+                };
+                assert_eq!(scored(other), scored(&es));
+                assert_eq!(other.weight.to_bits(), es.weight.to_bits());
+            }
+        }
     }
 
     #[test]
@@ -205,18 +268,18 @@ mod steps {
     #[test]
     fn novelty_ranks_drive_the_step_when_the_weight_is_zero() {
         let (mut agents, mut es) = setup(1, 0.0);
-        let p = params_of(agents[0].as_ref()).unwrap();
-        es.load_group(&mut agents, 0, &p).unwrap();
+        let p = parameters_copy(agents[0].as_ref()).unwrap();
+        start(&mut es, &mut agents);
         let c = flat(&p);
         // Perturbation 2 is far from everything (novel) but worse.
         let evals = vec![(9.0, vec![0.0]), (5.0, vec![0.1]), (1.0, vec![0.9])];
-        es.generation_step(&mut agents, &evals).unwrap();
+        es.generation_step(&mut agents, 0, &evals).unwrap();
         let scale = (ALPHA / (2.0 * SIGMA)) as f32;
         let (e1, e2) = (eps(c.len(), 0, 1), eps(c.len(), 0, 2));
         let want: Vec<f32> = (0..c.len())
             .map(|i| c[i] + scale * -0.5 * e1[i] + scale * 0.5 * e2[i])
             .collect();
-        close(&flat(&params_of(agents[0].as_ref()).unwrap()), &want);
+        close(&flat(&parameters_copy(agents[0].as_ref()).unwrap()), &want);
     }
 }
 
