@@ -3,8 +3,8 @@
 //! this very test binary, filtered to one `#[ignore]`d inner test that only
 //! runs with `QSD_MPI_INNER` set, and judges the job by its exit: an assertion
 //! that fails on any rank fails the job. Then `qsd train` itself across ranks:
-//! the same archive on 1, 2 and 4 ranks (EDO-CS's too), the errors (QD-PG's
-//! refusal among them), kill -9 and resume.
+//! the same archive on 1, 2 and 4 ranks (the archive methods' too), the
+//! errors, kill -9 and resume.
 #![cfg(feature = "mpi")]
 
 #[path = "common/reference.rs"]
@@ -339,103 +339,104 @@ fn more_ranks_than_agents_is_an_error_before_training() {
     assert!(!run_dir(d.path()).exists());
 }
 
-/// QD-PG runs in one process: on 2 ranks it stops before the run
-/// directory is made, with one located error at `method`.
-#[test]
-fn qd_pg_on_several_ranks_is_an_error_before_training() {
-    let d = tempfile::tempdir().unwrap();
-    let settings = "qd_pg: { critic_steps: 4, pg_steps: 3, descriptor_capacity: 200 }\n";
-    let cfg = archive_config(d.path(), "qd-pg", settings, 100);
-    let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
-    assert!(
-        status.is_some_and(|s| s.success()),
-        "one process trains: {log}"
-    );
-    std::fs::remove_dir_all(run_dir(d.path())).unwrap();
-    let (status, log) = run(qsd_train(2, &[cfg.as_os_str()]), LIMIT);
-    assert!(status.is_some_and(|s| !s.success()), "{log}");
-    let said = "`method: qd-pg` runs in one process (2 ranks here)";
-    assert!(
-        log.contains("qd-pg.yaml:5:1:") && log.contains(said),
-        "{log}"
-    );
-    assert_eq!(log.matches(said).count(), 1, "said once (rank 0): {log}");
-    assert!(!run_dir(d.path()).exists());
-}
+/// The archive methods on `archive_config`'s 6 agents: (method, its
+/// settings, its generation counter after 6 rounds). EDO-CS, 2 clusters of
+/// 3 workers: on 2 ranks each rank plays one group, on 4 ranks (2, 2, 1
+/// and 1 agents) both groups cross ranks; its first round only loads
+/// generation 0. QD-PG: 3 offspring along each shared critic, which every
+/// rank trains on every offspring's steps.
+const ARCHIVE_METHODS: [(&str, &str, u64); 2] = [
+    ("edo-cs", "edo_cs: { clusters: 2, sigma: 0.05 }\n", 5),
+    (
+        "qd-pg",
+        "qd_pg: { critic_steps: 4, pg_steps: 3, descriptor_capacity: 200 }\n",
+        6,
+    ),
+];
 
-/// EDO-CS, 2 clusters of 3 workers on 6 agents: on 2 ranks each rank
-/// plays one group, on 4 ranks (2 + 2 + 1 + 1 agents) both groups cross
-/// ranks.
-const EDO_CS: &str = "edo_cs: { clusters: 2, sigma: 0.05 }\n";
-
-/// EDO-CS across ranks: each rank evaluates its workers and every rank
-/// runs the generation step on everyone's evaluations, so 2 and 4 ranks
-/// write what one process writes — archive, metrics (the evaluation env
-/// steps of every rank included) and checkpoints.
+/// The archive methods across ranks: each rank plays and evaluates its
+/// own workers and every rank runs the method's step on everyone's
+/// evaluations (and, for QD-PG, steps), so 2 and 4 ranks write what one
+/// process writes — archive, metrics (every rank's evaluation env steps
+/// counted) and checkpoints.
 #[test]
-fn edo_cs_on_2_and_4_ranks_writes_what_one_process_writes() {
-    let one = tempfile::tempdir().unwrap();
-    let cfg = archive_config(one.path(), "edo-cs", EDO_CS, 300);
-    let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
-    assert!(status.is_some_and(|s| s.success()), "one process:\n{log}");
-    let m = metrics(&run_dir(one.path()));
-    // 6 rounds, each a generation step after the first.
-    assert_eq!(m.len(), 6);
-    assert_eq!(m[5]["edo_cs"]["generation"], 5, "{}", m[5]);
-    assert_eq!(m[5]["eval_env_steps"], 5 * 6 * 50, "{}", m[5]);
-    for k in [2, 4] {
-        let d = tempfile::tempdir().unwrap();
-        let cfg = archive_config(d.path(), "edo-cs", EDO_CS, 300);
-        let (status, log) = run(qsd_train(k, &[cfg.as_os_str()]), LIMIT);
-        assert!(status.is_some_and(|s| s.success()), "{k} ranks:\n{log}");
-        reference::compare_runs(
-            &run_dir(one.path()),
-            &run_dir(d.path()),
-            &format!("edo-cs on {k} ranks against one process"),
-        );
-    }
-}
-
-/// EDO-CS killed on 2 ranks resumes on 4 ranks and on one process, and
-/// both end as the run never killed: the groups' parents, which every rank
-/// holds, are read back from the resumed agents wherever they are played.
-#[test]
-fn edo_cs_killed_on_2_ranks_resumes_on_4_and_on_one_process() {
-    let d = tempfile::tempdir().unwrap();
-    let cfg = archive_config(d.path(), "edo-cs", EDO_CS, 2000);
-    let rd = run_dir(d.path());
-    assert!(!kill_at_first_resume_point(&cfg, &rd).success());
-    let copy = d.path().join("copy");
-    assert!(Command::new("cp")
-        .arg("-r")
-        .arg(&rd)
-        .arg(&copy)
-        .status()
-        .unwrap()
-        .success());
-    for (k, dir) in [(4, &rd), (0, &copy)] {
-        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
-        let (status, log) = run(qsd_train(k, &args), LIMIT);
+fn archive_methods_on_2_and_4_ranks_write_what_one_process_writes() {
+    for (method, settings, generations) in ARCHIVE_METHODS {
+        let one = tempfile::tempdir().unwrap();
+        let cfg = archive_config(one.path(), method, settings, 300);
+        let (status, log) = run(qsd_train(0, &[cfg.as_os_str()]), LIMIT);
         assert!(
             status.is_some_and(|s| s.success()),
-            "resume on {k} ranks:\n{log}"
+            "{method}, one process:\n{log}"
         );
+        let m = metrics(&run_dir(one.path()));
+        assert_eq!(m.len(), 6, "{method}: one line per round");
+        let key = method.replace('-', "_");
+        assert_eq!(m[5][&key]["generation"], generations, "{}", m[5]);
+        assert_eq!(m[5]["eval_env_steps"], 5 * 6 * 50, "{}", m[5]);
+        for k in [2, 4] {
+            let d = tempfile::tempdir().unwrap();
+            let cfg = archive_config(d.path(), method, settings, 300);
+            let (status, log) = run(qsd_train(k, &[cfg.as_os_str()]), LIMIT);
+            assert!(
+                status.is_some_and(|s| s.success()),
+                "{method}, {k} ranks:\n{log}"
+            );
+            reference::compare_runs(
+                &run_dir(one.path()),
+                &run_dir(d.path()),
+                &format!("{method} on {k} ranks against one process"),
+            );
+        }
     }
-    let whole = tempfile::tempdir().unwrap();
-    let wcfg = archive_config(whole.path(), "edo-cs", EDO_CS, 2000);
-    let (status, log) = run(qsd_train(0, &[wcfg.as_os_str()]), LIMIT);
-    assert!(status.is_some_and(|s| s.success()), "uninterrupted:\n{log}");
-    let killed = metrics(&rd);
-    assert_eq!(killed.len(), 40, "40 generations");
-    for (dir, what) in [
-        (&rd, "resumed on 4 ranks"),
-        (&copy, "resumed on one process"),
-    ] {
-        reference::compare_runs(
-            &run_dir(whole.path()),
-            dir,
-            &format!("edo-cs killed on 2 ranks, {what}"),
+}
+
+/// An archive method killed on 2 ranks resumes on 4 ranks and on one
+/// process, and both end as the run never killed: what every rank holds
+/// (EDO-CS's parents, read back from the resumed agents wherever they are
+/// played; QD-PG's learner and elites, in the resume point) is the same
+/// whatever the layout.
+#[test]
+fn archive_methods_killed_on_2_ranks_resume_on_4_and_on_one_process() {
+    for (method, settings, _) in ARCHIVE_METHODS {
+        let d = tempfile::tempdir().unwrap();
+        let cfg = archive_config(d.path(), method, settings, 2000);
+        let rd = run_dir(d.path());
+        assert!(!kill_at_first_resume_point(&cfg, &rd).success());
+        let copy = d.path().join("copy");
+        assert!(Command::new("cp")
+            .arg("-r")
+            .arg(&rd)
+            .arg(&copy)
+            .status()
+            .unwrap()
+            .success());
+        for (k, dir) in [(4, &rd), (0, &copy)] {
+            let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
+            let (status, log) = run(qsd_train(k, &args), LIMIT);
+            assert!(
+                status.is_some_and(|s| s.success()),
+                "{method}: resume on {k} ranks:\n{log}"
+            );
+        }
+        let whole = tempfile::tempdir().unwrap();
+        let wcfg = archive_config(whole.path(), method, settings, 2000);
+        let (status, log) = run(qsd_train(0, &[wcfg.as_os_str()]), LIMIT);
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{method}, uninterrupted:\n{log}"
         );
+        assert_eq!(metrics(&rd).len(), 40, "{method}: 40 rounds");
+        for (dir, what) in [
+            (&rd, "resumed on 4 ranks"),
+            (&copy, "resumed on one process"),
+        ] {
+            reference::compare_runs(
+                &run_dir(whole.path()),
+                dir,
+                &format!("{method} killed on 2 ranks, {what}"),
+            );
+        }
     }
 }
 

@@ -136,7 +136,6 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
         return Ok(Summary::checked(cfg.method, cfg.population.0));
     }
     ranks.check_inputs(loaded.src.as_bytes(), &setup.spec.bytes)?;
-    one_process_only(loaded, comm)?;
     // Rank 0 alone opens the run directory, and holds it (with its lock)
     // until the run ends.
     let dir = match ranks.is_root() {
@@ -152,27 +151,6 @@ pub fn train_on(loaded: &Loaded, opts: &Options, comm: &Comm) -> Result<Summary,
         ranks.share_run_dir(dir.as_ref().map(|d| (d.dir.as_path(), d.resume_point)))?;
     let mut pop = Population::new(loaded, &setup, &path, resumed, &ranks)?;
     pop.run(opts)
-}
-
-/// QD-PG trains one replay buffer and two critics on every offspring's
-/// transitions, state that MPI ranks would split: under mpirun it stops
-/// before any run directory is touched, with an error at `method` that
-/// every rank shares (rank 0 prints it). (EDO-CS runs across ranks: every
-/// rank derives every worker from the groups' parents.)
-fn one_process_only(loaded: &Loaded, comm: &Comm) -> Result<(), TrainError> {
-    let method = loaded.config.method;
-    let message = format!(
-        "`method: {}` runs in one process ({} ranks here): its replay buffer and critics \
-         learn from every offspring, which MPI ranks would split; run it without mpirun",
-        method.name(),
-        comm.size()
-    );
-    match method == Method::QdPg && comm.size() > 1 {
-        true => Err(TrainError::Ranks(
-            loaded.error_at(&["method"], message).to_string(),
-        )),
-        false => Ok(()),
-    }
 }
 
 /// The run's population method; a problem with its settings against the

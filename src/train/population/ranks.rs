@@ -5,11 +5,13 @@
 //! ∂f/∂B̂ and λ_j, draws the same PBT pairs, and the run directory that rank 0
 //! writes does not depend on K. On one process every exchange is the identity.
 
+mod steps;
+
 use super::methods::tensors_under;
 use super::{Evaluation, TrainError};
 use crate::comm::{tensors, Comm, CommError, Split};
 use crate::train::backbone::{loss_name, Actor, Backbone, Losses, OptimizerState};
-use crate::train::experience::{Episode, Timing};
+use crate::train::experience::{Episode, Step, Timing};
 use crate::train::rundir::{self, experience, AgentState, State};
 use candle_core::Tensor;
 use std::cell::Cell;
@@ -41,6 +43,9 @@ fn comm_error(e: CommError) -> TrainError {
 fn json_error(e: serde_json::Error) -> TrainError {
     TrainError::Internal(format!("a message between ranks: {e}"))
 }
+
+/// Every agent's archive evaluation (quality, BD), in agent order.
+pub type Evals = Vec<(f64, Vec<f64>)>;
 
 /// What one agent's round gave, as the other ranks need it.
 pub struct RoundRow {
@@ -265,6 +270,24 @@ impl<'c> Ranks<'c> {
             .map_err(comm_error)
     }
 
+    /// Every agent's vector steps of the round on every rank, in agent
+    /// order (one all-gather; `local` are this rank's agents'): QD-PG's
+    /// shared learner learns from every offspring's play. On one process,
+    /// `local` as it is.
+    pub fn all_gather_steps(&self, local: Vec<Vec<Step>>) -> Result<Vec<Vec<Step>>, TrainError> {
+        if self.split.ranks() == 1 {
+            return Ok(local);
+        }
+        let rows: Vec<Vec<f64>> = local.iter().map(|s| steps::encode(s)).collect();
+        let all = self
+            .comm
+            .all_gather_rows(&self.split, &rows)
+            .map_err(comm_error)?;
+        all.iter()
+            .map(|r| steps::decode(r).map_err(TrainError::Internal))
+            .collect()
+    }
+
     /// Every agent's losses on rank 0 (`metrics.jsonl`), in agent order;
     /// `None` on the other ranks.
     pub fn gather_losses(&self, local: &[Losses]) -> Result<Option<Vec<Losses>>, TrainError> {
@@ -288,10 +311,7 @@ impl<'c> Ranks<'c> {
     /// env steps all of them played (an archive method's `eval_env_steps`
     /// count every agent's, whichever rank played it). Row = [steps,
     /// quality, BD…]; the steps are exact as f64 below 2⁵³.
-    pub fn all_gather_evals(
-        &self,
-        local: &[Evaluation],
-    ) -> Result<(Vec<(f64, Vec<f64>)>, u64), TrainError> {
+    pub fn all_gather_evals(&self, local: &[Evaluation]) -> Result<(Evals, u64), TrainError> {
         let rows: Vec<Vec<f64>> = local
             .iter()
             .map(|(q, bd, steps)| {

@@ -147,8 +147,8 @@ pub trait PopulationMethod: Send + Sync {
 
     /// Whether the method learns from the agents' experience itself
     /// (QD-PG's replay buffer and critics, shared by the whole archive):
-    /// then every agent's vector steps of the round come in
-    /// [`After::played`].
+    /// then this rank's agents' vector steps of the round come in
+    /// [`After::played`] (`Ranks::all_gather_steps` gives every agent's).
     fn takes_steps(&self) -> bool {
         false
     }

@@ -25,6 +25,13 @@
 //! 5. the archive point's exact evaluation of each offspring (quality,
 //!    BD) inserts it into the MAP-Elites archive (`qd:`) when its cell is
 //!    empty or it beats the incumbent; the cell keeps its actor.
+//!
+//! Across MPI ranks each rank plays, varies and evaluates its own block of
+//! offspring, and every rank holds the whole learner: the round's steps of
+//! every offspring are all-gathered (agent order, bit-exact) before step 1,
+//! so every rank's replay buffer, descriptors and critics are one
+//! process's; after step 4 every offspring's actor is shared, so every
+//! rank's archive keeps the same actors and draws the same parents.
 
 pub mod descriptors;
 pub mod learner;
@@ -122,45 +129,60 @@ impl QdPg {
             .collect()
     }
 
-    /// This generation's N parents: uniform draws (with replacement) from
-    /// the elites, or each agent's own actor while there is none.
-    fn parents(&self, agents: &[Box<dyn Backbone>]) -> Vec<Params> {
+    /// The parents of this rank's offspring (`agents`, offspring `first`,
+    /// … of `n`): uniform draws (with replacement) from the elites, all N
+    /// drawn on every rank, or each agent's own actor while there is none.
+    fn parents(&self, agents: &[Box<dyn Backbone>], first: usize, n: usize) -> Vec<Params> {
         let cells = self.filled();
         if cells.is_empty() {
             return agents.iter().map(|a| actor_of(a.as_ref())).collect();
         }
         let mut rng = rng_for(self.seed, &[stream::QD_PG_SELECT, self.generation]);
-        (0..agents.len())
-            .map(|_| {
-                let c = cells[rng.random_range(0..cells.len())];
-                self.policies[c].clone().unwrap_or_default()
-            })
+        let drawn: Vec<usize> = (0..n)
+            .map(|_| cells[rng.random_range(0..cells.len())])
+            .collect();
+        drawn[first..first + agents.len()]
+            .iter()
+            .map(|&c| self.policies[c].clone().unwrap_or_default())
             .collect()
     }
 
     /// Steps 1–4 of the module docs for the round the agents just played.
     fn generation_step(&mut self, round: &mut After) -> Result<(), TrainError> {
-        for steps in &round.played {
+        let played = round
+            .ranks
+            .all_gather_steps(std::mem::take(&mut round.played))?;
+        for steps in &played {
             for step in steps {
                 self.learner.observe(step).map_err(internal)?;
             }
         }
         self.losses = self.learner.train(self.s.critic_steps).map_err(internal)?;
-        let parents = self.parents(round.agents);
-        let n = parents.len();
-        self.offspring = parents
+        let (first, n) = (round.ranks.mine.start, round.ranks.n());
+        let parents = self.parents(round.agents, first, n);
+        let children: Vec<Params> = parents
             .iter()
             .enumerate()
-            .map(|(j, p)| {
+            .map(|(i, p)| {
+                let j = first + i;
                 let mut rng = rng_for(self.seed, &[stream::QD_PG_VARY, self.generation, j as u64]);
                 let (steps, lr) = (self.s.pg_steps, self.s.policy_learning_rate);
                 self.learner.vary(p, along(j, n), steps, lr, &mut rng)
             })
             .collect::<Result<_, _>>()
             .map_err(internal)?;
-        for (agent, child) in round.agents.iter_mut().zip(&self.offspring) {
+        for (agent, child) in round.agents.iter_mut().zip(&children) {
             load_actor(agent.as_mut(), child)?;
         }
+        // Every offspring's actor on every rank, for the archive to keep.
+        let all: Vec<usize> = (0..n).collect();
+        let named = |c: &Params| c.iter().map(|(k, t)| (k.clone(), t.clone())).collect();
+        self.offspring = round
+            .ranks
+            .share_tensors(&all, |j| Ok(named(&children[j - first])))?
+            .into_iter()
+            .map(|actor| actor.into_iter().collect())
+            .collect();
         self.generation += 1;
         Ok(())
     }
