@@ -340,7 +340,8 @@ impl<'c> Ranks<'c> {
     /// Per agent of `js`, in `js` order, named tensors that the agent's
     /// own rank makes (`mine(j)`, called for this rank's agents only), on
     /// every rank: EDO-CS's group parents, from which every rank derives
-    /// every worker. With several ranks, each rank that owns some of `js`
+    /// every worker; QD-PG's offspring actors, which every rank's archive
+    /// keeps. With several ranks, each rank that owns some of `js`
     /// broadcasts theirs in one message; each list comes back sorted by
     /// name.
     pub fn share_tensors(
@@ -569,23 +570,18 @@ pub struct Gathered {
 impl Gathered {
     /// Agent `j`'s parameters, named as in its checkpoint.
     pub fn parameters(&self, j: usize) -> Vec<(String, Tensor)> {
-        agent_parameters(&self.tensors, j)
+        let prefix = format!("a{j}.");
+        let mut out: Vec<(String, Tensor)> = self
+            .tensors
+            .iter()
+            .filter_map(|(k, t)| {
+                let name = k.strip_prefix(&prefix)?;
+                (!name.starts_with("opt.")).then(|| (name.to_string(), t.clone()))
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
     }
-}
-
-/// Agent `j`'s parameters among tensors named `aJ.NAME` (its optimizer
-/// state, `aJ.opt.NAME`, left out), by name in name order.
-fn agent_parameters(tensors: &HashMap<String, Tensor>, j: usize) -> Vec<(String, Tensor)> {
-    let prefix = format!("a{j}.");
-    let mut out: Vec<(String, Tensor)> = tensors
-        .iter()
-        .filter_map(|(k, t)| {
-            let name = k.strip_prefix(&prefix)?;
-            (!name.starts_with("opt.")).then(|| (name.to_string(), t.clone()))
-        })
-        .collect();
-    out.sort_by(|a, b| a.0.cmp(&b.0));
-    out
 }
 
 /// A copy of `agent`'s parameters, sorted by name: its own storage, so
