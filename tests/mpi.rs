@@ -373,7 +373,9 @@ fn archive_methods_on_2_and_4_ranks_write_what_one_process_writes() {
         assert_eq!(m.len(), 6, "{method}: one line per round");
         let key = method.replace('-', "_");
         assert_eq!(m[5][&key]["generation"], generations, "{}", m[5]);
-        assert_eq!(m[5]["eval_env_steps"], 5 * 6 * 50, "{}", m[5]);
+        // Every agent of every rank: 6 agents × one 50-step episode in each of
+        // the 6 archive points, the last line's own included.
+        assert_eq!(m[5]["eval_env_steps"], 6 * 6 * 50, "{}", m[5]);
         for k in [2, 4] {
             let d = tempfile::tempdir().unwrap();
             let cfg = archive_config(d.path(), method, settings, 300);

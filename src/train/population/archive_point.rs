@@ -44,7 +44,10 @@ impl Population<'_> {
     /// ([`Population::evaluate_point`]) and writes the resume point, after
     /// the round's metrics line, so the resume point holds it. Returns the
     /// records written.
-    pub(super) fn record_point(&mut self, evals: Vec<(f64, Vec<f64>)>) -> Result<usize, TrainError> {
+    pub(super) fn record_point(
+        &mut self,
+        evals: Vec<(f64, Vec<f64>)>,
+    ) -> Result<usize, TrainError> {
         let step = self.state.steps;
         let Some(all) = self.ranks.gather_agents(
             &self.agents,
