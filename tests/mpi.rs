@@ -393,6 +393,28 @@ fn archive_methods_on_2_and_4_ranks_write_what_one_process_writes() {
     }
 }
 
+/// Resumes the killed run directory `rd` of `cfg` on 4 ranks, and a copy
+/// of it (made first, beside `rd`) on one process; returns the copy.
+fn resume_on_4_ranks_and_a_copy_on_one(cfg: &Path, rd: &Path, what: &str) -> PathBuf {
+    let copy = rd.with_file_name("copy");
+    assert!(Command::new("cp")
+        .arg("-r")
+        .arg(rd)
+        .arg(&copy)
+        .status()
+        .unwrap()
+        .success());
+    for (k, dir) in [(4, rd), (0, copy.as_path())] {
+        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
+        let (status, log) = run(qsd_train(k, &args), LIMIT);
+        assert!(
+            status.is_some_and(|s| s.success()),
+            "{what}: resume on {k} ranks:\n{log}"
+        );
+    }
+    copy
+}
+
 /// An archive method killed on 2 ranks resumes on 4 ranks and on one
 /// process, and both end as the run never killed: what every rank holds
 /// (EDO-CS's parents, read back from the resumed agents wherever they are
@@ -405,22 +427,7 @@ fn archive_methods_killed_on_2_ranks_resume_on_4_and_on_one_process() {
         let cfg = archive_config(d.path(), method, settings, 2000);
         let rd = run_dir(d.path());
         assert!(!kill_at_first_resume_point(&cfg, &rd).success());
-        let copy = d.path().join("copy");
-        assert!(Command::new("cp")
-            .arg("-r")
-            .arg(&rd)
-            .arg(&copy)
-            .status()
-            .unwrap()
-            .success());
-        for (k, dir) in [(4, &rd), (0, &copy)] {
-            let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
-            let (status, log) = run(qsd_train(k, &args), LIMIT);
-            assert!(
-                status.is_some_and(|s| s.success()),
-                "{method}: resume on {k} ranks:\n{log}"
-            );
-        }
+        let copy = resume_on_4_ranks_and_a_copy_on_one(&cfg, &rd, method);
         let whole = tempfile::tempdir().unwrap();
         let wcfg = archive_config(whole.path(), method, settings, 2000);
         let (status, log) = run(qsd_train(0, &[wcfg.as_os_str()]), LIMIT);
@@ -527,22 +534,7 @@ fn a_killed_rank_ends_the_job_and_the_run_resumes_on_other_layouts() {
         .len();
     assert!(before < 4 * 15, "the kill came after the end");
     // The same killed state resumed on 4 ranks and, in a copy, on one process.
-    let copy = d.path().join("copy");
-    assert!(Command::new("cp")
-        .arg("-r")
-        .arg(&rd)
-        .arg(&copy)
-        .status()
-        .unwrap()
-        .success());
-    for (k, dir) in [(4, &rd), (0, &copy)] {
-        let args = [cfg.as_os_str(), "--resume".as_ref(), dir.as_os_str()];
-        let (status, log) = run(qsd_train(k, &args), LIMIT);
-        assert!(
-            status.is_some_and(|s| s.success()),
-            "resume on {k} ranks:\n{log}"
-        );
-    }
+    let copy = resume_on_4_ranks_and_a_copy_on_one(&cfg, &rd, "td3");
     let (a, ack) = archive_and_checkpoints(&rd);
     let (b, bck) = archive_and_checkpoints(&copy);
     assert_eq!(ack.len(), 4 * 15);

@@ -4,13 +4,12 @@
 
 use super::*;
 use crate::compile::Evaluator;
-use crate::env::{make, Action, EnvOptions};
-use crate::train::experience::{Envs, Timing};
+use crate::env::Action;
+use crate::train::experience::Timing;
 use crate::train::nn::{rng_for, unit_f32};
 use crate::train::rows::RowLayout;
+use crate::train::sensitivity::tests::{fixture, Fixture};
 use crate::train::sensitivity::ActionGradient;
-
-const T: usize = 12;
 
 /// A played episode: its step rows and each step's reported effect.
 struct Played {
@@ -26,19 +25,15 @@ fn play(
     episodes: usize,
     draw: impl Fn(&mut rand::rngs::ChaCha8Rng) -> Action,
 ) -> (Vec<Played>, RowLayout, crate::ir::Program) {
-    let opts = EnvOptions {
-        max_episode_steps: Some(T),
-        ..EnvOptions::default()
-    };
-    let src = std::fs::read_to_string(spec).unwrap();
-    let program = crate::lang::check_source(&src).program.expect("valid");
-    let encoder = Encoder::new(program.clone(), T);
-    let layout = RowLayout::new(&program.schema);
-    let mut twin = make(env, &opts).unwrap();
-    let batch = Box::new(crate::env::Each(vec![make(env, &opts).unwrap()]));
-    let envs = Envs::new(batch, &encoder, &[5]).unwrap();
+    let Fixture {
+        program,
+        layout,
+        encoder,
+        envs,
+        mut twin,
+        mut obs,
+    } = fixture(env, spec);
     let mut envs = envs.with_step_effects(&program.schema, &encoder).unwrap();
-    let mut obs = twin.reset(Some(5)).unwrap();
     let mut row = vec![0.0; layout.width];
     let (mut rows, mut effects, mut out) = (Vec::new(), Vec::new(), Vec::new());
     let mut rng = rng_for(9, &[]);

@@ -14,15 +14,21 @@ const T: usize = 12;
 /// Per finished episode: its step rows and the `S` the envs reported.
 type Played = Vec<(Vec<f64>, Vec<f64>)>;
 
-/// Plays `episodes` episodes of `env` under the spec file `spec` with
-/// seeded random actions from `draw`; returns per finished episode (its
-/// rows, the S the envs reported).
-fn play(
-    env: &str,
-    spec: &str,
-    episodes: usize,
-    draw: impl Fn(&mut rand::rngs::ChaCha8Rng) -> Action,
-) -> (Played, RowLayout, crate::ir::Program) {
+/// One env of `env` with `T`-step episodes under the spec file `spec`, for
+/// measuring against the evaluator: the spec's program, row layout and
+/// encoder, the env as a one-env batch, and a twin of it reset with the same
+/// seed (`obs` its first observation) that plays the same actions so the
+/// test can record the step rows.
+pub(super) struct Fixture {
+    pub program: crate::ir::Program,
+    pub layout: RowLayout,
+    pub encoder: Encoder,
+    pub envs: Envs,
+    pub twin: Box<dyn crate::env::Env>,
+    pub obs: Vec<f64>,
+}
+
+pub(super) fn fixture(env: &str, spec: &str) -> Fixture {
     let opts = EnvOptions {
         max_episode_steps: Some(T),
         ..EnvOptions::default()
@@ -34,10 +40,37 @@ fn play(
     let mut twin = make(env, &opts).unwrap();
     let batch = Box::new(crate::env::Each(vec![make(env, &opts).unwrap()]));
     let envs = Envs::new(batch, &encoder, &[5]).unwrap();
+    let obs = twin.reset(Some(5)).unwrap();
+    Fixture {
+        program,
+        layout,
+        encoder,
+        envs,
+        twin,
+        obs,
+    }
+}
+
+/// Plays `episodes` episodes of `env` under the spec file `spec` with
+/// seeded random actions from `draw`; returns per finished episode (its
+/// rows, the S the envs reported).
+fn play(
+    env: &str,
+    spec: &str,
+    episodes: usize,
+    draw: impl Fn(&mut rand::rngs::ChaCha8Rng) -> Action,
+) -> (Played, RowLayout, crate::ir::Program) {
+    let Fixture {
+        program,
+        layout,
+        encoder,
+        envs,
+        mut twin,
+        mut obs,
+    } = fixture(env, spec);
     let mut envs = envs
         .with_action_sensitivity(&program.schema, &encoder)
         .unwrap();
-    let mut obs = twin.reset(Some(5)).unwrap();
     let (mut rows, mut row, mut out) = (Vec::new(), vec![0.0; layout.width], Vec::new());
     let mut rng = rng_for(9, &[]);
     while out.len() < episodes {
