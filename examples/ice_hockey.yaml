@@ -36,14 +36,27 @@ ppo:
   reward_shaping: log
   minibatch_size: 256
   update_epochs: 4
+  # Per BD, the spec's exact action effect where there is one (the FIRE,
+  # LEFT/RIGHT and UP/DOWN counts: each choice's own effect), V_B elsewhere
+  # (docs/training.md, "The same push on PPO").
+  action_gradient: split
 network: { kind: nature_cnn }   # frame: [4, 84, 84] by default
+# docs/protocol.md's rules, as hopper.yaml (docs/training.md, "Choosing λ
+# and the diversity target"): t0 relative to the budget (Table 10's fixed
+# t0 = 5e5 is the paper's: `t0: 500000` in place of `t0_budget`), the push
+# aimed at the archive at the agent's quality, the BD credited as it
+# accrues. λ0 is Table 10's 0.1.
 lambda:
   lambda0: 0.1
-  t0: 500000
+  t0_budget: 1.0
   adaptive: true
+  target: archive
+bd_estimator:
+  credit: dense
+  gae_lambda: 0.8
 pbt:
   interval: 20000
   truncation: 0.2
 archive:
-  every: 5000
+  points: 20               # spread over total_steps (docs/protocol.md version 3)
   eval_episodes: 2
