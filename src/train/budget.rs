@@ -53,6 +53,7 @@ pub fn warnings(cfg: &TrainConfig) -> Vec<String> {
             cfg.env.num_envs.0,
         ));
     }
+    out.extend(exploit_warning(cfg, trained));
     if !matches!(cfg.method, Method::QsdPbt | Method::Dvd) {
         return out;
     }
@@ -86,6 +87,30 @@ pub fn warnings(cfg: &TrainConfig) -> Vec<String> {
         }
     }
     out
+}
+
+/// PBT's exploitation (method `pbt`, and `qsd-pbt` with `lambda.exploit`)
+/// is due every `pbt.interval` agent env steps; an interval past the
+/// steps the run trains never comes, and the run trains as `independent`.
+fn exploit_warning(cfg: &TrainConfig, trained: u64) -> Option<String> {
+    let exploits = match cfg.method {
+        Method::Pbt => "`pbt`",
+        Method::QsdPbt if cfg.lambda.exploit => "`qsd-pbt` (lambda.exploit)",
+        _ => return None,
+    };
+    let interval = cfg.pbt.interval_for(cfg.total_steps.0 as u64);
+    if interval <= trained {
+        return None;
+    }
+    let key = match cfg.pbt.interval_budget {
+        Some(f) => format!("pbt.interval_budget {} (× total_steps: {interval})", f.0),
+        None => format!("pbt.interval {interval}"),
+    };
+    Some(format!(
+        "{key} is past the {trained} env steps per agent the run trains, so {exploits} never \
+         exploits and trains as `independent`; lower it, or give pbt.interval_budget below 1 \
+         (0.25: every quarter of the budget)"
+    ))
 }
 
 #[cfg(test)]
@@ -145,6 +170,45 @@ mod tests {
             "{w:?}"
         );
         assert!(warnings(&cfg("total_steps: 1000000\nlambda: { t0: 108574 }\n")).is_empty());
+    }
+
+    #[test]
+    fn an_exploitation_past_the_budget_is_named_with_its_fix() {
+        // 2048 steps are 4 whole rounds: the default interval (20,000) never comes.
+        let w = warnings(&cfg("total_steps: 2048\nmethod: pbt\n"));
+        assert!(
+            w.len() == 1
+                && w[0].contains("pbt.interval 20000 is past the 2048 env steps")
+                && w[0].contains("`pbt` never exploits"),
+            "{w:?}"
+        );
+        let w = warnings(&cfg(
+            "total_steps: 2048\nmethod: pbt\npbt: { interval_budget: 1.5 }\n",
+        ));
+        assert!(
+            w.len() == 1 && w[0].contains("pbt.interval_budget 1.5 (× total_steps: 3072)"),
+            "{w:?}"
+        );
+        // Due within the run (at the last round too) is fine.
+        assert!(warnings(&cfg(
+            "total_steps: 2048\nmethod: pbt\npbt: { interval: 2048 }\n"
+        ))
+        .is_empty());
+        assert!(warnings(&cfg(
+            "total_steps: 2048\nmethod: pbt\npbt: { interval_budget: 0.25 }\n"
+        ))
+        .is_empty());
+        // qsd-pbt exploits only with lambda.exploit; other methods never do.
+        let qsd = "total_steps: 100000\nmethod: qsd-pbt\npbt: { interval: 200000 }\n";
+        assert!(warnings(&cfg(&format!("{qsd}lambda: {{ t0_budget: 1.0 }}\n"))).is_empty());
+        let w = warnings(&cfg(&format!(
+            "{qsd}lambda: {{ t0_budget: 1.0, exploit: true }}\n"
+        )));
+        assert!(
+            w.len() == 1 && w[0].contains("`qsd-pbt` (lambda.exploit) never exploits"),
+            "{w:?}"
+        );
+        assert!(warnings(&cfg("total_steps: 2048\nmethod: independent\n")).is_empty());
     }
 
     #[test]
