@@ -44,9 +44,11 @@ pub enum Effect<'a> {
 pub struct ExactPush {
     /// `G`, `width` values a row (the number of actions, discrete, or the
     /// action's dimension, continuous): one row for the rollout, or one
-    /// per sample.
+    /// per sample ([`Effect`]).
     g: Vec<f32>,
     width: usize,
+    /// One row of `g` per rollout sample (`Effect::PerSample`).
+    per_sample: bool,
     lambda: f64,
     /// λ_j, or λ_j / sd after [`ExactPush::normalize`].
     scale: f64,
@@ -75,10 +77,11 @@ impl ExactPush {
             return Ok(None);
         }
         let n = actions.len() / action_width(space, width);
-        let (effects, rows) = match effect {
-            Effect::Episode(s) => (s, 1),
-            Effect::PerSample(x) => (x, n),
+        let (effects, per_sample) = match effect {
+            Effect::Episode(s) => (s, false),
+            Effect::PerSample(x) => (x, true),
         };
+        let rows = if per_sample { n } else { 1 };
         if effects.len() != rows * l * width || outputs.len() != n * width {
             return Ok(None);
         }
@@ -89,7 +92,7 @@ impl ExactPush {
                 (0..width).map(move |c| (0..l).map(|i| signal.grad[i] * s[i * width + c]).sum())
             })
             .collect();
-        let x = advantages(space, &g, width, outputs, actions, n);
+        let x = advantages(space, (&g, per_sample), width, outputs, actions, n);
         // The spread that normalizes the push decides whether there is one:
         // an `x` the same at every sample has none to normalize by.
         let sd = population_sd(&x);
@@ -99,6 +102,7 @@ impl ExactPush {
         Ok(Some(ExactPush {
             g: g.iter().map(|&v| v as f32).collect(),
             width,
+            per_sample,
             lambda: signal.lambda,
             scale: signal.lambda,
             x,
@@ -120,9 +124,9 @@ impl ExactPush {
             ActSpace::Continuous { .. } => out.clone(),
         };
         let w = self.width;
-        let expected = match self.g.len() == w {
-            true => along.matmul(&Tensor::from_vec(self.g.clone(), (w, 1), &Device::Cpu)?)?,
-            false => {
+        let expected = match self.per_sample {
+            false => along.matmul(&Tensor::from_vec(self.g.clone(), (w, 1), &Device::Cpu)?)?,
+            true => {
                 let g: Vec<f32> = rows
                     .iter()
                     .flat_map(|&r| self.g[r * w..(r + 1) * w].iter().copied())
@@ -150,16 +154,16 @@ fn action_width(space: &ActSpace, width: usize) -> usize {
 }
 
 /// Per sample, `x = G(a) − E_π[G]` for the action it took, `G` the
-/// sample's row of `g` (`width` a row; one row for all, or one each).
+/// sample's row of `g` (`width` a row; one row for all, or one each when
+/// `per_sample`).
 fn advantages(
     space: &ActSpace,
-    g: &[f64],
+    (g, per_sample): (&[f64], bool),
     w: usize,
     outputs: &[f32],
     actions: &[f32],
     n: usize,
 ) -> Vec<f64> {
-    let per_sample = g.len() > w;
     (0..n)
         .map(|t| {
             let out = &outputs[t * w..(t + 1) * w];
