@@ -409,6 +409,9 @@ fn value_problems(c: &TrainConfig) -> Vec<KeyProblem> {
     if let Some(f) = c.pbt.interval_budget {
         checks.push((vec!["pbt", "interval_budget"], f.check()));
     }
+    if let Some(g) = c.lambda.quality_gate {
+        checks.push((vec!["lambda", "quality_gate"], g.check()));
+    }
     if let Some(f) = c.lambda.t0_budget {
         checks.push((vec!["lambda", "t0_budget"], f.check()));
     }
@@ -559,6 +562,8 @@ mod tests {
         );
         let e = err(&format!("{OK}ppo: {{ gamma: 1.5 }}\n"));
         assert!(e.contains("c.yaml:5:") && e.contains("[0, 1]"), "{e}");
+        let e = err(&format!("{OK}lambda:\n  quality_gate: 1.5\n"));
+        assert!(e.contains("c.yaml:6:3") && e.contains("[0, 1]"), "{e}");
         let e = err(&format!("{OK}population: 1\n"));
         assert!(e.contains("c.yaml:5:1") && e.contains("at least 2"), "{e}");
         let e = err("env: { id: x }\n");

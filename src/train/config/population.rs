@@ -28,6 +28,15 @@ pub struct LambdaConfig {
     /// `target: archive`: the archived BDs whose quality is within ± this
     /// fraction of the quality range of R_j.
     pub quality_window: Unit,
+    /// Beyond the paper: the push is on in full for an agent whose running
+    /// return is at least this fraction of the best agent's, off at or
+    /// below `2·gate − 1` of it, linear between ([`quality_gate`]), so
+    /// agents trade return for diversity only near the top quality and
+    /// the others climb to it first.
+    ///
+    /// [`quality_gate`]: crate::train::population::methods::qsd_pbt::quality_gate
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub quality_gate: Option<Unit>,
     /// Beyond the paper (Algorithm 1 has no exploitation): QSD-PBT also
     /// runs PBT's exploit and explore on `pbt:`'s schedule, so agents that
     /// fell behind restart from a better one's parameters and the push
@@ -75,6 +84,7 @@ impl Default for LambdaConfig {
             t0_budget: None,
             target: DiversityTarget::Population,
             quality_window: Unit(0.1),
+            quality_gate: None,
             exploit: false,
         }
     }

@@ -45,6 +45,18 @@ impl QsdPbt {
         }
     }
 
+    /// λ_j at agent step `steps`: eq. 9's schedule, opened per agent by
+    /// `quality_gate` when set.
+    fn round_lambdas(&self, steps: u64, returns: &[f64]) -> Vec<f64> {
+        let s = &self.settings;
+        let mut out = lambdas(s.lambda0.0, self.t0, steps as f64, returns, s.adaptive);
+        if let Some(gate) = s.quality_gate {
+            let open = quality_gate(gate.0, returns);
+            out.iter_mut().zip(open).for_each(|(l, g)| *l *= g);
+        }
+        out
+    }
+
     /// Per agent, ∂Div/∂B̂_j for this round's target (`None`: no signal).
     fn gradients(&self, round: &Begin) -> Result<Vec<Option<Vec<f64>>>, TrainError> {
         let Some(g) = round.div_grad else {
@@ -73,14 +85,7 @@ impl PopulationMethod for QsdPbt {
     }
 
     fn begin_round(&mut self, round: &Begin) -> Result<(), TrainError> {
-        let s = &self.settings;
-        self.lambdas = lambdas(
-            s.lambda0.0,
-            self.t0,
-            round.steps as f64,
-            round.returns,
-            s.adaptive,
-        );
+        self.lambdas = self.round_lambdas(round.steps, round.returns);
         let grads = self.gradients(round)?;
         self.signals = self
             .lambdas
@@ -199,9 +204,80 @@ pub fn lambdas(lambda0: f64, t0: f64, t: f64, returns: &[f64], adaptive: bool) -
         .collect()
 }
 
+/// Per agent, how far `lambda.quality_gate` opens its push: 1 when its
+/// running return is at least `gate` × the best agent's, 0 at or below
+/// `(2·gate − 1)` × it, linear between — a ramp one gate-gap wide under the
+/// gate (0.9: full from 90 % of the best, none below 80 %). Returns are
+/// shifted as in [`lambdas`] (the worst agent at 0 when any is negative);
+/// with no positive best every agent is open.
+pub fn quality_gate(gate: f64, returns: &[f64]) -> Vec<f64> {
+    let min = returns.iter().copied().fold(f64::INFINITY, f64::min);
+    let shift = if min < 0.0 { -min } else { 0.0 };
+    let best = returns.iter().map(|r| r + shift).fold(0.0, f64::max);
+    let width = (1.0 - gate) * best;
+    returns
+        .iter()
+        .map(|&r| {
+            let below = gate * best - (r + shift);
+            match (best > 0.0, width > 0.0) {
+                (false, _) => 1.0,
+                (true, false) => f64::from(below <= 0.0),
+                (true, true) => (1.0 - below / width).clamp(0.0, 1.0),
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_quality_gate_opens_near_the_best() {
+        let g = quality_gate(0.9, &[100.0, 95.0, 90.0, 85.0, 80.0, 10.0]);
+        let want = [1.0, 1.0, 1.0, 0.5, 0.0, 0.0];
+        assert!(
+            g.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{g:?}"
+        );
+        // Negative returns are shifted: [-10, 0, 10] -> [0, 10, 20].
+        let g = quality_gate(0.9, &[-10.0, 0.0, 10.0]);
+        assert_eq!(g, vec![0.0, 0.0, 1.0]);
+        // No positive best (the start, or all equal): every agent open.
+        assert_eq!(quality_gate(0.9, &[0.0, 0.0]), vec![1.0, 1.0]);
+        assert_eq!(quality_gate(0.9, &[-3.0, -3.0]), vec![1.0, 1.0]);
+        // Gate 1: only the best; gate 0: everyone at or above 0.
+        assert_eq!(quality_gate(1.0, &[4.0, 3.9]), vec![1.0, 0.0]);
+        assert_eq!(quality_gate(0.0, &[4.0, 0.0]), vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn the_quality_gate_scales_each_agents_lambda() {
+        let settings = LambdaConfig {
+            quality_gate: Some(crate::train::config::Unit(0.9)),
+            adaptive: false,
+            ..LambdaConfig::default()
+        };
+        let m = QsdPbt::new(settings.clone(), 1000, None);
+        let returns = [100.0, 85.0, 50.0];
+        let plain = lambdas(0.1, m.t0, 300.0, &returns, false);
+        let got = m.round_lambdas(300, &returns);
+        let want = [plain[0], plain[1] * 0.5, 0.0];
+        assert!(
+            got.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-12),
+            "{got:?}"
+        );
+        // Without the gate, eq. 9's schedule alone.
+        let open = QsdPbt::new(
+            LambdaConfig {
+                quality_gate: None,
+                ..settings
+            },
+            1000,
+            None,
+        );
+        assert_eq!(open.round_lambdas(300, &returns), plain);
+    }
 
     #[test]
     fn lambda_follows_eq9() {
