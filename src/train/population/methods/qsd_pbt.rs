@@ -185,9 +185,7 @@ pub fn lambdas(lambda0: f64, t0: f64, t: f64, returns: &[f64], adaptive: bool) -
     if !adaptive || decay == 0.0 {
         return vec![lambda0 * (-decay).exp(); returns.len()];
     }
-    let min = returns.iter().copied().fold(f64::INFINITY, f64::min);
-    let shift = if min < 0.0 { -min } else { 0.0 };
-    let shifted: Vec<f64> = returns.iter().map(|r| r + shift).collect();
+    let shifted = shifted(returns);
     let max = shifted.iter().copied().fold(0.0, f64::max);
     shifted
         .iter()
@@ -204,6 +202,14 @@ pub fn lambdas(lambda0: f64, t0: f64, t: f64, returns: &[f64], adaptive: bool) -
         .collect()
 }
 
+/// The returns shifted by the population minimum when that is negative
+/// (`R'_k = R_k − min(0, min_k R_k)`), as eq. 9 is applied here.
+fn shifted(returns: &[f64]) -> Vec<f64> {
+    let min = returns.iter().copied().fold(f64::INFINITY, f64::min);
+    let shift = if min < 0.0 { -min } else { 0.0 };
+    returns.iter().map(|r| r + shift).collect()
+}
+
 /// Per agent, how far `lambda.quality_gate` opens its push: 1 when its
 /// running return is at least `gate` × the best agent's, 0 at or below
 /// `(2·gate − 1)` × it, linear between — a ramp one gate-gap wide under the
@@ -211,14 +217,13 @@ pub fn lambdas(lambda0: f64, t0: f64, t: f64, returns: &[f64], adaptive: bool) -
 /// shifted as in [`lambdas`] (the worst agent at 0 when any is negative);
 /// with no positive best every agent is open.
 pub fn quality_gate(gate: f64, returns: &[f64]) -> Vec<f64> {
-    let min = returns.iter().copied().fold(f64::INFINITY, f64::min);
-    let shift = if min < 0.0 { -min } else { 0.0 };
-    let best = returns.iter().map(|r| r + shift).fold(0.0, f64::max);
+    let shifted = shifted(returns);
+    let best = shifted.iter().copied().fold(0.0, f64::max);
     let width = (1.0 - gate) * best;
-    returns
+    shifted
         .iter()
         .map(|&r| {
-            let below = gate * best - (r + shift);
+            let below = gate * best - r;
             match (best > 0.0, width > 0.0) {
                 (false, _) => 1.0,
                 (true, false) => f64::from(below <= 0.0),
