@@ -1,9 +1,11 @@
 //! The Nature CNN's convolutions, each beside its baseline from the same run
 //! (one thread, f32, a PPO mini-batch of 256 and an inference batch of 4):
 //!
-//! - the fused layer (`nn::fused::conv2d`, im2col + `gemm`) against candle's
-//!   own graph (`conv2d` + broadcast bias + ReLU), forward and
-//!   forward + backward, in ms and GFLOP/s;
+//! - the fused layer (`nn::fused::conv2d_ordered`, im2col + `gemm`) in the
+//!   orders the trunk runs it (NCHW frames in, NHWC between the layers, NCHW
+//!   out of the last) against the same layer NCHW in and out (before issue
+//!   21's NHWC change) and against candle's own graph (`conv2d` + broadcast
+//!   bias + ReLU), forward and forward + backward, in ms and GFLOP/s;
 //! - the `gemm` crate's own rate on one large square product and on each
 //!   layer's per-sample product shape, the ceiling the fused layer runs on.
 //!
@@ -11,7 +13,7 @@
 //! `QSD_BENCH_GRAPH=0` skips candle's graph, e.g. under `perf`).
 
 use candle_core::{DType, Device, Tensor, Var};
-use qsd::train::nn::fused::{conv2d, Act};
+use qsd::train::nn::fused::{conv2d_ordered, Act, Order};
 use std::time::Instant;
 
 /// (in channels, input side, out channels, kernel, stride, needs ∂x).
@@ -20,6 +22,22 @@ const LAYERS: [(usize, usize, usize, usize, usize, bool); 3] = [
     (32, 20, 64, 4, 2, true),
     (64, 9, 64, 3, 1, true),
 ];
+
+/// Each layer's (input, output) order in `NatureCnn::forward`.
+const TRUNK_ORDERS: [[Order; 2]; 3] = [
+    [Order::Nchw, Order::Nhwc],
+    [Order::Nhwc, Order::Nhwc],
+    [Order::Nhwc, Order::Nchw],
+];
+
+/// What a timed run computes the layer with.
+#[derive(Clone, Copy)]
+enum Path {
+    /// The fused layer in these orders.
+    Fused([Order; 2]),
+    /// candle's conv2d, bias and ReLU.
+    Graph,
+}
 
 fn filled(shape: &[usize], phase: f32) -> Tensor {
     let n: usize = shape.iter().product();
@@ -98,19 +116,26 @@ fn main() {
     );
     for batch in [256usize, 4] {
         println!("\nbatch {batch}:");
-        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
-        println!("|---|---|---|---|---|---|---|---|---|");
+        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | all-NCHW fused fwd+bwd | NCHW / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
         let (mut fused_total, mut graph_total, mut gemm_total, mut loss_total) =
             (0.0, 0.0, 0.0, 0.0);
-        let mut flops_total = 0.0;
+        let (mut flops_total, mut nchw_total) = (0.0, 0.0);
         for (i, &(c, side, o, k, s, dx)) in LAYERS.iter().enumerate() {
             let out = (side - k) / s + 1;
             let (p, patch) = (out * out, c * k * k);
-            let x = Var::from_tensor(&filled(&[batch, c, side, side], 0.1)).unwrap();
-            let x = match dx {
-                true => x.as_tensor().clone(),
-                false => x.as_detached_tensor(),
+            let input = |order: Order| {
+                let shape = match order {
+                    Order::Nchw => [batch, c, side, side],
+                    Order::Nhwc => [batch, side, side, c],
+                };
+                let x = Var::from_tensor(&filled(&shape, 0.1)).unwrap();
+                match dx {
+                    true => x.as_tensor().clone(),
+                    false => x.as_detached_tensor(),
+                }
             };
+            let (x_nchw, x_trunk) = (input(Order::Nchw), input(TRUNK_ORDERS[i][0]));
             let kern = Var::from_tensor(&(filled(&[o, c, k, k], 0.2) * 0.05).unwrap()).unwrap();
             let b = Var::from_tensor(&Tensor::zeros(o, DType::F32, &Device::Cpu).unwrap()).unwrap();
             let fwd_flops = 2.0 * (batch * o * p * patch) as f64;
@@ -118,20 +143,29 @@ fn main() {
             // ∂y = 1 (candle's backward from a non-scalar): the cheapest
             // loss, so the timings are the layer's.
             let loss = |y: Tensor| y.backward().unwrap();
-            let run = |fused: bool, backward: bool| {
+            let run = |path: Path, backward: bool| {
                 best(reps, || {
-                    let y = match fused {
-                        true => conv2d(&x, kern.as_tensor(), b.as_tensor(), s, Act::Relu).unwrap(),
-                        false => graph(&x, kern.as_tensor(), b.as_tensor(), s),
+                    let (kt, bt) = (kern.as_tensor(), b.as_tensor());
+                    let y = match path {
+                        Path::Fused(orders) => {
+                            let x = match orders[0] {
+                                Order::Nchw => &x_nchw,
+                                Order::Nhwc => &x_trunk,
+                            };
+                            conv2d_ordered(x, kt, bt, s, Act::Relu, orders).unwrap()
+                        }
+                        Path::Graph => graph(&x_nchw, kt, bt, s),
                     };
                     if backward {
                         assert!(loss(y).get(kern.as_tensor()).is_some());
                     }
                 })
             };
-            let (ff, fb) = (run(true, false), run(true, true));
+            let trunk = Path::Fused(TRUNK_ORDERS[i]);
+            let (ff, fb) = (run(trunk, false), run(trunk, true));
+            let nb = run(Path::Fused([Order::Nchw, Order::Nchw]), true);
             let (gf, gb) = match with_graph {
-                true => (run(false, false), run(false, true)),
+                true => (run(Path::Graph, false), run(Path::Graph, true)),
                 false => (f64::NAN, f64::NAN),
             };
             let y = Var::from_tensor(&filled(&[batch, o, out, out], 0.3)).unwrap();
@@ -148,7 +182,8 @@ fn main() {
                     });
             let rate = |flops: f64, secs: f64| flops / secs / 1e9;
             println!(
-                "| conv{i} {o}×{c}×{k}×{k} /{s} | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.0} % | {:.2} ms | {:.2} ms | {:.1}× |",
+                "| conv{i} {o}×{c}×{k}×{k} /{s} {:?} | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.0} % | {:.2} ms | {:.2}× | {:.2} ms | {:.2} ms | {:.1}× |",
+                TRUNK_ORDERS[i],
                 gemm_t * 1e3,
                 rate(fwd_flops + bwd_flops, gemm_t),
                 lt * 1e3,
@@ -157,18 +192,21 @@ fn main() {
                 fb * 1e3,
                 rate(fwd_flops + bwd_flops, fb - lt),
                 100.0 * gemm_t / (fb - lt),
+                nb * 1e3,
+                nb / fb,
                 gf * 1e3,
                 gb * 1e3,
                 gb / fb
             );
             fused_total += fb;
+            nchw_total += nb;
             graph_total += gb;
             gemm_total += gemm_t;
             loss_total += lt;
             flops_total += fwd_flops + bwd_flops;
         }
         println!(
-            "| all three | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of 1024³) | {:.0} % | | {:.2} ms | {:.1}× |",
+            "| all three | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of 1024³) | {:.0} % | {:.2} ms | {:.2}× | | {:.2} ms | {:.1}× |",
             gemm_total * 1e3,
             flops_total / gemm_total / 1e9,
             loss_total * 1e3,
@@ -176,6 +214,8 @@ fn main() {
             flops_total / (fused_total - loss_total) / 1e9,
             100.0 * flops_total / (fused_total - loss_total) / 1e9 / peak,
             100.0 * gemm_total / (fused_total - loss_total),
+            nchw_total * 1e3,
+            nchw_total / fused_total,
             graph_total * 1e3,
             graph_total / fused_total
         );

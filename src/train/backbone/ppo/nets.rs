@@ -3,7 +3,7 @@
 
 use crate::train::backbone::{ActSpace, Dims};
 use crate::train::config::TrainConfig;
-use crate::train::nn::fused::{conv2d, dense, Act};
+use crate::train::nn::fused::{conv2d_ordered, dense, Act, Order};
 use crate::train::nn::{uniform_var, Activation, Mlp, Result};
 use candle_core::{DType, Device, Tensor, Var};
 use rand::rngs::ChaCha8Rng;
@@ -52,7 +52,11 @@ impl AgentShape {
 /// The Nature-DQN trunk (Mnih et al. 2015): `[C, H, W]` frames in 0–255
 /// (scaled by 1/255 here) → conv 32 8×8 /4 → ReLU → conv 64 4×4 /2 → ReLU →
 /// conv 64 3×3 /1 → ReLU → flatten → linear 512 → ReLU, each layer one
-/// fused op (`nn::fused::conv2d`, `nn::fused::dense`).
+/// fused op (`nn::fused::conv2d_ordered`, `nn::fused::dense`). Between the
+/// convolutions the activations are NHWC, the order the fused layer writes
+/// and reads fastest; the frames come in NCHW and the last convolution
+/// writes NCHW, so the 512-unit layer's weight rows (and the checkpoints
+/// that hold them) keep the (channel, row, column) order.
 #[derive(Debug)]
 pub struct NatureCnn {
     pub frame: [usize; 3],
@@ -105,6 +109,8 @@ impl NatureCnn {
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let [c, h, w] = self.frame;
         let mut h = x.reshape((x.dim(0)?, c, h, w))?;
+        let last = self.convs.len() - 1;
+        let mut order = Order::Nchw;
         for (i, (k, b, s)) in self.convs.iter().enumerate() {
             // conv(x/255, K) = conv(x, K/255): the frames' scale goes onto
             // the first kernel (8k numbers, differentiable) instead of a
@@ -113,7 +119,9 @@ impl NatureCnn {
                 0 => (k.as_tensor() * (1.0 / 255.0))?,
                 _ => k.as_tensor().clone(),
             };
-            h = conv2d(&h, &k, b.as_tensor(), *s, Act::Relu)?;
+            let out = if i == last { Order::Nchw } else { Order::Nhwc };
+            h = conv2d_ordered(&h, &k, b.as_tensor(), *s, Act::Relu, [order, out])?;
+            order = out;
         }
         dense(
             &h.flatten_from(1)?,

@@ -1,15 +1,19 @@
 //! The fused convolution layer, `act(conv(x, K) + b)` (no padding, one
-//! stride for both axes, NCHW), as one candle custom op on im2col and the
-//! `gemm` crate, a block of samples per `gemm` call.
+//! stride for both axes), as one candle custom op on im2col and the `gemm`
+//! crate, a block of samples per `gemm` call. Input and output are each
+//! NCHW or NHWC ([`Order`]).
 //!
 //! Forward, per block of `nb` samples: im2col writes one row per output
-//! pixel (`[nb·P, C·k·k]`, P = output pixels per sample; each row is C·k
-//! runs of k consecutive input elements, copied as fixed-size moves for the
-//! Nature CNN's k = 8, 4, 3), one `gemm` multiplies it by Kᵀ into a
-//! pixel-major `[nb·P, O]` block, and one pass writes the NCHW output from
-//! that block with the bias and the activation applied. Backward, per
-//! block: one pass turns ∂y (NCHW) into the pre-activation gradient in the
-//! same pixel-major layout and sums ∂b; ∂K is one `gemm` per block
+//! pixel (`[nb·P, C·k·k]`, P = output pixels per sample). From an NCHW
+//! input each row is C·k runs of k consecutive elements (fixed-size moves
+//! for the Nature CNN's k = 8, 4, 3); from an NHWC input it is k runs of
+//! k·C (128 and 192 floats for the Nature CNN's second and third layers).
+//! One `gemm` multiplies the columns by Kᵀ into a pixel-major `[nb·P, O]`
+//! block, which *is* the NHWC output: for NHWC out the bias and activation
+//! are applied in place, for NCHW out one transposing pass writes them.
+//! Backward, per block: one pass turns ∂y into the pre-activation gradient
+//! in the pixel-major layout (a transpose from NCHW, elementwise from NHWC)
+//! and sums ∂b; ∂K is one `gemm` per block
 //! (`[O, nb·P] · [nb·P, C·k·k]`, accumulated), and only when x needs a
 //! gradient (never for the first layer, whose input is the observation)
 //! one `gemm` (`[nb·P, O] · K`) whose rows col2im adds back into ∂x.
@@ -27,32 +31,81 @@
 //! and ReLU passes, fresh buffers) reached 29 % of the `gemm` crate's
 //! peak: memory traffic, not the products, was the limit. The matrix
 //! products are the same `gemm` kernels candle's matmul calls, with the
-//! same thread rule (`RAYON_NUM_THREADS`).
+//! same thread rule (`RAYON_NUM_THREADS`). NHWC between layers (issue 21)
+//! removes the strided transposes of NCHW and lengthens im2col's and
+//! col2im's runs from k to k·C elements.
 
 use super::dense::gemm_into;
 use super::{with_slice, Act, Result, View};
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use std::cell::Cell;
 
+/// How a batch of images lies in memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Order {
+    /// `[B, C, H, W]`: a plane per channel (candle's and PyTorch's order).
+    Nchw,
+    /// `[B, H, W, C]`: each pixel's channels together (what the layer's
+    /// `gemm` writes, so the cheapest order between two layers).
+    Nhwc,
+}
+
 /// `act(conv2d(x, k, stride) + b)` for `x` `[B, C, H, W]`, `k`
 /// `[O, C, kh, kw]` (square), `b` `[O]`, all f32 or all f64 on the CPU,
-/// no padding. Differentiable in all three; `act` is `Linear` or `Relu`.
+/// no padding, output `[B, O, OH, OW]`. Differentiable in all three; `act`
+/// is `Linear` or `Relu`.
 pub fn conv2d(x: &Tensor, k: &Tensor, b: &Tensor, stride: usize, act: Act) -> Result<Tensor> {
+    conv2d_ordered(x, k, b, stride, act, [Order::Nchw, Order::Nchw])
+}
+
+/// [`conv2d`] with the input's and the output's [`Order`]: `x` is
+/// `[B, C, H, W]` or `[B, H, W, C]`, the output `[B, O, OH, OW]` or
+/// `[B, OH, OW, O]`. The kernel is `[O, C, kh, kw]` either way.
+pub fn conv2d_ordered(
+    x: &Tensor,
+    k: &Tensor,
+    b: &Tensor,
+    stride: usize,
+    act: Act,
+    [input, output]: [Order; 2],
+) -> Result<Tensor> {
     if act == Act::Tanh {
         candle_core::bail!("conv2d: the fused convolution has no tanh");
     }
     if stride == 0 {
         candle_core::bail!("conv2d: stride 0");
     }
+    if k.rank() != 4 {
+        candle_core::bail!("conv2d: expected a kernel [O, C, k, k], got {:?}", k.dims());
+    }
+    // The kernel's columns must follow a patch's order in the input:
+    // (c, ki, kj) from NCHW, (ki, kj, c) from NHWC. The permuted copy is
+    // small (≤ 37k numbers for the Nature CNN) and differentiable, so the
+    // parameter keeps one layout whatever the orders.
+    let k = match input {
+        Order::Nchw => k.contiguous()?,
+        Order::Nhwc => k.permute((0, 2, 3, 1))?.contiguous()?,
+    };
     // A strided view (a permuted or sliced input) is copied once here, by
     // candle's differentiable `contiguous`, so the kernels read rows.
-    let (x, k, b) = (x.contiguous()?, k.contiguous()?, b.contiguous()?);
-    x.apply_op3(&k, &b, Conv { stride, act })
+    let (x, b) = (x.contiguous()?, b.contiguous()?);
+    x.apply_op3(
+        &k,
+        &b,
+        Conv {
+            stride,
+            act,
+            input,
+            output,
+        },
+    )
 }
 
 struct Conv {
     stride: usize,
     act: Act,
+    input: Order,
+    output: Order,
 }
 
 /// The bytes a block's buffers may take: within the L2 cache (1.25 MiB a
@@ -72,13 +125,36 @@ struct Geom {
     s: usize,
     oh: usize,
     ow: usize,
+    input: Order,
+    output: Order,
 }
 
 impl Geom {
-    fn new(x: &[usize], k: &[usize], b: &[usize], s: usize) -> Result<Geom> {
-        let (&[batch, c, h, w], &[o, kc, kh, kw], &[bo]) = (x, k, b) else {
+    /// The sizes from the op's arguments: `x` in the input order, `k` in
+    /// the matching column order (`[O, C, k, k]` or `[O, k, k, C]`).
+    fn new(
+        x: &[usize],
+        k: &[usize],
+        b: &[usize],
+        s: usize,
+        [input, output]: [Order; 2],
+    ) -> Result<Geom> {
+        let dims = match (input, x, k) {
+            (Order::Nchw, &[batch, c, h, w], &[o, kc, kh, kw]) => {
+                Some((batch, c, h, w, o, kc, kh, kw))
+            }
+            (Order::Nhwc, &[batch, h, w, c], &[o, kh, kw, kc]) => {
+                Some((batch, c, h, w, o, kc, kh, kw))
+            }
+            _ => None,
+        };
+        let (Some((batch, c, h, w, o, kc, kh, kw)), &[bo]) = (dims, b) else {
             candle_core::bail!(
-                "conv2d: expected x [B, C, H, W], kernel [O, C, k, k], bias [O]; got {x:?}, {k:?}, {b:?}"
+                "conv2d: expected x {}, kernel [O, C, k, k], bias [O]; got {x:?}, {k:?}, {b:?}",
+                match input {
+                    Order::Nchw => "[B, C, H, W]",
+                    Order::Nhwc => "[B, H, W, C]",
+                }
             );
         };
         if kc != c || kh != kw || bo != o {
@@ -101,6 +177,8 @@ impl Geom {
             s,
             oh,
             ow,
+            input,
+            output,
         })
     }
 
@@ -130,8 +208,8 @@ impl Geom {
     }
 
     /// Calls `f(src, dst, len)` for each run of `len` = k consecutive
-    /// input elements of one sample (offset `src` in `[C, H, W]`) and its
-    /// place in the pixel-major column matrix (offset `dst` in
+    /// input elements of one NCHW sample (offset `src` in `[C, H, W]`) and
+    /// its place in the pixel-major column matrix (offset `dst` in
     /// `[P, C·k·k]`). `K` is k when known at compile time (then `len` is a
     /// constant and the copies are fixed-size moves), 0 otherwise.
     #[inline(always)]
@@ -151,37 +229,47 @@ impl Geom {
         }
     }
 
-    fn im2col_k<T: Copy, const K: usize>(&self, x: &[T], cols: &mut [T]) {
-        self.runs::<K>(|src, dst, k| cols[dst..dst + k].copy_from_slice(&x[src..src + k]));
-    }
-
-    fn col2im_add_k<T: WithDType, const K: usize>(&self, cols: &[T], dx: &mut [T]) {
-        self.runs::<K>(|src, dst, k| {
-            let to = &mut dx[src..src + k];
-            to.iter_mut()
-                .zip(&cols[dst..dst + k])
-                .for_each(|(d, &g)| *d += g);
-        });
-    }
-
-    /// Unfolds one sample `x` (`[C, H, W]`) into `cols` (`[P, C·k·k]`).
-    fn im2col<T: Copy>(&self, x: &[T], cols: &mut [T]) {
-        match self.k {
-            8 => self.im2col_k::<T, 8>(x, cols),
-            4 => self.im2col_k::<T, 4>(x, cols),
-            3 => self.im2col_k::<T, 3>(x, cols),
-            _ => self.im2col_k::<T, 0>(x, cols),
+    /// [`Geom::runs`] for an NHWC sample (`[H, W, C]`): a patch is k runs
+    /// of k·C consecutive elements, one per kernel row.
+    fn runs_nhwc(&self, mut f: impl FnMut(usize, usize, usize)) {
+        let (run, patch) = (self.k * self.c, self.patch());
+        for oh in 0..self.oh {
+            for ow in 0..self.ow {
+                let row = (oh * self.ow + ow) * patch;
+                for ki in 0..self.k {
+                    let src = ((oh * self.s + ki) * self.w + ow * self.s) * self.c;
+                    f(src, row + ki * run, run);
+                }
+            }
         }
+    }
+
+    /// Calls `f` on every run of one sample in the input's order, with k
+    /// a compile-time constant for the Nature CNN's NCHW kernels.
+    #[inline(always)]
+    fn each_run(&self, f: impl FnMut(usize, usize, usize)) {
+        match (self.input, self.k) {
+            (Order::Nhwc, _) => self.runs_nhwc(f),
+            (Order::Nchw, 8) => self.runs::<8>(f),
+            (Order::Nchw, 4) => self.runs::<4>(f),
+            (Order::Nchw, 3) => self.runs::<3>(f),
+            (Order::Nchw, _) => self.runs::<0>(f),
+        }
+    }
+
+    /// Unfolds one sample `x` into `cols` (`[P, C·k·k]`).
+    fn im2col<T: Copy>(&self, x: &[T], cols: &mut [T]) {
+        self.each_run(|src, dst, n| cols[dst..dst + n].copy_from_slice(&x[src..src + n]));
     }
 
     /// Adds one sample's column gradient `cols` (`[P, C·k·k]`) onto its `dx`.
     fn col2im_add<T: WithDType>(&self, cols: &[T], dx: &mut [T]) {
-        match self.k {
-            8 => self.col2im_add_k::<T, 8>(cols, dx),
-            4 => self.col2im_add_k::<T, 4>(cols, dx),
-            3 => self.col2im_add_k::<T, 3>(cols, dx),
-            _ => self.col2im_add_k::<T, 0>(cols, dx),
-        }
+        self.each_run(|src, dst, n| {
+            dx[src..src + n]
+                .iter_mut()
+                .zip(&cols[dst..dst + n])
+                .for_each(|(d, &g)| *d += g);
+        });
     }
 }
 
@@ -246,6 +334,12 @@ fn ordered<'a, T: Copy>(data: &'a [T], l: &Layout) -> Result<&'a [T]> {
     }
 }
 
+impl Conv {
+    fn orders(&self) -> [Order; 2] {
+        [self.input, self.output]
+    }
+}
+
 impl CustomOp3 for Conv {
     fn name(&self) -> &'static str {
         "conv2d"
@@ -260,8 +354,11 @@ impl CustomOp3 for Conv {
         b: &CpuStorage,
         lb: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
-        let g = Geom::new(lx.dims(), lk.dims(), lb.dims(), self.stride)?;
-        let shape = Shape::from((g.batch, g.o, g.oh, g.ow));
+        let g = Geom::new(lx.dims(), lk.dims(), lb.dims(), self.stride, self.orders())?;
+        let shape = match g.output {
+            Order::Nchw => Shape::from((g.batch, g.o, g.oh, g.ow)),
+            Order::Nhwc => Shape::from((g.batch, g.oh, g.ow, g.o)),
+        };
         match (x, k, b) {
             (CpuStorage::F32(x), CpuStorage::F32(k), CpuStorage::F32(b)) => {
                 let (x, k, b) = (ordered(x, lx)?, ordered(k, lk)?, ordered(b, lb)?);
@@ -283,7 +380,7 @@ impl CustomOp3 for Conv {
         y: &Tensor,
         dy: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let g = Geom::new(x.dims(), k.dims(), b.dims(), self.stride)?;
+        let g = Geom::new(x.dims(), k.dims(), b.dims(), self.stride, self.orders())?;
         let args = Args { x, k, b, y, dy };
         match x.dtype() {
             DType::F32 => backward::<f32>(g, self.act, args),
@@ -299,37 +396,72 @@ fn forward<T: Float>(g: Geom, act: Act, x: &[T], k: &[T], b: &[T]) -> Result<Vec
     let kernels_t = View::row_major(k, o, patch).t();
     let zero = T::from_f64(0.0);
     let mut y = Vec::with_capacity(g.batch * g.sample_out());
-    scratch::<T, _, 2>([nb * p * patch, nb * p * o], |[cols, z]| {
+    // NHWC out needs no pixel-major scratch: `gemm` writes the output.
+    let z_len = match g.output {
+        Order::Nchw => nb * p * o,
+        Order::Nhwc => 0,
+    };
+    scratch::<T, _, 2>([nb * p * patch, z_len], |[cols, z]| {
         for xs in x.chunks(nb * g.sample_in()) {
             let n = xs.len() / g.sample_in();
-            let (cols, z) = (&mut cols[..n * p * patch], &mut z[..n * p * o]);
+            let cols = &mut cols[..n * p * patch];
             for (xs, cs) in xs
                 .chunks_exact(g.sample_in())
                 .zip(cols.chunks_exact_mut(p * patch))
             {
                 g.im2col(xs, cs);
             }
-            gemm_into(z, View::row_major(cols, n * p, patch), kernels_t, false)?;
-            // z is pixel-major ([n·P, O]); y is NCHW: one transposing pass
-            // that adds the bias and applies the activation (a select, not
-            // a branch, so it vectorizes; NaN stays NaN).
-            for zs in z.chunks_exact(p * o) {
-                let start = y.len();
-                y.resize(start + p * o, zero);
-                let ys = &mut y[start..];
-                for (q, zq) in zs.chunks_exact(o).enumerate() {
-                    for ((&v, &bias), ch) in zq.iter().zip(b).zip(0..) {
-                        let v = v + bias;
-                        ys[ch * p + q] = match act {
-                            Act::Relu if v < zero => zero,
-                            _ => v,
-                        };
-                    }
+            let cols = View::row_major(cols, n * p, patch);
+            let start = y.len();
+            y.resize(start + n * p * o, zero);
+            let ys = &mut y[start..];
+            match g.output {
+                Order::Nhwc => {
+                    gemm_into(ys, cols, kernels_t, false)?;
+                    bias_act_rows(act, b, ys);
+                }
+                Order::Nchw => {
+                    let z = &mut z[..n * p * o];
+                    gemm_into(z, cols, kernels_t, false)?;
+                    bias_act_transposed(act, b, p, z, ys);
                 }
             }
         }
         Ok(y)
     })
+}
+
+/// Adds the bias to each pixel-major row of `ys` (`[n·P, O]`) and applies
+/// the activation, in place (a select, not a branch, so it vectorizes;
+/// NaN stays NaN).
+fn bias_act_rows<T: WithDType>(act: Act, b: &[T], ys: &mut [T]) {
+    let zero = T::from_f64(0.0);
+    for row in ys.chunks_exact_mut(b.len()) {
+        for (v, &bias) in row.iter_mut().zip(b) {
+            let z = *v + bias;
+            *v = match act {
+                Act::Relu if z < zero => zero,
+                _ => z,
+            };
+        }
+    }
+}
+
+/// Writes the NCHW output `ys` from the pixel-major block `z` (`[n·P, O]`)
+/// in one transposing pass that adds the bias and applies the activation.
+fn bias_act_transposed<T: WithDType>(act: Act, b: &[T], p: usize, z: &[T], ys: &mut [T]) {
+    let (o, zero) = (b.len(), T::from_f64(0.0));
+    for (zs, ys) in z.chunks_exact(p * o).zip(ys.chunks_exact_mut(p * o)) {
+        for (q, zq) in zs.chunks_exact(o).enumerate() {
+            for ((&v, &bias), ch) in zq.iter().zip(b).zip(0..) {
+                let v = v + bias;
+                ys[ch * p + q] = match act {
+                    Act::Relu if v < zero => zero,
+                    _ => v,
+                };
+            }
+        }
+    }
 }
 
 /// The backward's tensors: the op's three inputs, its output and ∂y.
@@ -361,7 +493,10 @@ fn backward<T: Float>(g: Geom, act: Act, a: Args) -> Result<Grads> {
                         for (i, (dys, ys)) in blocks.enumerate() {
                             let n = dys.len() / g.sample_out();
                             let dz = &mut dz[..n * p * o];
-                            pixel_major_grad(act, o, p, (dys, ys), dz, &mut db);
+                            match g.output {
+                                Order::Nchw => pixel_major_grad(act, o, p, (dys, ys), dz, &mut db),
+                                Order::Nhwc => masked_grad(act, (dys, ys), dz, &mut db),
+                            }
                             let dz_rows = View::row_major(dz, n * p, o);
                             let first = i * nb;
                             if want_dk {
@@ -438,6 +573,27 @@ fn pixel_major_grad<T: WithDType>(
                 sum += d;
             }
             db[ch] += sum;
+        }
+    }
+}
+
+/// [`pixel_major_grad`] for an NHWC output, which is pixel-major already:
+/// an elementwise mask, with each row's entries added onto `db`.
+fn masked_grad<T: WithDType>(act: Act, (dy, y): (&[T], &[T]), dz: &mut [T], db: &mut [T]) {
+    let zero = T::from_f64(0.0);
+    let o = db.len();
+    let rows = dz
+        .chunks_exact_mut(o)
+        .zip(dy.chunks_exact(o))
+        .zip(y.chunks_exact(o));
+    for ((dzr, dyr), yr) in rows {
+        for (((d, &g), &v), sum) in dzr.iter_mut().zip(dyr).zip(yr).zip(db.iter_mut()) {
+            *d = match act {
+                Act::Relu if v > zero => g,
+                Act::Relu => zero,
+                _ => g,
+            };
+            *sum += *d;
         }
     }
 }

@@ -82,12 +82,88 @@ fn values_and_gradients_equal_candles_graph() {
     }
 }
 
+/// The four (input, output) order pairs.
+const ORDERS: [[Order; 2]; 4] = [
+    [Order::Nchw, Order::Nchw],
+    [Order::Nchw, Order::Nhwc],
+    [Order::Nhwc, Order::Nhwc],
+    [Order::Nhwc, Order::Nchw],
+];
+
+/// The layer in the given orders on an NCHW `x`, its output back in NCHW:
+/// the input is permuted into place (a strided view, which the layer copies)
+/// and an NHWC output permuted back, so every order is compared in one
+/// frame and the gradients reach the same variables.
+fn ordered_nchw(
+    x: &Tensor,
+    k: &Tensor,
+    b: &Tensor,
+    s: usize,
+    act: Act,
+    orders: [Order; 2],
+) -> Tensor {
+    let x = match orders[0] {
+        Order::Nchw => x.clone(),
+        Order::Nhwc => x.permute((0, 2, 3, 1)).unwrap(),
+    };
+    let y = conv2d_ordered(&x, k, b, s, act, orders).unwrap();
+    match orders[1] {
+        Order::Nchw => y,
+        Order::Nhwc => y.permute((0, 3, 1, 2)).unwrap(),
+    }
+}
+
+#[test]
+fn every_order_gives_candles_values_and_gradients() {
+    for (k, s, hw) in CASES {
+        for orders in ORDERS {
+            for batch in [1, remainder_batch(3, hw, 4, k, s)] {
+                let [x, kern, b, weights] = setup(batch, 3, hw, 4, k, s);
+                let fused = ordered_nchw(&x, &kern, &b, s, Act::Relu, orders);
+                let reference = graph(&x, &kern, &b, s, Act::Relu);
+                let at = format!("{k}/{s} {orders:?} batch {batch}");
+                assert_eq!(fused.dims(), reference.dims(), "{at}");
+                assert!(max_abs_diff(&fused, &reference) < 1e-12, "{at}");
+                let loss = |y: &Tensor| (y * &weights).unwrap().sum_all().unwrap();
+                let (g_fused, g_ref) = (
+                    loss(&fused).backward().unwrap(),
+                    loss(&reference).backward().unwrap(),
+                );
+                for (name, v) in [("x", &x), ("K", &kern), ("b", &b)] {
+                    let (f, r) = (g_fused.get(v).unwrap(), g_ref.get(v).unwrap());
+                    assert_eq!(f.dims(), r.dims(), "{at} ∂{name}");
+                    assert!(max_abs_diff(f, r) < 1e-10, "{at} ∂{name}");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn an_nhwc_output_has_the_nhwc_shape() {
+    let (x, kern, b) = (
+        filled(&[2, 9, 9, 3], 0.0),
+        filled(&[5, 3, 4, 4], 1.0),
+        filled(&[5], 2.0),
+    );
+    let nhwc = conv2d_ordered(&x, &kern, &b, 2, Act::Relu, [Order::Nhwc, Order::Nhwc]).unwrap();
+    assert_eq!(nhwc.dims(), &[2, 3, 3, 5]);
+    let nchw = conv2d_ordered(&x, &kern, &b, 2, Act::Relu, [Order::Nhwc, Order::Nchw]).unwrap();
+    assert_eq!(nchw.dims(), &[2, 5, 3, 3]);
+    let same = nhwc.permute((0, 3, 1, 2)).unwrap();
+    assert!(max_abs_diff(&same, &nchw) < 1e-12);
+    // An NCHW-shaped input read as NHWC: 9 channels of a 3×9 image do not
+    // fit a kernel over 3 channels.
+    let nchw_x = filled(&[2, 3, 9, 9], 0.0);
+    assert!(conv2d_ordered(&nchw_x, &kern, &b, 2, Act::Relu, [Order::Nhwc, Order::Nhwc]).is_err());
+}
+
 #[test]
 fn gradients_agree_with_finite_differences() {
-    for (k, s, hw) in CASES {
+    for ((k, s, hw), orders) in CASES.into_iter().flat_map(|c| ORDERS.map(|o| (c, o))) {
         let [x, kern, b, weights] = setup(2, 2, hw, 3, k, s);
         let loss = |args: &[Tensor]| -> Tensor {
-            let y = conv2d(&args[0], &args[1], &args[2], s, Act::Relu).unwrap();
+            let y = ordered_nchw(&args[0], &args[1], &args[2], s, Act::Relu, orders);
             (y * &weights).unwrap().sum_all().unwrap()
         };
         let vars = [x.clone(), kern.clone(), b.clone()];
@@ -115,7 +191,7 @@ fn gradients_agree_with_finite_differences() {
                 let numeric = (at(h) - at(-h)) / (2.0 * h);
                 assert!(
                     (numeric - analytic[i]).abs() < 1e-6,
-                    "{k}/{s} arg {which} entry {i}: {numeric} vs {}",
+                    "{k}/{s} {orders:?} arg {which} entry {i}: {numeric} vs {}",
                     analytic[i]
                 );
             }
@@ -208,7 +284,8 @@ fn mismatched_arguments_are_errors_not_panics() {
 /// A batch of `2·nb + 1` samples for the block size `nb` the layer picks at
 /// this shape in f64: two full blocks and a remainder of one.
 fn remainder_batch(c: usize, hw: usize, o: usize, k: usize, s: usize) -> usize {
-    let g = Geom::new(&[1, c, hw, hw], &[o, c, k, k], &[o], s).unwrap();
+    let orders = [Order::Nchw, Order::Nchw];
+    let g = Geom::new(&[1, c, hw, hw], &[o, c, k, k], &[o], s, orders).unwrap();
     let g = Geom {
         batch: usize::MAX,
         ..g
