@@ -3,8 +3,9 @@
 //!
 //! - the fused layer (`nn::fused::conv2d_ordered`, im2col + `gemm`) in the
 //!   orders the trunk runs it (NCHW frames in, NHWC between the layers, NCHW
-//!   out of the last) against the same layer NCHW in and out (before issue
-//!   21's NHWC change) and against candle's own graph (`conv2d` + broadcast
+//!   out of the last; the first layer on the shifted path) against the
+//!   im2col layer NCHW in and out (the layer before session 13's changes)
+//!   and against candle's own graph (`conv2d` + broadcast
 //!   bias + ReLU), forward and forward + backward, in ms and GFLOP/s;
 //! - the `gemm` crate's own rate on one large square product and on each
 //!   layer's per-sample product shape, the ceiling the fused layer runs on.
@@ -13,7 +14,7 @@
 //! `QSD_BENCH_GRAPH=0` skips candle's graph, e.g. under `perf`).
 
 use candle_core::{DType, Device, Tensor, Var};
-use qsd::train::nn::fused::{conv2d_ordered, Act, Order};
+use qsd::train::nn::fused::{conv2d_im2col, conv2d_ordered, Act, Order};
 use std::time::Instant;
 
 /// (in channels, input side, out channels, kernel, stride, needs ∂x).
@@ -35,6 +36,8 @@ const TRUNK_ORDERS: [[Order; 2]; 3] = [
 enum Path {
     /// The fused layer in these orders.
     Fused([Order; 2]),
+    /// The fused layer on its im2col path, NCHW in and out.
+    Im2colNchw,
     /// candle's conv2d, bias and ReLU.
     Graph,
 }
@@ -116,7 +119,7 @@ fn main() {
     );
     for batch in [256usize, 4] {
         println!("\nbatch {batch}:");
-        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | all-NCHW fused fwd+bwd | NCHW / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
+        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | im2col NCHW fwd+bwd | im2col NCHW / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
         println!("|---|---|---|---|---|---|---|---|---|---|---|");
         let (mut fused_total, mut graph_total, mut gemm_total, mut loss_total) =
             (0.0, 0.0, 0.0, 0.0);
@@ -154,6 +157,10 @@ fn main() {
                             };
                             conv2d_ordered(x, kt, bt, s, Act::Relu, orders).unwrap()
                         }
+                        Path::Im2colNchw => {
+                            let orders = [Order::Nchw, Order::Nchw];
+                            conv2d_im2col(&x_nchw, kt, bt, s, Act::Relu, orders).unwrap()
+                        }
                         Path::Graph => graph(&x_nchw, kt, bt, s),
                     };
                     if backward {
@@ -163,7 +170,7 @@ fn main() {
             };
             let trunk = Path::Fused(TRUNK_ORDERS[i]);
             let (ff, fb) = (run(trunk, false), run(trunk, true));
-            let nb = run(Path::Fused([Order::Nchw, Order::Nchw]), true);
+            let nb = run(Path::Im2colNchw, true);
             let (gf, gb) = match with_graph {
                 true => (run(Path::Graph, false), run(Path::Graph, true)),
                 false => (f64::NAN, f64::NAN),

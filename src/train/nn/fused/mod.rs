@@ -16,7 +16,7 @@ pub mod conv;
 pub mod dense;
 pub mod step;
 
-pub use conv::{conv2d, conv2d_ordered, Order};
+pub use conv::{conv2d, conv2d_im2col, conv2d_ordered, Order};
 pub use dense::{dense, Act};
 
 use candle_core::{Layout, Storage, Tensor, WithDType};

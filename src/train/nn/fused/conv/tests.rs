@@ -58,8 +58,27 @@ fn setup(batch: usize, c: usize, hw: usize, o: usize, k: usize, s: usize) -> [Te
 }
 
 /// The Nature CNN's (kernel, stride) pairs on inputs a little larger than
-/// the kernel, so the outputs are 2×2 to 4×4 pixels.
-const CASES: [(usize, usize, usize); 3] = [(8, 4, 16), (4, 2, 9), (3, 1, 5)];
+/// the kernel, so the outputs are 2×2 to 4×4 pixels. From an NCHW input,
+/// 8/4 on 16 and 4/2 on 10 and 6/2 on 12 take the shifted path (the stride
+/// divides kernel and image; k/s = 2, 2, 3), the others im2col.
+const CASES: [(usize, usize, usize); 6] = [
+    (8, 4, 16),
+    (8, 4, 18),
+    (4, 2, 9),
+    (4, 2, 10),
+    (6, 2, 12),
+    (3, 1, 5),
+];
+
+#[test]
+fn the_cases_cover_both_paths() {
+    let shifted = |(k, s, hw): (usize, usize, usize)| {
+        let g = Geom::new(&[1, 2, hw, hw], &[3, 2, k, k], &[3], s, [Order::Nchw; 2]).unwrap();
+        shifted::Plan::of(&g).is_some()
+    };
+    let taken: Vec<bool> = CASES.into_iter().map(shifted).collect();
+    assert_eq!(taken, [true, false, false, true, true, false]);
+}
 
 #[test]
 fn values_and_gradients_equal_candles_graph() {
@@ -134,6 +153,38 @@ fn every_order_gives_candles_values_and_gradients() {
                     assert_eq!(f.dims(), r.dims(), "{at} ∂{name}");
                     assert!(max_abs_diff(f, r) < 1e-10, "{at} ∂{name}");
                 }
+            }
+        }
+    }
+}
+
+type ConvFn = fn(&Tensor, &Tensor, &Tensor, usize, Act, [Order; 2]) -> Result<Tensor>;
+
+#[test]
+fn the_shifted_path_equals_im2col() {
+    // Two implementations of the same layer, in every output order, f64:
+    // values and all three gradients.
+    for (k, s, hw) in [(8, 4, 16), (4, 2, 10), (6, 2, 12)] {
+        for out in [Order::Nchw, Order::Nhwc] {
+            let [x, kern, b, _] = setup(3, 3, hw, 4, k, s);
+            let orders = [Order::Nchw, out];
+            let run = |f: ConvFn| {
+                let y = f(&x, &kern, &b, s, Act::Relu, orders).unwrap();
+                let weights = filled(y.dims(), 5.0);
+                let g = (&y * &weights)
+                    .unwrap()
+                    .sum_all()
+                    .unwrap()
+                    .backward()
+                    .unwrap();
+                let grads = [&x, &kern, &b].map(|v| g.get(v).unwrap().clone());
+                (y, grads)
+            };
+            let (ys, gs) = run(conv2d_ordered);
+            let (yi, gi) = run(conv2d_im2col);
+            assert!(max_abs_diff(&ys, &yi) < 1e-12, "{k}/{s} {out:?}");
+            for (a, b) in gs.iter().zip(&gi) {
+                assert!(max_abs_diff(a, b) < 1e-10, "{k}/{s} {out:?}");
             }
         }
     }
@@ -290,7 +341,11 @@ fn remainder_batch(c: usize, hw: usize, o: usize, k: usize, s: usize) -> usize {
         batch: usize::MAX,
         ..g
     };
-    2 * g.block(8) + 1
+    let block = match shifted::Plan::of(&g) {
+        Some(plan) => plan.block(&g, 8),
+        None => g.block(8),
+    };
+    2 * block + 1
 }
 
 #[test]

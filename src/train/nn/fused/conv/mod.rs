@@ -35,8 +35,10 @@
 //! removes the strided transposes of NCHW and lengthens im2col's and
 //! col2im's runs from k to k·C elements.
 
-use super::dense::gemm_into;
-use super::{with_slice, Act, Result, View};
+mod im2col;
+mod shifted;
+
+use super::{with_slice, Act, Result};
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
 use std::cell::Cell;
 
@@ -67,7 +69,31 @@ pub fn conv2d_ordered(
     b: &Tensor,
     stride: usize,
     act: Act,
-    [input, output]: [Order; 2],
+    orders: [Order; 2],
+) -> Result<Tensor> {
+    conv(x, k, b, (stride, act, orders), true)
+}
+
+/// [`conv2d_ordered`] on the im2col path always: the baseline that
+/// benches/nature_cnn.rs times the shifted path against.
+#[doc(hidden)]
+pub fn conv2d_im2col(
+    x: &Tensor,
+    k: &Tensor,
+    b: &Tensor,
+    stride: usize,
+    act: Act,
+    orders: [Order; 2],
+) -> Result<Tensor> {
+    conv(x, k, b, (stride, act, orders), false)
+}
+
+fn conv(
+    x: &Tensor,
+    k: &Tensor,
+    b: &Tensor,
+    (stride, act, [input, output]): (usize, Act, [Order; 2]),
+    shifted_ok: bool,
 ) -> Result<Tensor> {
     if act == Act::Tanh {
         candle_core::bail!("conv2d: the fused convolution has no tanh");
@@ -97,6 +123,7 @@ pub fn conv2d_ordered(
             act,
             input,
             output,
+            shifted_ok,
         },
     )
 }
@@ -106,6 +133,8 @@ struct Conv {
     act: Act,
     input: Order,
     output: Order,
+    /// Whether the shifted path may be taken where it applies.
+    shifted_ok: bool,
 }
 
 /// The bytes a block's buffers may take: within the L2 cache (1.25 MiB a
@@ -199,78 +228,6 @@ impl Geom {
     fn sample_out(&self) -> usize {
         self.o * self.pixels()
     }
-
-    /// Samples per block: the backward's column matrix, its gradient and
-    /// the `[nb·P, O]` block within [`BLOCK_BYTES`], at least one.
-    fn block(&self, elem_bytes: usize) -> usize {
-        let per_sample = self.pixels() * (2 * self.patch() + self.o) * elem_bytes;
-        (BLOCK_BYTES / per_sample.max(1)).clamp(1, self.batch.max(1))
-    }
-
-    /// Calls `f(src, dst, len)` for each run of `len` = k consecutive
-    /// input elements of one NCHW sample (offset `src` in `[C, H, W]`) and
-    /// its place in the pixel-major column matrix (offset `dst` in
-    /// `[P, C·k·k]`). `K` is k when known at compile time (then `len` is a
-    /// constant and the copies are fixed-size moves), 0 otherwise.
-    #[inline(always)]
-    fn runs<const K: usize>(&self, mut f: impl FnMut(usize, usize, usize)) {
-        let k = if K == 0 { self.k } else { K };
-        let (plane, patch) = (self.h * self.w, self.patch());
-        for oh in 0..self.oh {
-            for ow in 0..self.ow {
-                let corner = (oh * self.w + ow) * self.s;
-                let row = (oh * self.ow + ow) * patch;
-                for c in 0..self.c {
-                    for ki in 0..k {
-                        f(c * plane + corner + ki * self.w, row + (c * k + ki) * k, k);
-                    }
-                }
-            }
-        }
-    }
-
-    /// [`Geom::runs`] for an NHWC sample (`[H, W, C]`): a patch is k runs
-    /// of k·C consecutive elements, one per kernel row.
-    fn runs_nhwc(&self, mut f: impl FnMut(usize, usize, usize)) {
-        let (run, patch) = (self.k * self.c, self.patch());
-        for oh in 0..self.oh {
-            for ow in 0..self.ow {
-                let row = (oh * self.ow + ow) * patch;
-                for ki in 0..self.k {
-                    let src = ((oh * self.s + ki) * self.w + ow * self.s) * self.c;
-                    f(src, row + ki * run, run);
-                }
-            }
-        }
-    }
-
-    /// Calls `f` on every run of one sample in the input's order, with k
-    /// a compile-time constant for the Nature CNN's NCHW kernels.
-    #[inline(always)]
-    fn each_run(&self, f: impl FnMut(usize, usize, usize)) {
-        match (self.input, self.k) {
-            (Order::Nhwc, _) => self.runs_nhwc(f),
-            (Order::Nchw, 8) => self.runs::<8>(f),
-            (Order::Nchw, 4) => self.runs::<4>(f),
-            (Order::Nchw, 3) => self.runs::<3>(f),
-            (Order::Nchw, _) => self.runs::<0>(f),
-        }
-    }
-
-    /// Unfolds one sample `x` into `cols` (`[P, C·k·k]`).
-    fn im2col<T: Copy>(&self, x: &[T], cols: &mut [T]) {
-        self.each_run(|src, dst, n| cols[dst..dst + n].copy_from_slice(&x[src..src + n]));
-    }
-
-    /// Adds one sample's column gradient `cols` (`[P, C·k·k]`) onto its `dx`.
-    fn col2im_add<T: WithDType>(&self, cols: &[T], dx: &mut [T]) {
-        self.each_run(|src, dst, n| {
-            dx[src..src + n]
-                .iter_mut()
-                .zip(&cols[dst..dst + n])
-                .for_each(|(d, &g)| *d += g);
-        });
-    }
 }
 
 /// The layer's float types, each with its per-thread scratch.
@@ -338,6 +295,11 @@ impl Conv {
     fn orders(&self) -> [Order; 2] {
         [self.input, self.output]
     }
+
+    /// The shifted path's plan where it applies and is allowed.
+    fn plan(&self, g: &Geom) -> Option<shifted::Plan> {
+        shifted::Plan::of(g).filter(|_| self.shifted_ok)
+    }
 }
 
 impl CustomOp3 for Conv {
@@ -362,11 +324,17 @@ impl CustomOp3 for Conv {
         match (x, k, b) {
             (CpuStorage::F32(x), CpuStorage::F32(k), CpuStorage::F32(b)) => {
                 let (x, k, b) = (ordered(x, lx)?, ordered(k, lk)?, ordered(b, lb)?);
-                Ok((CpuStorage::F32(forward(g, self.act, x, k, b)?), shape))
+                Ok((
+                    CpuStorage::F32(forward(g, self.plan(&g), self.act, x, k, b)?),
+                    shape,
+                ))
             }
             (CpuStorage::F64(x), CpuStorage::F64(k), CpuStorage::F64(b)) => {
                 let (x, k, b) = (ordered(x, lx)?, ordered(k, lk)?, ordered(b, lb)?);
-                Ok((CpuStorage::F64(forward(g, self.act, x, k, b)?), shape))
+                Ok((
+                    CpuStorage::F64(forward(g, self.plan(&g), self.act, x, k, b)?),
+                    shape,
+                ))
             }
             _ => candle_core::bail!("conv2d: x, kernel and bias must all be f32 or all f64"),
         }
@@ -383,52 +351,11 @@ impl CustomOp3 for Conv {
         let g = Geom::new(x.dims(), k.dims(), b.dims(), self.stride, self.orders())?;
         let args = Args { x, k, b, y, dy };
         match x.dtype() {
-            DType::F32 => backward::<f32>(g, self.act, args),
-            DType::F64 => backward::<f64>(g, self.act, args),
+            DType::F32 => backward::<f32>(g, self.plan(&g), self.act, args),
+            DType::F64 => backward::<f64>(g, self.plan(&g), self.act, args),
             d => candle_core::bail!("conv2d: unsupported dtype {d:?}"),
         }
     }
-}
-
-fn forward<T: Float>(g: Geom, act: Act, x: &[T], k: &[T], b: &[T]) -> Result<Vec<T>> {
-    let (p, patch, o) = (g.pixels(), g.patch(), g.o);
-    let nb = g.block(std::mem::size_of::<T>());
-    let kernels_t = View::row_major(k, o, patch).t();
-    let zero = T::from_f64(0.0);
-    let mut y = Vec::with_capacity(g.batch * g.sample_out());
-    // NHWC out needs no pixel-major scratch: `gemm` writes the output.
-    let z_len = match g.output {
-        Order::Nchw => nb * p * o,
-        Order::Nhwc => 0,
-    };
-    scratch::<T, _, 2>([nb * p * patch, z_len], |[cols, z]| {
-        for xs in x.chunks(nb * g.sample_in()) {
-            let n = xs.len() / g.sample_in();
-            let cols = &mut cols[..n * p * patch];
-            for (xs, cs) in xs
-                .chunks_exact(g.sample_in())
-                .zip(cols.chunks_exact_mut(p * patch))
-            {
-                g.im2col(xs, cs);
-            }
-            let cols = View::row_major(cols, n * p, patch);
-            let start = y.len();
-            y.resize(start + n * p * o, zero);
-            let ys = &mut y[start..];
-            match g.output {
-                Order::Nhwc => {
-                    gemm_into(ys, cols, kernels_t, false)?;
-                    bias_act_rows(act, b, ys);
-                }
-                Order::Nchw => {
-                    let z = &mut z[..n * p * o];
-                    gemm_into(z, cols, kernels_t, false)?;
-                    bias_act_transposed(act, b, p, z, ys);
-                }
-            }
-        }
-        Ok(y)
-    })
 }
 
 /// Adds the bias to each pixel-major row of `ys` (`[n·P, O]`) and applies
@@ -473,74 +400,88 @@ struct Args<'a> {
     dy: &'a Tensor,
 }
 
-type Grads = (Option<Tensor>, Option<Tensor>, Option<Tensor>);
+/// The forward on the path that suits the layer: [`shifted`] where the
+/// stride divides the kernel and the NCHW image, [`im2col`] otherwise.
+fn forward<T: Float>(
+    g: Geom,
+    plan: Option<shifted::Plan>,
+    act: Act,
+    x: &[T],
+    k: &[T],
+    b: &[T],
+) -> Result<Vec<T>> {
+    match plan {
+        Some(plan) => shifted::forward(g, &plan, act, x, k, b),
+        None => im2col::forward(g, act, x, k, b),
+    }
+}
 
-fn backward<T: Float>(g: Geom, act: Act, a: Args) -> Result<Grads> {
+/// The backward's data, read from its tensors, and which gradients to make.
+struct Inputs<'a, T> {
+    dy: &'a [T],
+    y: &'a [T],
+    x: &'a [T],
+    k: &'a [T],
+    want_dx: bool,
+    want_dk: bool,
+}
+
+/// The gradients as plain data; ∂x and ∂K are empty where not wanted.
+struct Grads<T> {
+    db: Vec<T>,
+    dk: Vec<T>,
+    dx: Vec<T>,
+}
+
+impl<T: WithDType> Grads<T> {
+    fn zeros(g: &Geom, want_dx: bool, want_dk: bool) -> Grads<T> {
+        let zero = T::from_f64(0.0);
+        Grads {
+            db: vec![zero; g.o],
+            dk: vec![zero; if want_dk { g.o * g.patch() } else { 0 }],
+            dx: vec![zero; if want_dx { g.batch * g.sample_in() } else { 0 }],
+        }
+    }
+}
+
+fn backward<T: Float>(
+    g: Geom,
+    plan: Option<shifted::Plan>,
+    act: Act,
+    a: Args,
+) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
     let (want_dx, want_dk) = (a.x.track_op(), a.k.track_op());
-    let (p, patch, o, zero) = (g.pixels(), g.patch(), g.o, T::from_f64(0.0));
-    let nb = g.block(std::mem::size_of::<T>());
-    let mut db = vec![zero; o];
-    let mut dk = vec![zero; if want_dk { o * patch } else { 0 }];
-    let mut dx = vec![zero; if want_dx { g.batch * g.sample_in() } else { 0 }];
-    with_slice::<T, _>(a.dy, |dy| {
+    let d = with_slice::<T, _>(a.dy, |dy| {
         with_slice::<T, _>(a.y, |y| {
             with_slice::<T, _>(a.x, |x| {
                 with_slice::<T, _>(a.k, |k| {
-                    let lens = [nb * p * o, nb * p * patch, nb * p * patch];
-                    scratch::<T, _, 3>(lens, |[dz, cols, dcols]| {
-                        let per_out = nb * g.sample_out();
-                        let blocks = dy.chunks(per_out).zip(y.chunks(per_out));
-                        for (i, (dys, ys)) in blocks.enumerate() {
-                            let n = dys.len() / g.sample_out();
-                            let dz = &mut dz[..n * p * o];
-                            match g.output {
-                                Order::Nchw => pixel_major_grad(act, o, p, (dys, ys), dz, &mut db),
-                                Order::Nhwc => masked_grad(act, (dys, ys), dz, &mut db),
-                            }
-                            let dz_rows = View::row_major(dz, n * p, o);
-                            let first = i * nb;
-                            if want_dk {
-                                let xs = &x[first * g.sample_in()..(first + n) * g.sample_in()];
-                                let cols = &mut cols[..n * p * patch];
-                                for (xs, cs) in xs
-                                    .chunks_exact(g.sample_in())
-                                    .zip(cols.chunks_exact_mut(p * patch))
-                                {
-                                    g.im2col(xs, cs);
-                                }
-                                let cols = View::row_major(cols, n * p, patch);
-                                gemm_into(&mut dk, dz_rows.t(), cols, i > 0)?;
-                            }
-                            if want_dx {
-                                let dcols = &mut dcols[..n * p * patch];
-                                gemm_into(dcols, dz_rows, View::row_major(k, o, patch), false)?;
-                                let dxs =
-                                    &mut dx[first * g.sample_in()..(first + n) * g.sample_in()];
-                                for (dxs, cs) in dxs
-                                    .chunks_exact_mut(g.sample_in())
-                                    .zip(dcols.chunks_exact(p * patch))
-                                {
-                                    g.col2im_add(cs, dxs);
-                                }
-                            }
-                        }
-                        Ok(())
-                    })
+                    let s = Inputs {
+                        dy,
+                        y,
+                        x,
+                        k,
+                        want_dx,
+                        want_dk,
+                    };
+                    match &plan {
+                        Some(plan) => shifted::backward(g, plan, act, s),
+                        None => im2col::backward(g, act, s),
+                    }
                 })
             })
         })
     })?;
     let dev = a.x.device();
     let dx = match want_dx {
-        true => Some(Tensor::from_vec(dx, a.x.shape().clone(), dev)?),
+        true => Some(Tensor::from_vec(d.dx, a.x.shape().clone(), dev)?),
         false => None,
     };
     let dk = match want_dk {
-        true => Some(Tensor::from_vec(dk, a.k.shape().clone(), dev)?),
+        true => Some(Tensor::from_vec(d.dk, a.k.shape().clone(), dev)?),
         false => None,
     };
     let db = match a.b.track_op() {
-        true => Some(Tensor::from_vec(db, o, dev)?),
+        true => Some(Tensor::from_vec(d.db, g.o, dev)?),
         false => None,
     };
     Ok((dx, dk, db))
@@ -599,5 +540,4 @@ fn masked_grad<T: WithDType>(act: Act, (dy, y): (&[T], &[T]), dz: &mut [T], db: 
 }
 
 #[cfg(test)]
-#[path = "conv_tests.rs"]
 mod tests;
