@@ -119,11 +119,12 @@ fn main() {
     );
     for batch in [256usize, 4] {
         println!("\nbatch {batch}:");
-        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | im2col NCHW fwd+bwd | im2col NCHW / fused | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
+        println!("| layer | gemm fwd+bwd | loss | fused fwd | fused fwd+bwd (GFLOP/s less the loss) | gemm / fused | im2col NCHW fwd, fwd+bwd | im2col NCHW / fused, fwd and fwd+bwd | candle fwd | candle fwd+bwd | fwd+bwd speed-up |");
         println!("|---|---|---|---|---|---|---|---|---|---|---|");
         let (mut fused_total, mut graph_total, mut gemm_total, mut loss_total) =
             (0.0, 0.0, 0.0, 0.0);
         let (mut flops_total, mut nchw_total) = (0.0, 0.0);
+        let (mut nchw_fwd_total, mut fused_fwd_total) = (0.0, 0.0);
         for (i, &(c, side, o, k, s, dx)) in LAYERS.iter().enumerate() {
             let out = (side - k) / s + 1;
             let (p, patch) = (out * out, c * k * k);
@@ -170,7 +171,7 @@ fn main() {
             };
             let trunk = Path::Fused(TRUNK_ORDERS[i]);
             let (ff, fb) = (run(trunk, false), run(trunk, true));
-            let nb = run(Path::Im2colNchw, true);
+            let (nf, nb) = (run(Path::Im2colNchw, false), run(Path::Im2colNchw, true));
             let (gf, gb) = match with_graph {
                 true => (run(Path::Graph, false), run(Path::Graph, true)),
                 false => (f64::NAN, f64::NAN),
@@ -189,7 +190,7 @@ fn main() {
                     });
             let rate = |flops: f64, secs: f64| flops / secs / 1e9;
             println!(
-                "| conv{i} {o}×{c}×{k}×{k} /{s} {:?} | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.0} % | {:.2} ms | {:.2}× | {:.2} ms | {:.2} ms | {:.1}× |",
+                "| conv{i} {o}×{c}×{k}×{k} /{s} {:?} | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | {:.2} ms, {:.1} GFLOP/s | {:.2} ms, {:.1} GFLOP/s | {:.0} % | {:.2} ms, {:.2} ms | {:.2}×, {:.2}× | {:.2} ms | {:.2} ms | {:.1}× |",
                 TRUNK_ORDERS[i],
                 gemm_t * 1e3,
                 rate(fwd_flops + bwd_flops, gemm_t),
@@ -199,7 +200,9 @@ fn main() {
                 fb * 1e3,
                 rate(fwd_flops + bwd_flops, fb - lt),
                 100.0 * gemm_t / (fb - lt),
+                nf * 1e3,
                 nb * 1e3,
+                nf / ff,
                 nb / fb,
                 gf * 1e3,
                 gb * 1e3,
@@ -207,13 +210,15 @@ fn main() {
             );
             fused_total += fb;
             nchw_total += nb;
+            nchw_fwd_total += nf;
+            fused_fwd_total += ff;
             graph_total += gb;
             gemm_total += gemm_t;
             loss_total += lt;
             flops_total += fwd_flops + bwd_flops;
         }
         println!(
-            "| all three | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of 1024³) | {:.0} % | {:.2} ms | {:.2}× | | {:.2} ms | {:.1}× |",
+            "| all three | {:.2} ms, {:.1} GFLOP/s | {:.2} ms | | {:.2} ms, {:.1} GFLOP/s ({:.0} % of 1024³) | {:.0} % | {:.2} ms, {:.2} ms | {:.2}×, {:.2}× | | {:.2} ms | {:.1}× |",
             gemm_total * 1e3,
             flops_total / gemm_total / 1e9,
             loss_total * 1e3,
@@ -221,7 +226,9 @@ fn main() {
             flops_total / (fused_total - loss_total) / 1e9,
             100.0 * flops_total / (fused_total - loss_total) / 1e9 / peak,
             100.0 * gemm_total / (fused_total - loss_total),
+            nchw_fwd_total * 1e3,
             nchw_total * 1e3,
+            nchw_fwd_total / fused_fwd_total,
             nchw_total / fused_total,
             graph_total * 1e3,
             graph_total / fused_total
