@@ -14,6 +14,7 @@ use super::diagnostics::{ends_inside, PushDiagnostics};
 use super::exact::{population_sd, Effect, ExactPush};
 use super::nets::{AgentShape, NatureCnn, Net, NetKind, NATURE_FEATURES};
 use super::returns::gae;
+pub use super::rollout::{ActValues, Rollout};
 use crate::train::backbone::{ActSpace, Actor, DiversitySignal, EmbeddingPush, Losses};
 use crate::train::config::{BdCredit, BdEstimatorConfig, PpoConfig};
 use crate::train::nn::{normal, Adam, Result};
@@ -21,6 +22,10 @@ use crate::train::sensitivity::step::spread;
 use candle_core::{DType, Device, Tensor, Var, D};
 use rand::rngs::ChaCha8Rng;
 use rand::Rng;
+
+/// What acting gives per state: the env actions, the stored action values
+/// (discrete ids or raw Gaussian samples) and their log-probability.
+pub type Sampled = (Vec<crate::env::Action>, Vec<f32>, Vec<f32>);
 
 pub struct Agent {
     /// The CNN under every head when the agent shares one
@@ -45,63 +50,6 @@ pub struct PpoParams {
     pub bd: BdEstimatorConfig,
     /// `lambda.normalize_diversity`: D / std(D) in the advantage.
     pub normalize_diversity: bool,
-}
-
-/// One update's rollout, time-major: index `t * envs + e`.
-pub struct Rollout {
-    pub envs: usize,
-    pub steps: usize,
-    pub obs: Vec<f32>,
-    pub feats: Vec<f32>,
-    /// Discrete ids (as f32) or raw Gaussian samples, `width` per step.
-    pub actions: Vec<f32>,
-    pub logp: Vec<f32>,
-    pub rewards: Vec<f64>,
-    pub ends: Vec<bool>,
-    /// The final BD at the step that ended an episode (`L` values), else empty.
-    pub final_bd: Vec<Vec<f64>>,
-    /// Each step's BD reward (`Step::bd_reward`; `bd_estimator.credit: dense`).
-    pub bd_reward: Vec<Vec<f64>>,
-    /// The state after the last step, per env, for bootstrapping.
-    pub last_obs: Vec<f32>,
-    pub last_feats: Vec<f32>,
-    /// The BDs' action sensitivity `S` over the agent's recent episodes
-    /// (`ppo.action_gradient: exact | both`; [`super::exact`]).
-    pub sensitivity: Option<Vec<f64>>,
-    /// Each sample's action effect (`ppo.action_effect: step`), `L × A`
-    /// per sample, time-major; empty otherwise.
-    pub step_effect: Vec<f64>,
-}
-
-impl Rollout {
-    pub fn new(envs: usize) -> Rollout {
-        Rollout {
-            envs,
-            steps: 0,
-            obs: vec![],
-            feats: vec![],
-            actions: vec![],
-            logp: vec![],
-            rewards: vec![],
-            ends: vec![],
-            final_bd: vec![],
-            bd_reward: vec![],
-            last_obs: vec![],
-            last_feats: vec![],
-            sensitivity: None,
-            step_effect: vec![],
-        }
-    }
-
-    /// The action's effect the exact push reads: each sample's where the
-    /// envs measured it, else the episodes' running `S` (if any yet).
-    fn effect(&self) -> Option<Effect<'_>> {
-        match (self.step_effect.is_empty(), &self.sensitivity) {
-            (false, _) => Some(Effect::PerSample(&self.step_effect)),
-            (true, Some(s)) => Some(Effect::Episode(s)),
-            (true, None) => None,
-        }
-    }
 }
 
 /// Sample `at`'s BD reward for entry `i` under `bd_estimator.credit`: the
@@ -292,9 +240,46 @@ impl Agent {
         n: usize,
         rng: &mut ChaCha8Rng,
         greedy: bool,
-    ) -> Result<(Vec<crate::env::Action>, Vec<f32>, Vec<f32>)> {
+    ) -> Result<Sampled> {
         let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
         let out = self.policy.forward(&h, None)?.to_vec2::<f32>()?;
+        self.sample(out, rng, greedy)
+    }
+
+    /// [`Agent::act`] while collecting a rollout (never greedy), and, where
+    /// the agent shares a CNN trunk, its value and V_B heads on the same
+    /// features: the update reads them ([`Rollout::at_act`]) instead of
+    /// passing the whole rollout through the trunk again (about 5 % of a
+    /// Boxing round). Without a trunk the heads are each a whole network,
+    /// so nothing is saved and nothing is returned.
+    pub fn act_in_rollout(
+        &self,
+        obs: &[f32],
+        feats: &[f32],
+        n: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Sampled, Option<ActValues>)> {
+        let h = self.features(&tensor(obs.to_vec(), n, self.dims.obs)?)?;
+        let out = self.policy.forward(&h, None)?;
+        let at_act = match self.trunk {
+            Some(_) => Some(ActValues {
+                values: to_f64(&self.value.forward(&h, None)?)?,
+                bd: to_f64(
+                    &self
+                        .bd_est
+                        .forward(&h, self.feats_tensor(feats, n)?.as_ref())?,
+                )?,
+                outputs: out.flatten_all()?.to_vec1::<f32>()?,
+            }),
+            None => None,
+        };
+        Ok((self.sample(out.to_vec2::<f32>()?, rng, false)?, at_act))
+    }
+
+    /// Draws (or, greedy, picks) an action from each row of the policy's
+    /// raw outputs.
+    fn sample(&self, out: Vec<Vec<f32>>, rng: &mut ChaCha8Rng, greedy: bool) -> Result<Sampled> {
+        let n = out.len();
         let mut actions = Vec::with_capacity(n);
         let mut stored = Vec::new();
         let mut logps = Vec::with_capacity(n);
@@ -481,7 +466,15 @@ impl Agent {
         let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
-        let (values, bdv) = self.values_and_bd(&ro.obs, &ro.feats, n)?;
+        let (values, bdv) = match &ro.at_act {
+            Some(a) if a.values.len() == n && a.bd.len() == n * l => {
+                (a.values.clone(), a.bd.clone())
+            }
+            Some(_) => candle_core::bail!(
+                "ppo: the rollout's act-time values do not cover its {n} samples"
+            ),
+            None => self.values_and_bd(&ro.obs, &ro.feats, n)?,
+        };
         let (last_v, last_bdv) = self.values_and_bd(&ro.last_obs, &ro.last_feats, e)?;
         let mut adv = vec![0.0; n];
         let mut ret = vec![0.0; n];
@@ -582,7 +575,10 @@ impl Agent {
                 &self.dims.space,
                 effect,
                 p,
-                &self.policy_outputs(&ro.obs, n)?,
+                &match &ro.at_act {
+                    Some(a) => a.outputs.clone(),
+                    None => self.policy_outputs(&ro.obs, n)?,
+                },
                 &ro.actions,
             )?,
             _ => None,

@@ -303,6 +303,104 @@ mod unit {
         }
     }
 
+    /// With a shared CNN trunk the heads' act-time outputs stand in for the
+    /// update's own pass over the rollout: the same values (to the float
+    /// order of a 2-row batch against a 4-row one) and, from the same
+    /// start, the same update. Without a trunk nothing is kept.
+    #[test]
+    fn act_time_values_stand_in_for_the_updates_pass() {
+        let ppo = PpoConfig {
+            update_epochs: crate::train::config::Count(1),
+            ..PpoConfig::default()
+        };
+        let obs_w = 4 * 84 * 84;
+        let shape = |shared| AgentShape {
+            obs: obs_w,
+            feats: 2,
+            bds: 1,
+            space: ActSpace::Discrete(3),
+            hidden: vec![8],
+            act: Activation::Relu,
+            bd_hidden: vec![8],
+            bd_act: Activation::Relu,
+            kind: NetKind::NatureCnn {
+                frame: [4, 84, 84],
+                shared,
+            },
+        };
+        let agent = |shared| Agent::new(shape(shared), &ppo, &mut rng_for(8, &[])).unwrap();
+        let obs: Vec<f32> = (0..4 * obs_w).map(|i| ((i * 7) % 256) as f32).collect();
+        let feats = vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
+        let rollout = |a: &Agent, rng: &mut ChaCha8Rng| {
+            let mut ro = Rollout::new(2);
+            for t in 0..2 {
+                let (o, f) = (
+                    &obs[t * 2 * obs_w..(t + 1) * 2 * obs_w],
+                    &feats[t * 4..(t + 1) * 4],
+                );
+                let ((_, stored, logp), at_act) = a.act_in_rollout(o, f, 2, rng).unwrap();
+                ro.actions.extend(stored);
+                ro.logp.extend(logp);
+                if let Some(x) = at_act {
+                    ro.at_act.get_or_insert_with(ActValues::default).extend(x);
+                }
+            }
+            ro.steps = 2;
+            ro.obs = obs.clone();
+            ro.feats = feats.clone();
+            ro.rewards = vec![1.0, 0.0, 0.5, 2.0];
+            ro.ends = vec![false, false, true, false];
+            ro.final_bd = vec![vec![], vec![], vec![0.5], vec![]];
+            ro.last_obs = obs[..2 * obs_w].to_vec();
+            ro.last_feats = vec![0.0; 4];
+            ro
+        };
+        assert!(rollout(&agent(false), &mut rng_for(9, &[]))
+            .at_act
+            .is_none());
+        let (mut kept, mut recomputed) = (agent(true), agent(true));
+        let ro = rollout(&kept, &mut rng_for(9, &[]));
+        let at_act = ro
+            .at_act
+            .clone()
+            .expect("a shared trunk keeps its heads' outputs");
+        let (v, b) = kept.values_and_bd(&obs, &feats, 4).unwrap();
+        let outputs = kept.policy_outputs(&obs, 4).unwrap();
+        let close = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(a, b)| (a - b).abs() < 1e-5);
+        assert_eq!(
+            (at_act.values.len(), at_act.bd.len(), at_act.outputs.len()),
+            (4, 4, 12)
+        );
+        assert!(
+            close(&at_act.values, &v) && close(&at_act.bd, &b),
+            "{at_act:?} vs {v:?} {b:?}"
+        );
+        let out64 = |o: &[f32]| o.iter().map(|&x| x as f64).collect::<Vec<_>>();
+        assert!(close(&out64(&at_act.outputs), &out64(&outputs)));
+        let without = Rollout {
+            at_act: None,
+            ..rollout(&recomputed, &mut rng_for(9, &[]))
+        };
+        let p = params(&ppo);
+        kept.update(&ro, &p, None, None, None, &mut rng_for(10, &[]))
+            .unwrap();
+        recomputed
+            .update(&without, &p, None, None, None, &mut rng_for(10, &[]))
+            .unwrap();
+        for ((name, a), (_, b)) in kept.named_vars().iter().zip(recomputed.named_vars()) {
+            let (a, b) = (a.as_tensor(), b.as_tensor());
+            let diff = (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .max(0)
+                .unwrap();
+            assert!(diff.to_scalar::<f32>().unwrap() < 1e-5, "{name}");
+        }
+    }
+
     /// With no reward signal (every advantage 0, no entropy bonus), the
     /// guidance loss alone moves the bandit policy to the guide's action.
     #[test]

@@ -7,6 +7,7 @@ pub mod diagnostics;
 pub mod exact;
 pub mod nets;
 pub mod returns;
+pub mod rollout;
 
 use super::{Actor, Backbone, Dims, Losses, OptimizerState, Round};
 use crate::env::Action;
@@ -14,7 +15,7 @@ use crate::train::config::{BdCredit, RewardShaping, TrainConfig};
 use crate::train::experience::Step;
 use crate::train::nn::Result;
 use crate::train::sensitivity::{self, RunningSensitivity};
-use agent::{Agent, GuideTargets, PpoParams, Rollout};
+use agent::{ActValues, Agent, GuideTargets, PpoParams, Rollout};
 use candle_core::Tensor;
 use rand::rngs::ChaCha8Rng;
 use returns::shape_log;
@@ -108,13 +109,19 @@ impl Backbone for Ppo {
     fn act(
         &mut self,
         obs: &[f32],
-        _feats: &[f32],
+        feats: &[f32],
         n: usize,
         rng: &mut ChaCha8Rng,
     ) -> Result<Vec<Action>> {
-        let (actions, stored, logp) = self.agent.act(obs, n, rng, false)?;
+        let ((actions, stored, logp), at_act) = self.agent.act_in_rollout(obs, feats, n, rng)?;
         self.rollout.actions.extend(stored);
         self.rollout.logp.extend(logp);
+        if let Some(a) = at_act {
+            self.rollout
+                .at_act
+                .get_or_insert_with(ActValues::default)
+                .extend(a);
+        }
         Ok(actions)
     }
 
