@@ -227,6 +227,25 @@ mod unit {
         assert!(terminal_low < 0.0, "terminal at λ 0.8: {terminal_low}");
     }
 
+    /// A small agent on 4 stacked 84×84 frames, 3 actions, 2 features and
+    /// one BD: one Nature CNN per net, or one shared trunk.
+    fn cnn_shape(shared: bool) -> AgentShape {
+        AgentShape {
+            obs: 4 * 84 * 84,
+            feats: 2,
+            bds: 1,
+            space: ActSpace::Discrete(3),
+            hidden: vec![8],
+            act: Activation::Relu,
+            bd_hidden: vec![8],
+            bd_act: Activation::Relu,
+            kind: NetKind::NatureCnn {
+                frame: [4, 84, 84],
+                shared,
+            },
+        }
+    }
+
     /// Both CNN layouts act and update: one CNN per net (`policy.conv0.w`
     /// first) or one shared CNN (`trunk.conv0.w`, once in the optimizer);
     /// the first kernel moves in an update either way.
@@ -239,21 +258,7 @@ mod unit {
             };
             let mut rng = rng_for(8, &[]);
             let obs_w = 4 * 84 * 84;
-            let d = AgentShape {
-                obs: obs_w,
-                feats: 2,
-                bds: 1,
-                space: ActSpace::Discrete(3),
-                hidden: vec![8],
-                act: Activation::Relu,
-                bd_hidden: vec![8],
-                bd_act: Activation::Relu,
-                kind: NetKind::NatureCnn {
-                    frame: [4, 84, 84],
-                    shared,
-                },
-            };
-            let mut agent = Agent::new(d, &ppo, &mut rng).unwrap();
+            let mut agent = Agent::new(cnn_shape(shared), &ppo, &mut rng).unwrap();
             let names: Vec<String> = agent.named_vars().into_iter().map(|(n, _)| n).collect();
             let convs = names.iter().filter(|n| n.contains(".conv0.w")).count();
             assert_eq!(convs, if shared { 1 } else { 3 }, "{names:?}");
@@ -314,21 +319,7 @@ mod unit {
             ..PpoConfig::default()
         };
         let obs_w = 4 * 84 * 84;
-        let shape = |shared| AgentShape {
-            obs: obs_w,
-            feats: 2,
-            bds: 1,
-            space: ActSpace::Discrete(3),
-            hidden: vec![8],
-            act: Activation::Relu,
-            bd_hidden: vec![8],
-            bd_act: Activation::Relu,
-            kind: NetKind::NatureCnn {
-                frame: [4, 84, 84],
-                shared,
-            },
-        };
-        let agent = |shared| Agent::new(shape(shared), &ppo, &mut rng_for(8, &[])).unwrap();
+        let agent = |shared| Agent::new(cnn_shape(shared), &ppo, &mut rng_for(8, &[])).unwrap();
         let obs: Vec<f32> = (0..4 * obs_w).map(|i| ((i * 7) % 256) as f32).collect();
         let feats = vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8];
         let rollout = |a: &Agent, rng: &mut ChaCha8Rng| {

@@ -68,6 +68,19 @@ impl Geom {
         }
     }
 
+    /// Unfolds a block of samples `xs` into `cols`, one `[P, C·k·k]`
+    /// matrix a sample, and views the result as one `[n·P, C·k·k]` matrix.
+    fn unfold<'a, T: Copy>(&self, xs: &[T], cols: &'a mut [T]) -> View<'a, T> {
+        let (p, patch) = (self.pixels(), self.patch());
+        for (x, c) in xs
+            .chunks_exact(self.sample_in())
+            .zip(cols.chunks_exact_mut(p * patch))
+        {
+            self.im2col(x, c);
+        }
+        View::row_major(cols, cols.len() / patch, patch)
+    }
+
     /// Unfolds one sample `x` into `cols` (`[P, C·k·k]`).
     fn im2col<T: Copy>(&self, x: &[T], cols: &mut [T]) {
         self.each_run(|src, dst, n| cols[dst..dst + n].copy_from_slice(&x[src..src + n]));
@@ -98,14 +111,7 @@ pub(super) fn forward<T: Float>(g: Geom, act: Act, x: &[T], k: &[T], b: &[T]) ->
     scratch::<T, _, 2>([nb * p * patch, z_len], |[cols, z]| {
         for xs in x.chunks(nb * g.sample_in()) {
             let n = xs.len() / g.sample_in();
-            let cols = &mut cols[..n * p * patch];
-            for (xs, cs) in xs
-                .chunks_exact(g.sample_in())
-                .zip(cols.chunks_exact_mut(p * patch))
-            {
-                g.im2col(xs, cs);
-            }
-            let cols = View::row_major(cols, n * p, patch);
+            let cols = g.unfold(xs, &mut cols[..n * p * patch]);
             let start = y.len();
             y.resize(start + n * p * o, zero);
             let ys = &mut y[start..];
@@ -154,14 +160,7 @@ pub(super) fn backward<T: Float>(g: Geom, act: Act, s: Inputs<T>) -> Result<Grad
             let first = i * nb;
             if want_dk {
                 let xs = &x[first * g.sample_in()..(first + n) * g.sample_in()];
-                let cols = &mut cols[..n * p * patch];
-                for (xs, cs) in xs
-                    .chunks_exact(g.sample_in())
-                    .zip(cols.chunks_exact_mut(p * patch))
-                {
-                    g.im2col(xs, cs);
-                }
-                let cols = View::row_major(cols, n * p, patch);
+                let cols = g.unfold(xs, &mut cols[..n * p * patch]);
                 gemm_into(dk, dz_rows.t(), cols, i > 0)?;
             }
             if want_dx {
