@@ -1,7 +1,9 @@
 //! The fused convolution layer, `act(conv(x, K) + b)` (no padding, one
 //! stride for both axes), as one candle custom op on im2col and the `gemm`
 //! crate, a block of samples per `gemm` call. Input and output are each
-//! NCHW or NHWC ([`Order`]).
+//! NCHW or NHWC ([`Order`]). Two paths: `shifted`, for an NCHW input
+//! whose stride divides the kernel and the image (the Nature CNN's first
+//! layer), and `im2col` for every other layer, described here.
 //!
 //! Forward, per block of `nb` samples: im2col writes one row per output
 //! pixel (`[nb·P, C·k·k]`, P = output pixels per sample). From an NCHW
