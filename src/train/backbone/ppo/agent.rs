@@ -466,13 +466,8 @@ impl Agent {
         let ppo = &params.ppo;
         let (e, t, l) = (ro.envs, ro.steps, self.dims.bds);
         let n = e * t;
-        let (values, bdv) = match &ro.at_act {
-            Some(a) if a.values.len() == n && a.bd.len() == n * l => {
-                (a.values.clone(), a.bd.clone())
-            }
-            Some(_) => candle_core::bail!(
-                "ppo: the rollout's act-time values do not cover its {n} samples"
-            ),
+        let (values, bdv) = match ro.act_values(l, self.policy_width())? {
+            Some(a) => (a.values.clone(), a.bd.clone()),
             None => self.values_and_bd(&ro.obs, &ro.feats, n)?,
         };
         let (last_v, last_bdv) = self.values_and_bd(&ro.last_obs, &ro.last_feats, e)?;
@@ -575,7 +570,7 @@ impl Agent {
                 &self.dims.space,
                 effect,
                 p,
-                &match &ro.at_act {
+                &match ro.act_values(self.dims.bds, self.policy_width())? {
                     Some(a) => a.outputs.clone(),
                     None => self.policy_outputs(&ro.obs, n)?,
                 },

@@ -368,6 +368,22 @@ mod unit {
         );
         let out64 = |o: &[f32]| o.iter().map(|&x| x as f64).collect::<Vec<_>>();
         assert!(close(&out64(&at_act.outputs), &out64(&outputs)));
+        let mut short = rollout(&recomputed, &mut rng_for(9, &[]));
+        short.at_act.as_mut().unwrap().outputs.pop();
+        let err = recomputed
+            .update(
+                &short,
+                &params(&ppo),
+                None,
+                None,
+                None,
+                &mut rng_for(10, &[]),
+            )
+            .expect_err("act-time values short of the rollout");
+        assert!(
+            err.to_string().contains("do not cover its 4 samples"),
+            "{err}"
+        );
         let without = Rollout {
             at_act: None,
             ..rollout(&recomputed, &mut rng_for(9, &[]))

@@ -2,6 +2,7 @@
 //! update, time-major (index `t * envs + e`).
 
 use super::exact::Effect;
+use crate::train::nn::Result;
 
 /// One update's rollout, time-major: index `t * envs + e`.
 pub struct Rollout {
@@ -74,6 +75,23 @@ impl Rollout {
             sensitivity: None,
             step_effect: vec![],
             at_act: None,
+        }
+    }
+
+    /// [`Rollout::at_act`] once checked to cover every sample (`bds` V_B
+    /// values and `width` policy outputs each); an error where it does not.
+    pub fn act_values(&self, bds: usize, width: usize) -> Result<Option<&ActValues>> {
+        let n = self.envs * self.steps;
+        match &self.at_act {
+            Some(a)
+                if a.values.len() == n && a.bd.len() == n * bds && a.outputs.len() == n * width =>
+            {
+                Ok(Some(a))
+            }
+            Some(_) => candle_core::bail!(
+                "ppo: the rollout's act-time values do not cover its {n} samples"
+            ),
+            None => Ok(None),
         }
     }
 
